@@ -1,0 +1,51 @@
+# Layers, bottom to top. A layer may include only the layers listed in its DEPS.
+#   util      logging, checks, progress, atomic files, JSON, threads (torch-free)
+#   geometry  cameras, poses, projection, visibility, relative-pose metrics (torch-free, Eigen)
+#   data      readers (npz/h5/MegaDepth/ScanNet/KITTI/TUM/COLMAP), sequences, scene generator
+#   model     the TraqPoint network in libtorch, configs, presets, model files
+#   features  extraction (TraqPoint + OpenCV baselines), matching, HDF5 interchange
+#   train     stage 1 and stage 2 training
+#   eval      benchmarks: pose, homography, VO, SfM, localisation, ablation, report
+#   cli       the `traqpoint` binary: one file per subcommand, options only
+
+# One shared precompiled header for every torch-facing target (compiled once).
+if(TRAQPOINT_USE_PCH)
+  add_library(traqpoint_torch_pch STATIC ${CMAKE_CURRENT_SOURCE_DIR}/util/pch_stub.cpp)
+  target_link_libraries(traqpoint_torch_pch PUBLIC ${TORCH_LIBRARIES})
+  target_include_directories(traqpoint_torch_pch PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_compile_options(traqpoint_torch_pch PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  target_precompile_headers(traqpoint_torch_pch PRIVATE <torch/torch.h> <opencv2/core.hpp>
+                            <nlohmann/json.hpp> <vector> <string> <memory>)
+  target_include_directories(traqpoint_torch_pch PRIVATE ${OpenCV_INCLUDE_DIRS})
+endif()
+
+traqpoint_layer(util DEPS nlohmann_json::nlohmann_json Threads::Threads ${TORCH_LIBRARIES}
+                ${OpenCV_LIBS})
+traqpoint_layer(geometry DEPS traqpoint_util Eigen3::Eigen ${OpenCV_LIBS})
+traqpoint_layer(data DEPS traqpoint_geometry PkgConfig::LIBZIP ZLIB::ZLIB ${HDF5_C_LIBRARIES}
+                hdf5::hdf5)
+traqpoint_layer(model TORCH DEPS traqpoint_util ${TORCH_LIBRARIES})
+traqpoint_layer(features TORCH DEPS traqpoint_model traqpoint_data ${OpenCV_LIBS})
+traqpoint_layer(train TORCH DEPS traqpoint_features traqpoint_data)
+traqpoint_layer(eval TORCH DEPS traqpoint_features traqpoint_data SQLite::SQLite3)
+
+file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cc)
+add_executable(traqpoint ${cli_srcs})
+target_link_libraries(traqpoint PRIVATE traqpoint_eval traqpoint_train traqpoint_features
+                      CLI11::CLI11)
+target_compile_options(traqpoint PRIVATE -Wall -Wextra -Wno-unused-parameter)
+set_target_properties(traqpoint PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+
+# End-to-end tests of the binary (tests/*_test.cc), run against bin/traqpoint.
+if(TRAQPOINT_BUILD_TESTS)
+  file(GLOB e2e_tests CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cc)
+  if(e2e_tests)
+    add_executable(e2e_tests ${e2e_tests})
+    target_link_libraries(e2e_tests PRIVATE traqpoint_data GTest::gtest GTest::gtest_main)
+    target_compile_definitions(e2e_tests PRIVATE
+        TRAQPOINT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+        TRAQPOINT_BIN="${PROJECT_BINARY_DIR}/bin/traqpoint")
+    add_dependencies(e2e_tests traqpoint)
+    gtest_discover_tests(e2e_tests TEST_PREFIX "e2e/" DISCOVERY_MODE PRE_TEST)
+  endif()
+endif()

@@ -1,0 +1,35 @@
+// Subcommand registry of the `traqpoint` binary. Each cmd_*.cc registers its commands with
+// TRAQPOINT_COMMAND; a command only parses and checks options, then calls the library.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace traqpoint::cli {
+
+struct Command {
+  std::string name;     // "extract", "eval pose", "bench extract" (space = nested group)
+  std::string summary;  // one line for `traqpoint --help`
+  // Fills `app` with the command's options and returns the function to run after parsing.
+  std::function<std::function<int()>(CLI::App& app)> setup;
+};
+
+std::vector<Command>& Registry();
+
+struct Registrar {
+  explicit Registrar(Command c) { Registry().push_back(std::move(c)); }
+};
+
+// Options every command has (--threads, --quiet); applied before the command runs.
+void AddCommonOptions(CLI::App& app);
+
+}  // namespace traqpoint::cli
+
+#define TRAQPOINT_CONCAT_INNER_(a, b) a##b
+#define TRAQPOINT_CONCAT_(a, b) TRAQPOINT_CONCAT_INNER_(a, b)
+// TRAQPOINT_COMMAND("extract", "Detect and describe keypoints", [](CLI::App& app) {...});
+#define TRAQPOINT_COMMAND(name, summary, setup)                           \
+  static ::traqpoint::cli::Registrar TRAQPOINT_CONCAT_(kRegistrar_, __LINE__)( \
+      ::traqpoint::cli::Command{name, summary, setup})

@@ -1,0 +1,113 @@
+// Entry point of the `traqpoint` binary: dispatches to the registered subcommands.
+#include <algorithm>
+#include <cstdio>
+#include <iostream>
+#include <map>
+
+#include "traqpoint/cli/command.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/log.h"
+#include "traqpoint/util/runtime.h"
+
+namespace traqpoint::cli {
+
+std::vector<Command>& Registry() {
+  static std::vector<Command> commands;
+  return commands;
+}
+
+namespace {
+int g_threads = 0;
+bool g_quiet = false;
+}  // namespace
+
+void AddCommonOptions(CLI::App& app) {
+  app.add_option("--threads", g_threads,
+                 "Intra-op threads for libtorch and OpenCV (default: all cores)");
+  app.add_flag("--quiet", g_quiet, "Only print warnings and errors");
+}
+
+namespace {
+
+void PrintUsage(const std::vector<Command>& cmds) {
+  std::printf(
+      "traqpoint: learned keypoints trained with track-aware policy gradients\n\n"
+      "Usage: traqpoint <command> [options]   (traqpoint <command> --help for details)\n\n"
+      "Commands:\n");
+  for (const auto& c : cmds) std::printf("  %-22s %s\n", c.name.c_str(), c.summary.c_str());
+}
+
+}  // namespace
+}  // namespace traqpoint::cli
+
+int main(int argc, char** argv) {
+  using namespace traqpoint;
+  using namespace traqpoint::cli;
+  std::vector<Command> cmds = Registry();
+  std::sort(cmds.begin(), cmds.end(),
+            [](const Command& a, const Command& b) { return a.name < b.name; });
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" ||
+      std::string(argv[1]) == "help") {
+    PrintUsage(cmds);
+    return argc < 2 ? 1 : 0;
+  }
+  if (std::string(argv[1]) == "--version") {
+    std::printf("traqpoint 0.1.0\n");
+    return 0;
+  }
+  // Longest match first: "eval pose" before "eval".
+  const Command* chosen = nullptr;
+  int consumed = 0;
+  for (const auto& c : cmds) {
+    std::vector<std::string> words;
+    size_t start = 0, pos;
+    while ((pos = c.name.find(' ', start)) != std::string::npos) {
+      words.push_back(c.name.substr(start, pos - start));
+      start = pos + 1;
+    }
+    words.push_back(c.name.substr(start));
+    if (int(words.size()) >= argc) continue;
+    bool ok = true;
+    for (size_t i = 0; i < words.size(); ++i) ok = ok && words[i] == argv[1 + i];
+    if (ok && int(words.size()) > consumed) {
+      chosen = &c;
+      consumed = int(words.size());
+    }
+  }
+  if (!chosen) {
+    // A group name alone ("eval") lists its members.
+    const std::string group = argv[1];
+    bool any = false;
+    for (const auto& c : cmds) {
+      if (c.name.rfind(group + " ", 0) == 0) {
+        if (!any) std::printf("Commands of 'traqpoint %s':\n", group.c_str());
+        std::printf("  %-22s %s\n", c.name.c_str(), c.summary.c_str());
+        any = true;
+      }
+    }
+    if (any) return 0;
+    std::fprintf(stderr, "error: unknown command '%s' (see traqpoint --help)\n", argv[1]);
+    return 2;
+  }
+  CLI::App app(chosen->summary, "traqpoint " + chosen->name);
+  AddCommonOptions(app);
+  std::function<int()> run;
+  try {
+    run = chosen->setup(app);
+    std::vector<std::string> args;
+    for (int i = argc - 1; i > consumed; --i) args.emplace_back(argv[i]);
+    app.parse(args);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    if (g_quiet) SetLogLevel(LogLevel::kWarn);
+    SetNumThreads(g_threads);
+    return run();
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}

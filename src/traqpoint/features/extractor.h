@@ -1,0 +1,41 @@
+// Extractor interface: TraqPoint models and the OpenCV baselines behind one factory.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "traqpoint/features/types.h"
+
+namespace traqpoint {
+
+struct ExtractorOptions {
+  // A preset ("traqpoint-s", "traqpoint-b", ...), a model file (ours or a PyTorch .pth),
+  // or a baseline: "sift", "rootsift", "orb", "akaze".
+  std::string model = "traqpoint-s";
+  int max_keypoints = 4096;      // top-k; must be > 0
+  float score_threshold = 0.0f;  // applied after top-k (TraqPoint only)
+  int resize = 0;                // > 0: resize so the long side is this many pixels, then
+                                 // keypoints are mapped back to the original image
+  bool reference_coordinate_quirk = false;  // reproduce the reference's (w-1)/w mapping
+  bool Check() const;  // throws naming the bad option
+};
+
+class Extractor {
+ public:
+  virtual ~Extractor() = default;
+  // `image` is 8-bit BGR or grayscale as cv::imread returns it. Throws on an empty image.
+  virtual Features Extract(const cv::Mat& image) = 0;
+  virtual std::string name() const = 0;
+  // Name of the matcher this method uses by default ("dual-softmax", "ratio", "hamming-ratio").
+  virtual std::string default_matcher() const = 0;
+};
+
+// Creates the extractor named by options.model. Throws a clear error for an unknown name,
+// a missing or malformed model file, or a checkpoint of another architecture.
+std::unique_ptr<Extractor> CreateExtractor(const ExtractorOptions& options);
+
+// True when `name` is one of the OpenCV baselines.
+bool IsBaselineName(const std::string& name);
+
+}  // namespace traqpoint

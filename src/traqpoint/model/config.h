@@ -1,0 +1,47 @@
+// Model configuration: presets and JSON (de)serialisation. Torch-free.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "traqpoint/util/json.h"
+
+namespace traqpoint {
+
+struct BackboneConfig {
+  std::string type = "convnext";          // "convnext" (DINOv3-style) | "resnet50" | "resnet"
+  std::vector<int> depths{3, 3, 27, 3};   // blocks per stage
+  std::vector<int> dims{128, 256, 512, 1024};
+  float layer_scale_init = 1e-6f;
+};
+
+struct EncoderConfig {
+  int d_model = 256;
+  int num_layers = 4;
+  int num_heads = 8;
+  int num_points = 8;
+  int num_levels = 4;
+  int ffn_dim = 1024;
+  float dropout = 0.1f;
+};
+
+struct DetectorConfig {
+  std::vector<int> block_dims{8, 16, 32, 64};
+  int head_dim = 16;  // per-scale 1x1 conv width before concatenation
+};
+
+struct ModelConfig {
+  std::string name = "traqpoint-b";
+  BackboneConfig backbone;
+  EncoderConfig encoder;
+  DetectorConfig detector;
+  int descriptor_dim = 256;  // = encoder.d_model
+
+  void Check() const;  // throws naming the bad field
+  Json ToJson() const;
+  static ModelConfig FromJson(const Json& j);
+  static ModelConfig Preset(const std::string& name);  // throws listing known presets
+  static std::vector<std::string> PresetNames();
+};
+
+}  // namespace traqpoint
