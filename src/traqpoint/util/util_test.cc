@@ -1,0 +1,112 @@
+// Tests of the util layer: checks, atomic files, JSON I/O, durations.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
+#include "traqpoint/util/json.h"
+#include "traqpoint/util/progress.h"
+#include "traqpoint/util/runtime.h"
+#include "traqpoint/util/timer.h"
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("traqpoint_util_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+TEST(Check, ThrowsWithValuesAndLocation) {
+  try {
+    THROW_CHECK_EQ(1 + 1, 3, "while adding");
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("util_test.cc"), std::string::npos) << what;
+    EXPECT_NE(what.find("(2 vs 3)"), std::string::npos) << what;
+    EXPECT_NE(what.find("while adding"), std::string::npos) << what;
+  }
+  EXPECT_NO_THROW(THROW_CHECK_LT(1, 2));
+}
+
+TEST(Files, AtomicWriteReplacesWholeFile) {
+  const fs::path dir = TempDir("atomic");
+  const fs::path file = dir / "out.txt";
+  WriteTextAtomically(file, "first");
+  WriteTextAtomically(file, "second");
+  EXPECT_EQ(ReadFile(file), "second");
+  // Only the final file remains: no temporary files left behind.
+  int count = 0;
+  for (const auto& e : fs::directory_iterator(dir)) count += e.is_regular_file();
+  EXPECT_EQ(count, 1);
+}
+
+TEST(Files, FailedWriteLeavesOldContentAndNoTemp) {
+  const fs::path dir = TempDir("atomic_fail");
+  const fs::path file = dir / "out.txt";
+  WriteTextAtomically(file, "keep me");
+  EXPECT_THROW(WriteFileAtomically(file,
+                                   [](const fs::path& tmp) {
+                                     std::ofstream(tmp) << "partial";
+                                     throw Error("writer failed");
+                                   }),
+               Error);
+  EXPECT_EQ(ReadFile(file), "keep me");
+  int count = 0;
+  for (const auto& e : fs::directory_iterator(dir)) count += e.is_regular_file();
+  EXPECT_EQ(count, 1);
+}
+
+TEST(Files, MissingFileNamesThePath) {
+  try {
+    ReadFile("/nonexistent/dir/file.bin");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/dir/file.bin"), std::string::npos);
+  }
+}
+
+TEST(Json, RoundTripAndBadJsonNamesFile) {
+  const fs::path dir = TempDir("json");
+  Json j = {{"a", 1}, {"b", {1.5, 2.5}}};
+  WriteJsonFile(dir / "x.json", j);
+  EXPECT_EQ(ReadJsonFile(dir / "x.json"), j);
+  WriteTextAtomically(dir / "bad.json", "{not json");
+  try {
+    ReadJsonFile(dir / "bad.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.json"), std::string::npos);
+  }
+  AppendJsonLine(dir / "m.jsonl", {{"step", 1}});
+  AppendJsonLine(dir / "m.jsonl", {{"step", 2}});
+  EXPECT_EQ(ReadFile(dir / "m.jsonl"), "{\"step\":1}\n{\"step\":2}\n");
+}
+
+TEST(Progress, FormatDuration) {
+  EXPECT_EQ(FormatDuration(12.34), "12.3s");
+  EXPECT_EQ(FormatDuration(185), "3m05s");
+  EXPECT_EQ(FormatDuration(3720), "1h02m");
+  EXPECT_EQ(FormatDuration(-1), "?");
+}
+
+TEST(Runtime, SetNumThreads) {
+  SetNumThreads(1);
+  EXPECT_EQ(NumThreads(), 1);
+  SetNumThreads(0);
+  EXPECT_EQ(NumThreads(), HardwareThreads());
+}
+
+TEST(Timer, Median) {
+  EXPECT_DOUBLE_EQ(Median({3, 1, 2}), 2.0);
+  EXPECT_DOUBLE_EQ(Median({4, 1, 2, 3}), 2.5);
+}
+
+}  // namespace
+}  // namespace traqpoint
