@@ -1,0 +1,58 @@
+// TraqPoint model files (config JSON + named tensors), loading by name with shape checks,
+// and resolution of a `--model` spec (preset name, file, or preset:weights-file).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "traqpoint/model/model_file.h"
+#include "traqpoint/model/traqpoint.h"
+#include "traqpoint/util/json.h"
+
+namespace traqpoint {
+
+// Writes config + every parameter and buffer of `model` atomically. `metadata` is stored
+// verbatim in the header (training step, data, ...).
+void SaveModel(const std::filesystem::path& path, TraqPoint& model,
+               const Json& metadata = Json::object());
+
+// Builds a model from the config embedded in a TraqPoint model file and loads its weights.
+// For a file with a registered state-dict reader (e.g. `.pth`), builds `traqpoint-b`.
+TraqPoint LoadModel(const std::filesystem::path& path);
+
+// Loads weights into an existing model (strict): throws naming the first tensor whose shape
+// does not fit (with both shapes), or the missing / unexpected keys. Accepts TraqPoint model
+// files and any extension with a registered reader.
+void LoadWeights(TraqPoint& model, const std::filesystem::path& path);
+
+// Reads the named tensors of a TraqPoint model file (CPU tensors).
+std::map<std::string, torch::Tensor> ReadModelTensors(const std::filesystem::path& path);
+
+struct LoadReport {
+  std::vector<std::string> missing;     // model keys without a tensor
+  std::vector<std::string> unexpected;  // tensors without a model key
+  int loaded = 0;                       // keys copied
+};
+
+// By-name copy with shape checks (a shape mismatch always throws). strict: missing or
+// unexpected keys throw too; otherwise they are reported. Dtypes are converted. Used by
+// every loader, including the PyTorch checkpoint reader.
+LoadReport LoadStateDictInto(torch::nn::Module& model,
+                             const std::map<std::string, torch::Tensor>& tensors, bool strict,
+                             const std::string& source = "state dict");
+
+// Reader of a foreign state-dict file format, chosen by lower-case extension (".pth").
+using StateDictReader =
+    std::function<std::map<std::string, torch::Tensor>(const std::filesystem::path&)>;
+void RegisterStateDictReader(const std::string& extension, StateDictReader reader);
+
+// `--model` spec: a preset name -> random-init model of that preset (warns); a file -> that
+// model; "PRESET:FILE" -> the preset's architecture with the file's weights (for .pth files).
+TraqPoint ResolveModel(const std::string& spec);
+
+}  // namespace traqpoint

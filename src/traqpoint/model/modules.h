@@ -1,0 +1,189 @@
+// Building blocks of the TraqPoint network (libtorch modules), named as in the reference
+// checkpoints so that a state_dict loads by name. Included by traqpoint.h; other layers
+// normally use only the TraqPoint module.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "traqpoint/model/config.h"
+
+namespace traqpoint {
+
+// Exact GELU written with erf. libtorch 1.13's fused GELU backward is wrong for
+// non-contiguous incoming gradients (DESIGN.md section 6), so the fused op is avoided.
+torch::Tensor GeluErf(const torch::Tensor& x);
+
+// LayerNorm over the channel dimension of an NCHW tensor (ConvNeXt "channels_first").
+class LayerNorm2dImpl : public torch::nn::Module {
+ public:
+  LayerNorm2dImpl(int channels, double eps);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor weight, bias;
+
+ private:
+  double eps_;
+};
+TORCH_MODULE(LayerNorm2d);
+
+// ConvNeXt block: dwconv 7x7 -> LayerNorm (channels last) -> Linear 4x -> GELU -> Linear ->
+// layer scale `gamma` -> residual.
+class ConvNeXtBlockImpl : public torch::nn::Module {
+ public:
+  ConvNeXtBlockImpl(int dim, float layer_scale_init);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor gamma;
+  torch::nn::Conv2d dwconv{nullptr};
+  torch::nn::LayerNorm norm{nullptr};
+  torch::nn::Linear pwconv1{nullptr}, pwconv2{nullptr};
+};
+TORCH_MODULE(ConvNeXtBlock);
+
+// DINOv3-style ConvNeXt. Keys: downsample_layers.*, stages.*, norms.<last>, norm (the same
+// LayerNorm as norms.<last>, as in the DINOv3 checkpoint).
+class ConvNeXtImpl : public torch::nn::Module {
+ public:
+  explicit ConvNeXtImpl(const BackboneConfig& cfg);
+  // Per-stage outputs [B,dims[i],H/2^(i+2),W/2^(i+2)]; the last one has the final LayerNorm.
+  std::vector<torch::Tensor> forward(const torch::Tensor& x);
+  torch::nn::ModuleList downsample_layers, stages, norms;
+  torch::nn::LayerNorm norm{nullptr};
+};
+TORCH_MODULE(ConvNeXt);
+
+// BatchNorm with fixed statistics and affine (DETR's FrozenBatchNorm2d: four buffers).
+class FrozenBatchNorm2dImpl : public torch::nn::Module {
+ public:
+  explicit FrozenBatchNorm2dImpl(int channels);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor weight, bias, running_mean, running_var;
+};
+TORCH_MODULE(FrozenBatchNorm2d);
+
+class BottleneckImpl : public torch::nn::Module {
+ public:
+  BottleneckImpl(int in_ch, int width, int out_ch, int stride);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr};
+  FrozenBatchNorm2d bn1{nullptr}, bn2{nullptr}, bn3{nullptr};
+  torch::nn::Sequential downsample{nullptr};
+};
+TORCH_MODULE(Bottleneck);
+
+// torchvision-style ResNet (bottleneck blocks, stride on the 3x3 conv); outputs layer1..4.
+class ResNetImpl : public torch::nn::Module {
+ public:
+  explicit ResNetImpl(const BackboneConfig& cfg);
+  std::vector<torch::Tensor> forward(const torch::Tensor& x);
+  torch::nn::Conv2d conv1{nullptr};
+  FrozenBatchNorm2d bn1{nullptr};
+  std::vector<torch::nn::Sequential> layers;
+};
+TORCH_MODULE(ResNet);
+
+// `descriptor.backbone.0`: holds the network under `dino` (ConvNeXt) or `body` (ResNet).
+class BackboneImpl : public torch::nn::Module {
+ public:
+  explicit BackboneImpl(const BackboneConfig& cfg);
+  std::vector<torch::Tensor> forward(const torch::Tensor& x);  // x: ImageNet-normalised
+  std::vector<int> channels() const { return channels_; }
+
+ private:
+  ConvNeXt dino_{nullptr};
+  ResNet body_{nullptr};
+  std::vector<int> channels_;
+};
+TORCH_MODULE(Backbone);
+
+// Multi-scale deformable attention (Deformable-DETR), grid_sample formulation.
+class MSDeformAttnImpl : public torch::nn::Module {
+ public:
+  MSDeformAttnImpl(int d_model, int n_levels, int n_heads, int n_points);
+  // query [B,Lq,d]; reference_points [B,Lq,L,2] in [0,1] (x,y); value_in [B,Lin,d];
+  // shapes: (H_l, W_l) per level.
+  torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& reference_points,
+                        const torch::Tensor& value_in,
+                        const std::vector<std::pair<int64_t, int64_t>>& shapes);
+  torch::nn::Linear sampling_offsets{nullptr}, attention_weights{nullptr}, value_proj{nullptr},
+      output_proj{nullptr};
+
+ private:
+  int d_model_, n_levels_, n_heads_, n_points_;
+};
+TORCH_MODULE(MSDeformAttn);
+
+class EncoderLayerImpl : public torch::nn::Module {
+ public:
+  explicit EncoderLayerImpl(const EncoderConfig& cfg);
+  torch::Tensor forward(const torch::Tensor& src, const torch::Tensor& pos,
+                        const torch::Tensor& reference_points,
+                        const std::vector<std::pair<int64_t, int64_t>>& shapes);
+  MSDeformAttn self_attn{nullptr};
+  torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
+  torch::nn::Linear linear1{nullptr}, linear2{nullptr};
+  torch::nn::Dropout dropout1{nullptr}, dropout2{nullptr}, dropout3{nullptr};
+};
+TORCH_MODULE(EncoderLayer);
+
+class EncoderImpl : public torch::nn::Module {
+ public:
+  explicit EncoderImpl(const EncoderConfig& cfg);
+  torch::Tensor forward(torch::Tensor src, const torch::Tensor& pos,
+                        const std::vector<std::pair<int64_t, int64_t>>& shapes);
+  torch::nn::ModuleList layers;
+};
+TORCH_MODULE(Encoder);
+
+// `descriptor.transformer`: learned level embedding + encoder.
+class DeformableTransformerImpl : public torch::nn::Module {
+ public:
+  explicit DeformableTransformerImpl(const EncoderConfig& cfg);
+  // srcs/pos: per level [B,d,H_l,W_l] / [1,d,H_l,W_l]. Returns [B,sum H_l W_l,d].
+  torch::Tensor forward(const std::vector<torch::Tensor>& srcs,
+                        const std::vector<torch::Tensor>& pos);
+  torch::Tensor level_embed;  // [L,d]
+  Encoder encoder{nullptr};
+};
+TORCH_MODULE(DeformableTransformer);
+
+// Sine position encoding (normalised, Deformable-DETR style) for a [H,W] map: [1,d,H,W].
+torch::Tensor SinePositionEncoding(int64_t h, int64_t w, int d_model,
+                                   const torch::TensorOptions& opts);
+
+// Reference points ((i+0.5)/W_l, (j+0.5)/H_l) of every level, repeated per level: [1,Len,L,2].
+torch::Tensor EncoderReferencePoints(const std::vector<std::pair<int64_t, int64_t>>& shapes,
+                                     const torch::TensorOptions& opts);
+
+// Detector pieces (ALIKE/RDD style).
+class ConvBlockImpl : public torch::nn::Module {
+ public:
+  ConvBlockImpl(int in_ch, int out_ch);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr};
+  torch::nn::BatchNorm2d bn1{nullptr}, bn2{nullptr};
+};
+TORCH_MODULE(ConvBlock);
+
+class ResBlockImpl : public torch::nn::Module {
+ public:
+  ResBlockImpl(int in_ch, int out_ch);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, downsample{nullptr};
+  torch::nn::BatchNorm2d bn1{nullptr}, bn2{nullptr};
+};
+TORCH_MODULE(ResBlock);
+
+// Policy network: logits [B,1,H,W] at full resolution (H, W multiples of 32).
+class DetectorImpl : public torch::nn::Module {
+ public:
+  explicit DetectorImpl(const DetectorConfig& cfg);
+  torch::Tensor forward(const torch::Tensor& rgb01);
+  ConvBlock block1{nullptr};
+  ResBlock block2{nullptr}, block3{nullptr}, block4{nullptr};
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr}, conv4{nullptr},
+      policy_head{nullptr};
+};
+TORCH_MODULE(Detector);
+
+}  // namespace traqpoint
