@@ -1,0 +1,193 @@
+// Tests of the .npy/.npz reader/writer and the frames.json scene layout.
+#include "traqpoint/data/npy.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "traqpoint/data/frames.h"
+#include "traqpoint/data/h5.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("traqpoint_npy_test_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// Expects `fn` to throw an Error whose message contains every piece of `needles`.
+template <typename F>
+void ExpectErrorContaining(F fn, const std::vector<std::string>& needles) {
+  try {
+    fn();
+    FAIL() << "no error thrown";
+  } catch (const Error& e) {
+    for (const auto& n : needles) EXPECT_NE(std::string(e.what()).find(n), std::string::npos)
+        << "message '" << e.what() << "' lacks '" << n << "'";
+  }
+}
+
+TEST(Npy, RoundTripAllDtypes) {
+  cv::Mat f(3, 4, CV_32F);
+  cv::randu(f, -5, 5);
+  const NpyArray a = ParseNpy(SerializeNpy(NpyArray::FromMat(f)), "mem");
+  EXPECT_EQ(a.dtype, NpyDtype::kFloat32);
+  EXPECT_EQ(a.shape, (std::vector<int64_t>{3, 4}));
+  EXPECT_EQ(cv::norm(a.mat(), f, cv::NORM_INF), 0.0);
+
+  const NpyArray i = ParseNpy(SerializeNpy(NpyArray::FromInt64({1, -2, 3}, {3})), "mem");
+  EXPECT_EQ(i.as<int64_t>(), (std::vector<int64_t>{1, -2, 3}));
+  EXPECT_EQ(i.shape, std::vector<int64_t>{3});
+
+  Eigen::MatrixXd m(2, 3);
+  m << 1, 2, 3, 4, 5, 6.5;
+  const NpyArray d = ParseNpy(SerializeNpy(NpyArray::FromMatrix(m)), "mem");
+  EXPECT_EQ(d.matrix(), m);
+
+  const NpyArray s = ParseNpy(SerializeNpy(NpyArray::FromStrings({"a/b.jpg", "", "é"})), "m");
+  EXPECT_EQ(s.dtype, NpyDtype::kUnicode);
+  EXPECT_EQ(s.strings(), (std::vector<std::string>{"a/b.jpg", "", "é"}));
+
+  cv::Mat u(2, 2, CV_8UC3, cv::Scalar(1, 2, 3));
+  const NpyArray ua = ParseNpy(SerializeNpy(NpyArray::FromMat(u)), "mem");
+  EXPECT_EQ(ua.shape, (std::vector<int64_t>{2, 2, 3}));
+  EXPECT_EQ(ua.mat().type(), CV_8UC3);
+}
+
+// A header written by hand as numpy does (v1.0, '<i4', '|b1', scalar, padding to 64).
+std::string HandNpy(const std::string& descr, const std::string& shape, const std::string& data,
+                    int version = 1) {
+  std::string header = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + shape +
+                       ", }";
+  const size_t prefix = version == 1 ? 10 : 12;
+  while ((prefix + header.size() + 1) % 64) header += ' ';
+  header += '\n';
+  std::string out = "\x93NUMPY";
+  out.push_back(static_cast<char>(version));
+  out.push_back(0);
+  const size_t n = header.size();
+  out.push_back(static_cast<char>(n & 0xFF));
+  out.push_back(static_cast<char>(n >> 8));
+  if (version != 1) out.append(2, '\0');
+  return out + header + data;
+}
+
+TEST(Npy, ParsesNumpyWrittenHeaders) {
+  int32_t v[2] = {7, -9};
+  const NpyArray a = ParseNpy(HandNpy("<i4", "(2,)", std::string(reinterpret_cast<char*>(v), 8)),
+                              "x");
+  EXPECT_EQ(a.as<int>(), (std::vector<int>{7, -9}));
+  const NpyArray b = ParseNpy(HandNpy("|b1", "(1, 2)", std::string("\x01\x00", 2), 2), "x");
+  EXPECT_EQ(b.as<int>(), (std::vector<int>{1, 0}));
+  double pi = 3.25;
+  const NpyArray c = ParseNpy(HandNpy("<f8", "()", std::string(reinterpret_cast<char*>(&pi), 8)),
+                              "x");
+  EXPECT_EQ(c.numel(), 1);
+  EXPECT_EQ(c.at(0), 3.25);
+  // Big-endian float32 1.0 = 3f 80 00 00.
+  const NpyArray be = ParseNpy(HandNpy(">f4", "(1,)", std::string("\x3f\x80\x00\x00", 4)), "x");
+  EXPECT_EQ(be.at(0), 1.0);
+  ExpectErrorContaining([] { ParseNpy(HandNpy("|O", "(1,)", "xxxxxxxx"), "obj.npy"); },
+                        {"obj.npy", "pickled"});
+  ExpectErrorContaining([] { ParseNpy(HandNpy("<f4", "(4,)", "abc"), "short.npy"); },
+                        {"short.npy", "truncated"});
+}
+
+TEST(Npz, StoredAndDeflatedRoundTrip) {
+  const fs::path dir = TempDir("npz");
+  std::map<std::string, NpyArray> arrays;
+  arrays["names"] = NpyArray::FromStrings({"x", "yy"});
+  std::vector<double> big(5000);
+  for (size_t i = 0; i < big.size(); ++i) big[i] = static_cast<double>(i % 7);
+  arrays["big"] = NpyArray::FromDoubles(big, {50, 100});
+  for (bool compress : {false, true}) {
+    const fs::path p = dir / (compress ? "c.npz" : "s.npz");
+    WriteNpz(p, arrays, compress);
+    const auto back = ReadNpz(p);
+    ASSERT_EQ(back.size(), 2u);
+    EXPECT_EQ(NpzGet(back, "names", p).strings(), (std::vector<std::string>{"x", "yy"}));
+    EXPECT_EQ(NpzGet(back, "big", p).as<double>(), big);
+    ExpectErrorContaining([&] { NpzGet(back, "nope", p); }, {p.string(), "nope", "names"});
+  }
+  EXPECT_LT(fs::file_size(dir / "c.npz"), fs::file_size(dir / "s.npz"));
+}
+
+TEST(Npz, TruncatedFileGivesClearError) {
+  const fs::path dir = TempDir("trunc");
+  const fs::path p = dir / "t.npz";
+  WriteNpz(p, {{"a", NpyArray::FromDoubles(std::vector<double>(1000, 1.0), {1000})}});
+  const std::string full = ReadFile(p);
+  WriteTextAtomically(p, full.substr(0, full.size() / 2));
+  ExpectErrorContaining([&] { ReadNpz(p); }, {p.string(), "truncated"});
+  ExpectErrorContaining([&] { ReadNpz(dir / "missing.npz"); }, {"missing.npz", "not found"});
+}
+
+TEST(Npz, ReadsParityFixturesWhenPresent) {
+  // Real numpy-written archives (optional; skipped on a fresh machine).
+  const fs::path p = "/work/shared/parity/model_fixture.npz";
+  if (!fs::exists(p)) GTEST_SKIP() << "no parity fixtures";
+  const auto npz = ReadNpz(p);
+  EXPECT_FALSE(npz.empty());
+}
+
+TEST(Frames, WriteReadRoundTripAndDepthFormats) {
+  const fs::path dir = TempDir("frames");
+  cv::Mat img(8, 10, CV_8UC3, cv::Scalar(10, 20, 30));
+  cv::imwrite((dir / "a.png").string(), img);
+  cv::Mat depth(8, 10, CV_32F, cv::Scalar(2.5f));
+  depth.at<float>(0, 0) = std::numeric_limits<float>::quiet_NaN();
+  SaveDepthNpy(dir / "a_depth.npy", depth);
+  FrameList scene;
+  scene.root = dir;
+  FrameRecord r;
+  r.name = "a";
+  r.image = dir / "a.png";
+  r.depth = dir / "a_depth.npy";
+  r.width = 10;
+  r.height = 8;
+  r.K << 5, 0, 4.5, 0, 5, 3.5, 0, 0, 1;
+  r.cam_from_world(0, 3) = 1.5;
+  scene.frames.push_back(r);
+  WriteFrameList(scene);
+  const FrameList back = ReadFrameList(dir);
+  ASSERT_EQ(back.frames.size(), 1u);
+  EXPECT_EQ(back.frames[0].K, r.K);
+  EXPECT_EQ(back.frames[0].cam_from_world, r.cam_from_world);
+  EXPECT_EQ(fs::canonical(back.frames[0].depth), fs::canonical(r.depth));
+  const cv::Mat d = LoadDepthMap(back.frames[0].depth);
+  EXPECT_EQ(d.at<float>(0, 0), 0.f);  // NaN -> invalid
+  EXPECT_EQ(d.at<float>(1, 1), 2.5f);
+  EXPECT_EQ(LoadImageRgb(back.frames[0].image).at<cv::Vec3b>(0, 0), cv::Vec3b(30, 20, 10));
+  EXPECT_EQ(FindSceneDirs(dir).size(), 1u);
+
+  cv::Mat d16(4, 4, CV_16U, cv::Scalar(5000));
+  cv::imwrite((dir / "d.png").string(), d16);
+  EXPECT_FLOAT_EQ(LoadDepthMap(dir / "d.png", 5000.0).at<float>(2, 2), 1.f);
+  WriteH5Matrix(dir / "d.h5", depth);
+  EXPECT_FLOAT_EQ(ReadH5Matrix(dir / "d.h5").at<float>(3, 3), 2.5f);
+  ExpectErrorContaining([&] { LoadDepthMap(dir / "nope.npy"); }, {"nope.npy", "not found"});
+  WriteTextAtomically(dir / "bad.h5", "garbage");
+  ExpectErrorContaining([&] { ReadH5Matrix(dir / "bad.h5"); }, {"bad.h5", "HDF5"});
+}
+
+TEST(Frames, MissingFieldAndNonRigidPoseNameTheFile) {
+  const fs::path dir = TempDir("frames_bad");
+  WriteTextAtomically(dir / "frames.json",
+                      R"({"frames":[{"name":"a","image":"a.png","width":4,"height":4,
+                      "K":[1,0,0,0,1,0,0,0,1],
+                      "cam_from_world":[2,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]}]})");
+  ExpectErrorContaining([&] { ReadFrameList(dir); }, {"frames.json", "frame 0", "rigid"});
+  WriteTextAtomically(dir / "frames.json", R"({"frames":[{"image":"a.png"}]})");
+  ExpectErrorContaining([&] { ReadFrameList(dir); }, {"frames.json", "frame 0"});
+}
+
+}  // namespace
+}  // namespace traqpoint
