@@ -1,0 +1,845 @@
+// Zip archive parsing and the pickle virtual machine behind ReadPytorchCheckpoint (torch-free).
+#include "traqpoint/model/pytorch_checkpoint.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <iomanip>
+#include <sstream>
+
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+
+int CheckpointDtypeSize(CheckpointDtype dtype) {
+  switch (dtype) {
+    case CheckpointDtype::kFloat64:
+    case CheckpointDtype::kInt64:
+      return 8;
+    case CheckpointDtype::kFloat32:
+    case CheckpointDtype::kInt32:
+      return 4;
+    case CheckpointDtype::kFloat16:
+    case CheckpointDtype::kBFloat16:
+    case CheckpointDtype::kInt16:
+      return 2;
+    case CheckpointDtype::kInt8:
+    case CheckpointDtype::kUInt8:
+    case CheckpointDtype::kBool:
+      return 1;
+  }
+  return 1;
+}
+
+std::string CheckpointDtypeName(CheckpointDtype dtype) {
+  switch (dtype) {
+    case CheckpointDtype::kFloat32: return "float32";
+    case CheckpointDtype::kFloat64: return "float64";
+    case CheckpointDtype::kFloat16: return "float16";
+    case CheckpointDtype::kBFloat16: return "bfloat16";
+    case CheckpointDtype::kInt64: return "int64";
+    case CheckpointDtype::kInt32: return "int32";
+    case CheckpointDtype::kInt16: return "int16";
+    case CheckpointDtype::kInt8: return "int8";
+    case CheckpointDtype::kUInt8: return "uint8";
+    case CheckpointDtype::kBool: return "bool";
+  }
+  return "?";
+}
+
+// ---------------------------------------------------------------------------------------------
+// CheckpointTensor
+
+int64_t CheckpointTensor::numel() const {
+  int64_t n = 1;
+  for (int64_t s : sizes) n *= s;
+  return n;
+}
+
+bool CheckpointTensor::IsContiguous() const {
+  int64_t expected = 1;
+  for (int i = static_cast<int>(sizes.size()) - 1; i >= 0; --i) {
+    if (sizes[i] != 1 && strides[i] != expected) return false;
+    expected *= sizes[i];
+  }
+  return true;
+}
+
+std::vector<uint8_t> CheckpointTensor::ContiguousBytes() const {
+  const int es = CheckpointDtypeSize(dtype());
+  const int64_t n = numel();
+  std::vector<uint8_t> out(static_cast<size_t>(n * es));
+  if (n == 0) return out;
+  if (IsContiguous()) {
+    std::memcpy(out.data(), storage->data + storage_offset * es, out.size());
+    return out;
+  }
+  // Odometer over the index space; strides may be anything the view allowed.
+  const int dims = static_cast<int>(sizes.size());
+  std::vector<int64_t> idx(dims, 0);
+  for (int64_t k = 0; k < n; ++k) {
+    int64_t off = storage_offset;
+    for (int d = 0; d < dims; ++d) off += idx[d] * strides[d];
+    std::memcpy(out.data() + k * es, storage->data + off * es, es);
+    for (int d = dims - 1; d >= 0; --d) {
+      if (++idx[d] < sizes[d]) break;
+      idx[d] = 0;
+    }
+  }
+  return out;
+}
+
+namespace {
+
+float HalfToFloat(uint16_t h) {
+  const int sign = (h >> 15) & 1, exp = (h >> 10) & 0x1f, mant = h & 0x3ff;
+  float v;
+  if (exp == 0) {
+    v = std::ldexp(static_cast<float>(mant), -24);
+  } else if (exp == 31) {
+    v = mant ? NAN : INFINITY;
+  } else {
+    v = std::ldexp(static_cast<float>(mant | 0x400), exp - 25);
+  }
+  return sign ? -v : v;
+}
+
+template <typename T>
+T LoadLE(const uint8_t* p) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  return v;
+}
+
+}  // namespace
+
+std::vector<double> CheckpointTensor::ToDoubles() const {
+  const std::vector<uint8_t> bytes = ContiguousBytes();
+  const int es = CheckpointDtypeSize(dtype());
+  const int64_t n = numel();
+  std::vector<double> out(n);
+  for (int64_t i = 0; i < n; ++i) {
+    const uint8_t* p = bytes.data() + i * es;
+    switch (dtype()) {
+      case CheckpointDtype::kFloat32: out[i] = LoadLE<float>(p); break;
+      case CheckpointDtype::kFloat64: out[i] = LoadLE<double>(p); break;
+      case CheckpointDtype::kFloat16: out[i] = HalfToFloat(LoadLE<uint16_t>(p)); break;
+      case CheckpointDtype::kBFloat16: {
+        const uint32_t bits = static_cast<uint32_t>(LoadLE<uint16_t>(p)) << 16;
+        out[i] = LoadLE<float>(reinterpret_cast<const uint8_t*>(&bits));
+        break;
+      }
+      case CheckpointDtype::kInt64: out[i] = static_cast<double>(LoadLE<int64_t>(p)); break;
+      case CheckpointDtype::kInt32: out[i] = LoadLE<int32_t>(p); break;
+      case CheckpointDtype::kInt16: out[i] = LoadLE<int16_t>(p); break;
+      case CheckpointDtype::kInt8: out[i] = static_cast<int8_t>(*p); break;
+      case CheckpointDtype::kUInt8: out[i] = *p; break;
+      case CheckpointDtype::kBool: out[i] = *p ? 1.0 : 0.0; break;
+    }
+  }
+  return out;
+}
+
+const CheckpointTensor* PytorchCheckpoint::Find(const std::string& name) const {
+  for (const auto& [k, t] : tensors)
+    if (k == name) return &t;
+  return nullptr;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Zip
+
+uint32_t Crc32(const uint8_t* data, size_t size) {
+  static const std::array<uint32_t, 256> table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  for (size_t i = 0; i < size; ++i) c = table[(c ^ data[i]) & 0xff] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+namespace {
+
+constexpr uint32_t kLocalSig = 0x04034b50, kCentralSig = 0x02014b50, kEocdSig = 0x06054b50,
+                   kZip64LocatorSig = 0x07064b50, kZip64EocdSig = 0x06064b50;
+
+std::shared_ptr<const void> MapFile(const std::filesystem::path& path, uint64_t* size) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd < 0) THROW_USER_ERROR("cannot open ", path.string(), ": ", std::strerror(errno));
+  struct stat st;
+  if (::fstat(fd, &st) != 0) {
+    ::close(fd);
+    THROW_USER_ERROR("cannot stat ", path.string());
+  }
+  *size = static_cast<uint64_t>(st.st_size);
+  if (*size == 0) {
+    ::close(fd);
+    THROW_USER_ERROR(path.string(), ": empty file, not a PyTorch checkpoint");
+  }
+  void* p = ::mmap(nullptr, *size, PROT_READ, MAP_PRIVATE, fd, 0);
+  ::close(fd);
+  if (p == MAP_FAILED) THROW_USER_ERROR("cannot map ", path.string(), ": ", std::strerror(errno));
+  const uint64_t n = *size;
+  return std::shared_ptr<const void>(p, [n](const void* q) { ::munmap(const_cast<void*>(q), n); });
+}
+
+}  // namespace
+
+ZipReader::ZipReader(const std::filesystem::path& path) : path_(path) {
+  mapping_ = MapFile(path, &file_size_);
+  base_ = static_cast<const uint8_t*>(mapping_.get());
+  const std::string where = path.string();
+  auto u16 = [&](uint64_t off) { return LoadLE<uint16_t>(base_ + off); };
+  auto u32 = [&](uint64_t off) { return LoadLE<uint32_t>(base_ + off); };
+  auto u64 = [&](uint64_t off) { return LoadLE<uint64_t>(base_ + off); };
+  auto need = [&](uint64_t off, uint64_t len, const char* what) {
+    if (off > file_size_ || len > file_size_ - off)
+      THROW_USER_ERROR(where, ": truncated or corrupt zip archive (", what, " at byte ", off,
+                       " runs past the end of the ", file_size_, "-byte file)");
+  };
+
+  const bool starts_like_zip = file_size_ >= 4 && u32(0) == kLocalSig;
+  if (!starts_like_zip && file_size_ >= 2 && base_[0] == 0x80 && base_[1] <= 5) {
+    THROW_USER_ERROR(where, ": legacy torch.save format (a raw pickle, written by torch < 1.6 or "
+                     "with _use_new_zipfile_serialization=False) is not supported; re-save it "
+                     "with torch >= 1.6");
+  }
+  // The end-of-central-directory record is in the last 22 + 65535 bytes.
+  int64_t eocd = -1;
+  if (file_size_ >= 22) {
+    const uint64_t lowest = file_size_ > 22 + 65535 ? file_size_ - 22 - 65535 : 0;
+    for (uint64_t off = file_size_ - 22 + 1; off-- > lowest;) {
+      if (u32(off) == kEocdSig && off + 22 + u16(off + 20) <= file_size_) {
+        eocd = static_cast<int64_t>(off);
+        break;
+      }
+    }
+  }
+  if (eocd < 0) {
+    if (starts_like_zip)
+      THROW_USER_ERROR(where, ": truncated zip archive (no end-of-central-directory record)");
+    THROW_USER_ERROR(where, ": not a zip archive (not a torch.save >= 1.6 checkpoint)");
+  }
+  uint64_t num_entries = u16(eocd + 10);
+  uint64_t cd_size = u32(eocd + 12);
+  uint64_t cd_offset = u32(eocd + 16);
+  if (num_entries == 0xFFFF || cd_size == 0xFFFFFFFFu || cd_offset == 0xFFFFFFFFu) {
+    // zip64: torch writes it for archives beyond 4 GiB.
+    if (eocd < 20 || u32(eocd - 20) != kZip64LocatorSig)
+      THROW_USER_ERROR(where, ": corrupt zip archive (zip64 locator missing)");
+    const uint64_t z64 = u64(eocd - 20 + 8);
+    need(z64, 56, "zip64 end record");
+    if (u32(z64) != kZip64EocdSig)
+      THROW_USER_ERROR(where, ": corrupt zip archive (bad zip64 end record signature)");
+    num_entries = u64(z64 + 32);
+    cd_size = u64(z64 + 40);
+    cd_offset = u64(z64 + 48);
+  }
+  need(cd_offset, cd_size, "central directory");
+
+  uint64_t p = cd_offset;
+  for (uint64_t i = 0; i < num_entries; ++i) {
+    need(p, 46, "central directory entry");
+    if (u32(p) != kCentralSig)
+      THROW_USER_ERROR(where, ": corrupt zip archive (bad central directory signature at byte ",
+                       p, ")");
+    Entry e;
+    e.method = u16(p + 10);
+    e.crc32 = u32(p + 16);
+    uint64_t csize = u32(p + 20);
+    e.size = u32(p + 24);
+    const uint16_t name_len = u16(p + 28), extra_len = u16(p + 30), comment_len = u16(p + 32);
+    uint64_t local = u32(p + 42);
+    need(p + 46, name_len + extra_len + comment_len, "central directory entry");
+    e.name.assign(reinterpret_cast<const char*>(base_ + p + 46), name_len);
+    // zip64 extra field: the 64-bit values of the fields saturated above, in this order.
+    for (uint64_t x = p + 46 + name_len; x + 4 <= p + 46 + name_len + extra_len;) {
+      const uint16_t id = u16(x), len = u16(x + 2);
+      if (id == 0x0001) {
+        uint64_t y = x + 4;
+        if (e.size == 0xFFFFFFFFu && y + 8 <= x + 4 + len) e.size = u64(y), y += 8;
+        if (csize == 0xFFFFFFFFu && y + 8 <= x + 4 + len) csize = u64(y), y += 8;
+        if (local == 0xFFFFFFFFu && y + 8 <= x + 4 + len) local = u64(y), y += 8;
+      }
+      x += 4 + len;
+    }
+    p += 46 + name_len + extra_len + comment_len;
+    need(local, 30, "local file header");
+    if (u32(local) != kLocalSig)
+      THROW_USER_ERROR(where, ": corrupt zip archive (bad local header signature for '", e.name,
+                       "')");
+    e.data_offset = local + 30 + u16(local + 26) + u16(local + 28);
+    if (e.method == 0 && csize != e.size)
+      THROW_USER_ERROR(where, ": corrupt zip archive (stored member '", e.name,
+                       "' has different compressed and uncompressed sizes)");
+    need(e.data_offset, csize, ("data of '" + e.name + "'").c_str());
+    index_[e.name] = entries_.size();
+    entries_.push_back(std::move(e));
+  }
+}
+
+const ZipReader::Entry* ZipReader::Find(const std::string& name) const {
+  const auto it = index_.find(name);
+  return it == index_.end() ? nullptr : &entries_[it->second];
+}
+
+const uint8_t* ZipReader::Data(const Entry& e, bool verify_crc) const {
+  if (e.method != 0)
+    THROW_USER_ERROR(path_.string(), ": zip member '", e.name, "' is compressed (method ",
+                     e.method, "); torch.save stores members uncompressed, re-save the file");
+  const uint8_t* d = base_ + e.data_offset;
+  if (verify_crc && Crc32(d, e.size) != e.crc32)
+    THROW_USER_ERROR(path_.string(), ": corrupt zip archive (CRC-32 mismatch in '", e.name, "')");
+  return d;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pickle
+
+namespace {
+
+struct Value;
+using ValuePtr = std::shared_ptr<Value>;
+
+struct Value {
+  enum Kind { kNone, kBool, kInt, kFloat, kString, kBytes, kTuple, kList, kDict, kGlobal,
+              kStorage, kTensor };
+  Kind kind = kNone;
+  int64_t i = 0;
+  double f = 0;
+  std::string s;  // string, bytes, or "module.name" of a global
+  std::vector<ValuePtr> items;
+  std::vector<std::pair<ValuePtr, ValuePtr>> dict;
+  std::shared_ptr<const CheckpointStorage> storage;
+  CheckpointTensor tensor;
+};
+
+ValuePtr Make(Value::Kind kind) {
+  auto v = std::make_shared<Value>();
+  v->kind = kind;
+  return v;
+}
+
+const char* KindName(Value::Kind k) {
+  static const char* names[] = {"None", "bool", "int", "float", "str", "bytes", "tuple",
+                                "list", "dict", "global", "storage", "tensor"};
+  return names[k];
+}
+
+bool StorageDtype(const std::string& global, CheckpointDtype* dtype) {
+  static const std::map<std::string, CheckpointDtype> kTypes = {
+      {"torch.FloatStorage", CheckpointDtype::kFloat32},
+      {"torch.DoubleStorage", CheckpointDtype::kFloat64},
+      {"torch.HalfStorage", CheckpointDtype::kFloat16},
+      {"torch.BFloat16Storage", CheckpointDtype::kBFloat16},
+      {"torch.LongStorage", CheckpointDtype::kInt64},
+      {"torch.IntStorage", CheckpointDtype::kInt32},
+      {"torch.ShortStorage", CheckpointDtype::kInt16},
+      {"torch.CharStorage", CheckpointDtype::kInt8},
+      {"torch.ByteStorage", CheckpointDtype::kUInt8},
+      {"torch.BoolStorage", CheckpointDtype::kBool},
+  };
+  const auto it = kTypes.find(global);
+  if (it == kTypes.end()) return false;
+  *dtype = it->second;
+  return true;
+}
+
+bool KnownGlobal(const std::string& g) {
+  CheckpointDtype unused;
+  return g == "collections.OrderedDict" || g == "torch._utils._rebuild_tensor_v2" ||
+         g == "torch._utils._rebuild_parameter" || StorageDtype(g, &unused);
+}
+
+class Unpickler {
+ public:
+  Unpickler(const uint8_t* data, size_t size, std::string where,
+            std::function<std::shared_ptr<const CheckpointStorage>(const ValuePtr&)> load_storage)
+      : data_(data), size_(size), where_(std::move(where)), load_storage_(std::move(load_storage)) {}
+
+  ValuePtr Run();
+
+ private:
+  [[noreturn]] void Fail(const std::string& msg) const {
+    THROW_USER_ERROR(where_, ": ", msg, " (pickle byte ", op_pos_, ")");
+  }
+  const uint8_t* Take(size_t n) {
+    if (n > size_ - pos_) Fail("truncated pickle");
+    const uint8_t* p = data_ + pos_;
+    pos_ += n;
+    return p;
+  }
+  template <typename T>
+  T Read() { return LoadLE<T>(Take(sizeof(T))); }
+  std::string ReadLine() {
+    const size_t start = pos_;
+    while (pos_ < size_ && data_[pos_] != '\n') ++pos_;
+    if (pos_ >= size_) Fail("truncated pickle (unterminated GLOBAL)");
+    return std::string(reinterpret_cast<const char*>(data_ + start), pos_++ - start);
+  }
+  ValuePtr Pop() {
+    if (stack_.empty() || (!marks_.empty() && stack_.size() <= marks_.back()))
+      Fail("pickle stack underflow");
+    ValuePtr v = stack_.back();
+    stack_.pop_back();
+    return v;
+  }
+  ValuePtr& Top() {
+    if (stack_.empty()) Fail("pickle stack underflow");
+    return stack_.back();
+  }
+  std::vector<ValuePtr> PopToMark() {
+    if (marks_.empty()) Fail("MARK missing");
+    const size_t m = marks_.back();
+    marks_.pop_back();
+    std::vector<ValuePtr> out(stack_.begin() + m, stack_.end());
+    stack_.resize(m);
+    return out;
+  }
+  void Memo(uint64_t idx) {
+    if (idx >= memo_.size()) memo_.resize(idx + 1);
+    memo_[idx] = Top();
+  }
+  ValuePtr Get(uint64_t idx) {
+    if (idx >= memo_.size() || !memo_[idx]) Fail("memo index " + std::to_string(idx) + " unset");
+    return memo_[idx];
+  }
+  ValuePtr Global(const std::string& module, const std::string& name) {
+    const std::string g = module + "." + name;
+    if (!KnownGlobal(g))
+      Fail("unsupported Python global '" + g + "' (a state dict holds only tensors, dicts, "
+           "lists and numbers; save model.state_dict() instead of objects)");
+    auto v = Make(Value::kGlobal);
+    v->s = g;
+    return v;
+  }
+  int64_t AsInt(const ValuePtr& v, const char* what) {
+    if (v->kind == Value::kInt || v->kind == Value::kBool) return v->i;
+    Fail(std::string(what) + " must be an int, got " + KindName(v->kind));
+  }
+  std::vector<int64_t> AsInts(const ValuePtr& v, const char* what) {
+    if (v->kind != Value::kTuple && v->kind != Value::kList)
+      Fail(std::string(what) + " must be a tuple, got " + KindName(v->kind));
+    std::vector<int64_t> out;
+    for (const auto& x : v->items) out.push_back(AsInt(x, what));
+    return out;
+  }
+  void SetItems(const ValuePtr& dict, const std::vector<ValuePtr>& kv) {
+    if (dict->kind != Value::kDict) Fail(std::string("SETITEM(S) on ") + KindName(dict->kind));
+    if (kv.size() % 2) Fail("SETITEMS with an odd number of items");
+    for (size_t k = 0; k < kv.size(); k += 2) {
+      bool replaced = false;
+      for (auto& [key, val] : dict->dict) {
+        if (key->kind == kv[k]->kind && key->s == kv[k]->s && key->i == kv[k]->i &&
+            (key->kind == Value::kString || key->kind == Value::kInt)) {
+          val = kv[k + 1];
+          replaced = true;
+        }
+      }
+      if (!replaced) dict->dict.emplace_back(kv[k], kv[k + 1]);
+    }
+  }
+  ValuePtr Call(const ValuePtr& callable, const ValuePtr& args);
+
+  const uint8_t* data_;
+  size_t size_;
+  size_t pos_ = 0, op_pos_ = 0;
+  std::string where_;
+  std::function<std::shared_ptr<const CheckpointStorage>(const ValuePtr&)> load_storage_;
+  std::vector<ValuePtr> stack_;
+  std::vector<size_t> marks_;
+  std::vector<ValuePtr> memo_;
+};
+
+ValuePtr Unpickler::Call(const ValuePtr& callable, const ValuePtr& args) {
+  if (callable->kind != Value::kGlobal) Fail(std::string("REDUCE on a ") + KindName(callable->kind));
+  if (args->kind != Value::kTuple) Fail("REDUCE arguments are not a tuple");
+  const auto& a = args->items;
+  const std::string& g = callable->s;
+  if (g == "collections.OrderedDict") {
+    auto d = Make(Value::kDict);
+    if (!a.empty() && a[0]->kind == Value::kList) {
+      for (const auto& pair : a[0]->items) {
+        if (pair->items.size() != 2) Fail("OrderedDict item is not a pair");
+        SetItems(d, {pair->items[0], pair->items[1]});
+      }
+    }
+    return d;
+  }
+  if (g == "torch._utils._rebuild_tensor_v2") {
+    // (storage, storage_offset, size, stride, requires_grad, backward_hooks[, metadata])
+    if (a.size() < 4) Fail("_rebuild_tensor_v2 needs at least 4 arguments");
+    if (a[0]->kind != Value::kStorage) Fail("_rebuild_tensor_v2: first argument is not a storage");
+    auto t = Make(Value::kTensor);
+    t->tensor.storage = a[0]->storage;
+    t->tensor.storage_offset = AsInt(a[1], "storage offset");
+    t->tensor.sizes = AsInts(a[2], "tensor size");
+    t->tensor.strides = AsInts(a[3], "tensor stride");
+    t->tensor.requires_grad = a.size() > 4 && a[4]->kind == Value::kBool && a[4]->i;
+    const auto& ct = t->tensor;
+    if (ct.sizes.size() != ct.strides.size()) Fail("tensor size and stride differ in length");
+    int64_t last = ct.storage_offset;
+    bool empty = false;
+    for (size_t d = 0; d < ct.sizes.size(); ++d) {
+      if (ct.sizes[d] < 0 || ct.strides[d] < 0) Fail("negative tensor size or stride");
+      if (ct.sizes[d] == 0) empty = true;
+      else last += (ct.sizes[d] - 1) * ct.strides[d];
+    }
+    if (ct.storage_offset < 0 || (!empty && last >= ct.storage->numel))
+      Fail("tensor view reaches element " + std::to_string(last) + " of storage '" +
+           ct.storage->key + "' which has " + std::to_string(ct.storage->numel));
+    return t;
+  }
+  if (g == "torch._utils._rebuild_parameter") {
+    // (tensor, requires_grad, backward_hooks)
+    if (a.empty() || a[0]->kind != Value::kTensor)
+      Fail("_rebuild_parameter: first argument is not a tensor");
+    auto t = Make(Value::kTensor);
+    t->tensor = a[0]->tensor;
+    t->tensor.is_parameter = true;
+    t->tensor.requires_grad = a.size() > 1 && a[1]->kind == Value::kBool && a[1]->i;
+    return t;
+  }
+  Fail("cannot call '" + g + "'");
+}
+
+ValuePtr Unpickler::Run() {
+  while (true) {
+    op_pos_ = pos_;
+    const uint8_t op = *Take(1);
+    switch (op) {
+      case 0x80: {  // PROTO
+        const uint8_t proto = Read<uint8_t>();
+        if (proto < 2 || proto > 5) Fail("unsupported pickle protocol " + std::to_string(proto));
+        break;
+      }
+      case 0x95: Read<uint64_t>(); break;  // FRAME: framing is only a read-ahead hint
+      case '.': {                           // STOP
+        ValuePtr v = Pop();
+        return v;
+      }
+      case '(': marks_.push_back(stack_.size()); break;  // MARK
+      case '}': stack_.push_back(Make(Value::kDict)); break;
+      case ']': stack_.push_back(Make(Value::kList)); break;
+      case ')': stack_.push_back(Make(Value::kTuple)); break;
+      case 'N': stack_.push_back(Make(Value::kNone)); break;
+      case 0x88:
+      case 0x89: {  // NEWTRUE / NEWFALSE
+        auto v = Make(Value::kBool);
+        v->i = op == 0x88;
+        stack_.push_back(v);
+        break;
+      }
+      case 'J':
+      case 'K':
+      case 'M': {  // BININT (int32) / BININT1 (uint8) / BININT2 (uint16)
+        auto v = Make(Value::kInt);
+        v->i = op == 'J' ? Read<int32_t>() : op == 'K' ? Read<uint8_t>() : Read<uint16_t>();
+        stack_.push_back(v);
+        break;
+      }
+      case 0x8a: {  // LONG1: little-endian two's complement of n bytes
+        const uint8_t n = Read<uint8_t>();
+        if (n > 8) Fail("LONG1 integer of " + std::to_string(n) + " bytes overflows int64");
+        const uint8_t* b = Take(n);
+        uint64_t u = 0;
+        for (int k = 0; k < n; ++k) u |= static_cast<uint64_t>(b[k]) << (8 * k);
+        if (n > 0 && n < 8 && (b[n - 1] & 0x80)) u |= ~uint64_t{0} << (8 * n);
+        auto v = Make(Value::kInt);
+        v->i = static_cast<int64_t>(u);
+        stack_.push_back(v);
+        break;
+      }
+      case 'G': {  // BINFLOAT: big-endian double
+        const uint8_t* b = Take(8);
+        uint64_t u = 0;
+        for (int k = 0; k < 8; ++k) u = (u << 8) | b[k];
+        auto v = Make(Value::kFloat);
+        std::memcpy(&v->f, &u, 8);
+        stack_.push_back(v);
+        break;
+      }
+      case 'X':
+      case 0x8c:
+      case 0x8d:
+      case 'B':
+      case 'C': {  // BINUNICODE / SHORT_BINUNICODE / BINUNICODE8 / BINBYTES / SHORT_BINBYTES
+        const uint64_t n = op == 'X' || op == 'B' ? Read<uint32_t>()
+                           : op == 0x8d           ? Read<uint64_t>()
+                                                  : Read<uint8_t>();
+        if (n > size_ - pos_) Fail("truncated pickle");
+        auto v = Make(op == 'B' || op == 'C' ? Value::kBytes : Value::kString);
+        const uint8_t* p = Take(n);
+        v->s.assign(reinterpret_cast<const char*>(p), n);
+        stack_.push_back(v);
+        break;
+      }
+      case 0x85:
+      case 0x86:
+      case 0x87: {  // TUPLE1..3
+        const int n = op - 0x84;
+        auto t = Make(Value::kTuple);
+        t->items.resize(n);
+        for (int k = n - 1; k >= 0; --k) t->items[k] = Pop();
+        stack_.push_back(t);
+        break;
+      }
+      case 't':
+      case 'l': {  // TUPLE / LIST from the items above the mark
+        auto t = Make(op == 't' ? Value::kTuple : Value::kList);
+        t->items = PopToMark();
+        stack_.push_back(t);
+        break;
+      }
+      case 'd': {  // DICT from key/value pairs above the mark
+        auto kv = PopToMark();
+        auto d = Make(Value::kDict);
+        SetItems(d, kv);
+        stack_.push_back(d);
+        break;
+      }
+      case 'a': {  // APPEND
+        ValuePtr v = Pop();
+        if (Top()->kind != Value::kList) Fail("APPEND to a non-list");
+        Top()->items.push_back(v);
+        break;
+      }
+      case 'e': {  // APPENDS
+        auto vs = PopToMark();
+        if (Top()->kind != Value::kList) Fail("APPENDS to a non-list");
+        for (auto& v : vs) Top()->items.push_back(v);
+        break;
+      }
+      case 's': {  // SETITEM
+        ValuePtr v = Pop(), k = Pop();
+        SetItems(Top(), {k, v});
+        break;
+      }
+      case 'u': {  // SETITEMS
+        auto kv = PopToMark();
+        SetItems(Top(), kv);
+        break;
+      }
+      case 'c': {  // GLOBAL "module\nname\n"
+        const std::string module = ReadLine();
+        const std::string name = ReadLine();
+        stack_.push_back(Global(module, name));
+        break;
+      }
+      case 0x93: {  // STACK_GLOBAL
+        ValuePtr name = Pop(), module = Pop();
+        if (name->kind != Value::kString || module->kind != Value::kString)
+          Fail("STACK_GLOBAL needs two strings");
+        stack_.push_back(Global(module->s, name->s));
+        break;
+      }
+      case 'R': {  // REDUCE
+        ValuePtr args = Pop(), callable = Pop();
+        stack_.push_back(Call(callable, args));
+        break;
+      }
+      case 0x81: {  // NEWOBJ: cls.__new__(cls, *args); only OrderedDict is a class we build
+        ValuePtr args = Pop(), cls = Pop();
+        if (cls->kind != Value::kGlobal || cls->s != "collections.OrderedDict")
+          Fail("NEWOBJ of unsupported class '" + cls->s + "'");
+        stack_.push_back(Make(Value::kDict));
+        break;
+      }
+      case 'b': {  // BUILD: set state; tensors carry only Python attributes here
+        ValuePtr state = Pop();
+        ValuePtr& obj = Top();
+        if (obj->kind == Value::kDict && state->kind == Value::kDict) {
+          for (auto& [k, v] : state->dict) SetItems(obj, {k, v});
+        } else if (obj->kind != Value::kTensor && obj->kind != Value::kDict) {
+          Fail(std::string("BUILD on a ") + KindName(obj->kind));
+        }
+        break;
+      }
+      case 'Q': {  // BINPERSID: storage reference
+        ValuePtr pid = Pop();
+        auto s = Make(Value::kStorage);
+        s->storage = load_storage_(pid);
+        stack_.push_back(s);
+        break;
+      }
+      case 'q': Memo(Read<uint8_t>()); break;   // BINPUT
+      case 'r': Memo(Read<uint32_t>()); break;  // LONG_BINPUT
+      case 0x94: Memo(memo_.size()); break;     // MEMOIZE
+      case 'h': stack_.push_back(Get(Read<uint8_t>())); break;   // BINGET
+      case 'j': stack_.push_back(Get(Read<uint32_t>())); break;  // LONG_BINGET
+      case '0': Pop(); break;                                    // POP
+      case '1': PopToMark(); break;                              // POP_MARK
+      case '2': stack_.push_back(Top()); break;                  // DUP
+      default: {
+        std::ostringstream os;
+        os << "unsupported pickle opcode 0x" << std::hex << std::setw(2) << std::setfill('0')
+           << static_cast<int>(op);
+        if (op >= 0x20 && op < 0x7f) os << " ('" << static_cast<char>(op) << "')";
+        Fail(os.str());
+      }
+    }
+  }
+}
+
+std::string Repr(const ValuePtr& v) {
+  std::ostringstream os;
+  switch (v->kind) {
+    case Value::kNone: return "None";
+    case Value::kBool: return v->i ? "True" : "False";
+    case Value::kInt: return std::to_string(v->i);
+    case Value::kFloat: os << std::setprecision(17) << v->f; return os.str();
+    case Value::kString: return "'" + v->s + "'";
+    case Value::kBytes: return "b<" + std::to_string(v->s.size()) + " bytes>";
+    case Value::kTuple:
+    case Value::kList: {
+      os << (v->kind == Value::kTuple ? "(" : "[");
+      for (size_t k = 0; k < v->items.size(); ++k) os << (k ? ", " : "") << Repr(v->items[k]);
+      if (v->kind == Value::kTuple && v->items.size() == 1) os << ",";
+      os << (v->kind == Value::kTuple ? ")" : "]");
+      return os.str();
+    }
+    case Value::kDict: return "{" + std::to_string(v->dict.size()) + " items}";
+    case Value::kGlobal: return "<" + v->s + ">";
+    case Value::kStorage: return "<storage>";
+    case Value::kTensor: return "<tensor>";
+  }
+  return "?";
+}
+
+bool HoldsTensors(const ValuePtr& v) {
+  if (v->kind == Value::kTensor || v->kind == Value::kDict) return true;
+  if (v->kind == Value::kList || v->kind == Value::kTuple)
+    for (const auto& x : v->items)
+      if (HoldsTensors(x)) return true;
+  return false;
+}
+
+void Flatten(const ValuePtr& v, const std::string& name, PytorchCheckpoint* out) {
+  const std::string prefix = name.empty() ? "" : name + ".";
+  if (v->kind == Value::kTensor) {
+    out->tensors.emplace_back(name, v->tensor);
+  } else if (v->kind == Value::kDict) {
+    for (const auto& [k, x] : v->dict) {
+      const std::string key = k->kind == Value::kString ? k->s : Repr(k);
+      Flatten(x, prefix + key, out);
+    }
+  } else if ((v->kind == Value::kList || v->kind == Value::kTuple) && HoldsTensors(v)) {
+    for (size_t k = 0; k < v->items.size(); ++k) Flatten(v->items[k], prefix + std::to_string(k), out);
+  } else {
+    out->others.emplace_back(name, Repr(v));
+  }
+}
+
+}  // namespace
+
+bool IsPytorchCheckpoint(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return false;
+  try {
+    ZipReader zip(path);
+    for (const auto& e : zip.entries()) {
+      const auto& n = e.name;
+      if (n == "data.pkl" || (n.size() > 9 && n.compare(n.size() - 9, 9, "/data.pkl") == 0))
+        return true;
+    }
+  } catch (const std::exception&) {
+  }
+  return false;
+}
+
+PytorchCheckpoint ReadPytorchCheckpoint(const std::filesystem::path& path,
+                                        const PytorchCheckpointOptions& options) {
+  if (!std::filesystem::exists(path)) THROW_USER_ERROR("checkpoint not found: ", path.string());
+  ZipReader zip(path);
+  const std::string where = path.string();
+  // The data.pkl closest to the root names the record folder (torch uses one folder).
+  const ZipReader::Entry* pkl = nullptr;
+  for (const auto& e : zip.entries()) {
+    const auto& n = e.name;
+    const bool is_pkl =
+        n == "data.pkl" || (n.size() > 9 && n.compare(n.size() - 9, 9, "/data.pkl") == 0);
+    if (is_pkl && (!pkl || n.size() < pkl->name.size())) pkl = &e;
+  }
+  if (!pkl)
+    THROW_USER_ERROR(where, ": zip archive without a data.pkl record (not a torch.save file)");
+  PytorchCheckpoint ckpt;
+  ckpt.path = path;
+  const std::string dir = pkl->name.substr(0, pkl->name.size() - 8);  // "<stem>/" or ""
+  ckpt.archive_stem = dir.empty() ? "" : dir.substr(0, dir.size() - 1);
+  auto record = [&](const std::string& name) -> std::string {
+    const ZipReader::Entry* e = zip.Find(dir + name);
+    if (!e) return "";
+    const uint8_t* d = zip.Data(*e, options.verify_crc);
+    std::string s(reinterpret_cast<const char*>(d), e->size);
+    while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
+    return s;
+  };
+  ckpt.byteorder = record("byteorder");
+  if (ckpt.byteorder.empty()) ckpt.byteorder = "little";  // torch < 1.12 wrote no record
+  ckpt.version = record("version");
+  if (ckpt.byteorder != "little" && ckpt.byteorder != "big")
+    THROW_USER_ERROR(where, ": unknown byteorder record '", ckpt.byteorder, "'");
+  const bool swap = ckpt.byteorder == "big";
+
+  std::map<std::string, std::shared_ptr<const CheckpointStorage>> storages;
+  auto load_storage = [&](const ValuePtr& pid) -> std::shared_ptr<const CheckpointStorage> {
+    // ('storage', torch.<Type>Storage, key, location, numel)
+    if (pid->kind != Value::kTuple || pid->items.size() < 5 || pid->items[0]->s != "storage" ||
+        pid->items[1]->kind != Value::kGlobal || pid->items[2]->kind != Value::kString)
+      THROW_USER_ERROR(where, ": unsupported persistent id ", Repr(pid));
+    const std::string& key = pid->items[2]->s;
+    if (auto it = storages.find(key); it != storages.end()) return it->second;
+    CheckpointDtype dtype;
+    if (!StorageDtype(pid->items[1]->s, &dtype))
+      THROW_USER_ERROR(where, ": unsupported storage type '", pid->items[1]->s, "'");
+    auto s = std::make_shared<CheckpointStorage>();
+    s->key = key;
+    s->dtype = dtype;
+    s->numel = pid->items[4]->i;
+    const ZipReader::Entry* e = zip.Find(dir + "data/" + key);
+    if (!e) THROW_USER_ERROR(where, ": storage record '", dir, "data/", key, "' is missing");
+    const int es = CheckpointDtypeSize(dtype);
+    if (s->numel < 0 || e->size < static_cast<uint64_t>(s->numel) * es)
+      THROW_USER_ERROR(where, ": storage record '", e->name, "' has ", e->size, " bytes, ",
+                       s->numel, " ", CheckpointDtypeName(dtype), " elements need ",
+                       s->numel * es);
+    const uint8_t* d = zip.Data(*e, options.verify_crc);
+    if (swap && es > 1) {
+      auto buf = std::make_shared<std::vector<uint8_t>>(d, d + s->numel * es);
+      for (int64_t k = 0; k < s->numel; ++k)
+        std::reverse(buf->begin() + k * es, buf->begin() + (k + 1) * es);
+      s->data = buf->data();
+      s->owner = buf;
+    } else {
+      s->data = d;
+      s->owner = zip.owner();
+    }
+    storages[key] = s;
+    return s;
+  };
+  Unpickler unpickler(zip.Data(*pkl, options.verify_crc), pkl->size, where + ":" + pkl->name,
+                      load_storage);
+  const ValuePtr root = unpickler.Run();
+  if (root->kind != Value::kDict)
+    THROW_USER_ERROR(where, ": the checkpoint holds a ", KindName(root->kind),
+                     ", not a dict of tensors (state dict)");
+  Flatten(root, "", &ckpt);
+  ckpt.num_storages = storages.size();
+  return ckpt;
+}
+
+}  // namespace traqpoint
