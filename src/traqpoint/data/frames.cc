@@ -9,6 +9,7 @@
 
 #include "traqpoint/data/h5.h"
 #include "traqpoint/data/npy.h"
+#include "traqpoint/data/readers.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 
@@ -155,6 +156,8 @@ cv::Mat LoadDepthMap(const fs::path& path, double png_depth_scale) {
     NpyArray b = a;
     b.shape.resize(2);
     b.mat().convertTo(depth, CV_32F);
+  } else if (ext == ".bin") {
+    depth = ReadColmapDepthBin(path);
   } else if (ext == ".h5" || ext == ".hdf5") {
     depth = ReadH5Matrix(path, "/depth");
   } else {

@@ -53,7 +53,8 @@ void WriteFrameList(const FrameList& scene);
 std::vector<std::filesystem::path> FindSceneDirs(const std::filesystem::path& root);
 
 // Loads a depth map as CV_32F metres: float32/float64 .npy [H,W] (or [H,W,1]), 16-bit PNG
-// divided by png_depth_scale, or an HDF5 file with dataset /depth. Non-finite and negative
+// divided by png_depth_scale, an HDF5 file with dataset /depth, or a COLMAP dense .bin.
+// Non-finite and negative
 // values become 0. Throws naming the file when missing or corrupt.
 cv::Mat LoadDepthMap(const std::filesystem::path& path, double png_depth_scale = 1000.0);
 // Loads an image as CV_8UC3 RGB (gray images are expanded). Throws naming the file.
