@@ -63,20 +63,18 @@ int FrameList::Find(const std::string& n) const {
   return -1;
 }
 
-FrameList ReadFrameList(const fs::path& path) {
-  const fs::path file = fs::is_directory(path) ? path / kFramesJson : path;
-  CheckFileExists(file, "scene index");
-  const Json j = ReadJsonFile(file);
+FrameList FrameListFromJson(const Json& j, const fs::path& root, const std::string& where_file,
+                            bool require_size) {
   FrameList scene;
-  scene.root = fs::absolute(file).parent_path();
+  scene.root = root;
   scene.name = j.value("name", scene.root.filename().string());
   scene.png_depth_scale = j.value("png_depth_scale", 1000.0);
   if (j.contains("extra")) scene.extra = j["extra"];
   if (!j.contains("frames") || !j["frames"].is_array())
-    THROW_USER_ERROR(file.string(), ": no \"frames\" array");
+    THROW_USER_ERROR(where_file, ": no \"frames\" array");
   int idx = 0;
   for (const auto& f : j["frames"]) {
-    const std::string where = file.string() + " frame " + std::to_string(idx);
+    const std::string where = where_file + " frame " + std::to_string(idx);
     try {
       FrameRecord r;
       r.name = f.contains("name") ? f["name"].get<std::string>() : std::to_string(idx);
@@ -84,9 +82,10 @@ FrameList ReadFrameList(const fs::path& path) {
       r.image = scene.root / f["image"].get<std::string>();
       const std::string depth = f.value("depth", std::string());
       if (!depth.empty()) r.depth = scene.root / depth;
-      r.width = f.at("width").get<int>();
-      r.height = f.at("height").get<int>();
-      if (r.width <= 0 || r.height <= 0) THROW_USER_ERROR(where, ": bad width/height");
+      r.width = f.value("width", 0);
+      r.height = f.value("height", 0);
+      if (require_size && (r.width <= 0 || r.height <= 0))
+        THROW_USER_ERROR(where, ": missing or bad width/height");
       if (!f.contains("K")) THROW_USER_ERROR(where, ": missing \"K\"");
       if (!f.contains("cam_from_world")) THROW_USER_ERROR(where, ": missing \"cam_from_world\"");
       r.K = MatrixFromJson<3, 3>(f["K"], where + " K");
@@ -107,8 +106,13 @@ FrameList ReadFrameList(const fs::path& path) {
   return scene;
 }
 
-void WriteFrameList(const FrameList& scene) {
-  THROW_CHECK(!scene.root.empty(), "FrameList.root is empty");
+FrameList ReadFrameList(const fs::path& path) {
+  const fs::path file = fs::is_directory(path) ? path / kFramesJson : path;
+  CheckFileExists(file, "scene index");
+  return FrameListFromJson(ReadJsonFile(file), fs::absolute(file).parent_path(), file.string());
+}
+
+Json FrameListToJson(const FrameList& scene) {
   Json j;
   j["format"] = "traqpoint-frames";
   j["version"] = 1;
@@ -127,7 +131,12 @@ void WriteFrameList(const FrameList& scene) {
     j["frames"].push_back(f);
   }
   if (!scene.extra.empty()) j["extra"] = scene.extra;
-  WriteJsonFile(scene.root / kFramesJson, j);
+  return j;
+}
+
+void WriteFrameList(const FrameList& scene) {
+  THROW_CHECK(!scene.root.empty(), "FrameList.root is empty");
+  WriteJsonFile(scene.root / kFramesJson, FrameListToJson(scene));
 }
 
 std::vector<fs::path> FindSceneDirs(const fs::path& root) {

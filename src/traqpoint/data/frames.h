@@ -48,6 +48,13 @@ FrameList ReadFrameList(const std::filesystem::path& path);
 // Writes scene.root/frames.json atomically; frame paths are stored relative to scene.root.
 void WriteFrameList(const FrameList& scene);
 
+// JSON form of a scene (the content of frames.json). Paths are stored relative to
+// scene.root. FrameListFromJson resolves them against `root`; `where` names the source in
+// errors; require_size = false accepts width/height 0 (unknown until the image is read).
+Json FrameListToJson(const FrameList& scene);
+FrameList FrameListFromJson(const Json& j, const std::filesystem::path& root,
+                            const std::string& where, bool require_size = true);
+
 // Scene folders under `root`: `root` itself when it holds frames.json, else every direct or
 // nested sub-folder holding one (sorted). Throws naming `root` when there is none.
 std::vector<std::filesystem::path> FindSceneDirs(const std::filesystem::path& root);
