@@ -1,0 +1,180 @@
+// Backbones of the descriptor branch: DINOv3-style ConvNeXt and torchvision-style ResNet.
+#include <cmath>
+
+#include "traqpoint/model/modules.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+namespace nn = torch::nn;
+
+torch::Tensor GeluErf(const torch::Tensor& x) {
+  return 0.5 * x * (1.0 + torch::erf(x * M_SQRT1_2));
+}
+
+LayerNorm2dImpl::LayerNorm2dImpl(int channels, double eps) : eps_(eps) {
+  weight = register_parameter("weight", torch::ones({channels}));
+  bias = register_parameter("bias", torch::zeros({channels}));
+}
+
+torch::Tensor LayerNorm2dImpl::forward(const torch::Tensor& x) {
+  // Normalising the channels of NHWC data is a plain layer_norm on the permuted view; with
+  // channels-last input that view is contiguous.
+  auto y = torch::layer_norm(x.permute({0, 2, 3, 1}), {x.size(1)}, weight, bias, eps_);
+  return y.permute({0, 3, 1, 2});
+}
+
+ConvNeXtBlockImpl::ConvNeXtBlockImpl(int dim, float layer_scale_init) {
+  gamma = register_parameter("gamma", torch::full({dim}, double(layer_scale_init)));
+  dwconv = register_module(
+      "dwconv", nn::Conv2d(nn::Conv2dOptions(dim, dim, 7).padding(3).groups(dim)));
+  norm = register_module("norm", nn::LayerNorm(nn::LayerNormOptions({dim}).eps(1e-6)));
+  pwconv1 = register_module("pwconv1", nn::Linear(dim, 4 * dim));
+  pwconv2 = register_module("pwconv2", nn::Linear(4 * dim, dim));
+}
+
+torch::Tensor ConvNeXtBlockImpl::forward(const torch::Tensor& x) {
+  auto y = dwconv(x).permute({0, 2, 3, 1});  // NHWC
+  y = pwconv2(GeluErf(pwconv1(norm(y))));
+  y = y * gamma;
+  return x + y.permute({0, 3, 1, 2});
+}
+
+ConvNeXtImpl::ConvNeXtImpl(const BackboneConfig& cfg) {
+  const auto& dims = cfg.dims;
+  const int n = int(dims.size());
+  for (int i = 0; i < n; ++i) {
+    nn::Sequential down;
+    if (i == 0) {
+      down->push_back(nn::Conv2d(nn::Conv2dOptions(3, dims[0], 4).stride(4)));
+      down->push_back(LayerNorm2d(dims[0], 1e-6));
+    } else {
+      down->push_back(LayerNorm2d(dims[i - 1], 1e-6));
+      down->push_back(nn::Conv2d(nn::Conv2dOptions(dims[i - 1], dims[i], 2).stride(2)));
+    }
+    downsample_layers->push_back(down);
+    nn::Sequential stage;
+    for (int k = 0; k < cfg.depths[i]; ++k)
+      stage->push_back(ConvNeXtBlock(dims[i], cfg.layer_scale_init));
+    stages->push_back(stage);
+  }
+  norm = nn::LayerNorm(nn::LayerNormOptions({dims[n - 1]}).eps(1e-6));
+  // DINOv3 keeps identity norms for the inner stages and registers the final LayerNorm
+  // twice (norms.<last> and norm): both keys exist in its checkpoints.
+  for (int i = 0; i < n - 1; ++i) norms->push_back(nn::Identity());
+  norms->push_back(norm);
+  register_module("downsample_layers", downsample_layers);
+  register_module("stages", stages);
+  register_module("norm", norm);  // state_dict order of the reference: norm before norms
+  register_module("norms", norms);
+  // DINOv3 init: truncated normal (std 0.02, cut at +-2) weights, zero biases, for convs and
+  // linears. The cut lies 100 std out, so a normal draw clamped there is the same law.
+  torch::NoGradGuard no_grad;
+  for (auto& m : modules(/*include_self=*/false)) {
+    if (auto* c = m->as<nn::Conv2d>()) {
+      nn::init::normal_(c->weight, 0.0, 0.02).clamp_(-2.0, 2.0);
+      if (c->bias.defined()) nn::init::zeros_(c->bias);
+    } else if (auto* l = m->as<nn::Linear>()) {
+      nn::init::normal_(l->weight, 0.0, 0.02).clamp_(-2.0, 2.0);
+      nn::init::zeros_(l->bias);
+    }
+  }
+}
+
+std::vector<torch::Tensor> ConvNeXtImpl::forward(const torch::Tensor& input) {
+  std::vector<torch::Tensor> out;
+  torch::Tensor x = input;
+  const size_t n = stages->size();
+  for (size_t i = 0; i < n; ++i) {
+    x = downsample_layers[i]->as<nn::Sequential>()->forward(x);
+    x = stages[i]->as<nn::Sequential>()->forward(x);
+    if (i + 1 == n) {
+      out.push_back(norm(x.permute({0, 2, 3, 1})).permute({0, 3, 1, 2}));
+    } else {
+      out.push_back(x);
+    }
+  }
+  return out;
+}
+
+FrozenBatchNorm2dImpl::FrozenBatchNorm2dImpl(int channels) {
+  weight = register_buffer("weight", torch::ones({channels}));
+  bias = register_buffer("bias", torch::zeros({channels}));
+  running_mean = register_buffer("running_mean", torch::zeros({channels}));
+  running_var = register_buffer("running_var", torch::ones({channels}));
+}
+
+torch::Tensor FrozenBatchNorm2dImpl::forward(const torch::Tensor& x) {
+  // DETR's formulation (eps 1e-5), always with the stored statistics.
+  auto scale = weight * (running_var + 1e-5).rsqrt();
+  auto shift = bias - running_mean * scale;
+  return x * scale.view({1, -1, 1, 1}) + shift.view({1, -1, 1, 1});
+}
+
+BottleneckImpl::BottleneckImpl(int in_ch, int width, int out_ch, int stride) {
+  conv1 = register_module("conv1", nn::Conv2d(nn::Conv2dOptions(in_ch, width, 1).bias(false)));
+  bn1 = register_module("bn1", FrozenBatchNorm2d(width));
+  conv2 = register_module(
+      "conv2",
+      nn::Conv2d(nn::Conv2dOptions(width, width, 3).stride(stride).padding(1).bias(false)));
+  bn2 = register_module("bn2", FrozenBatchNorm2d(width));
+  conv3 = register_module("conv3", nn::Conv2d(nn::Conv2dOptions(width, out_ch, 1).bias(false)));
+  bn3 = register_module("bn3", FrozenBatchNorm2d(out_ch));
+  if (stride != 1 || in_ch != out_ch) {
+    downsample = register_module(
+        "downsample",
+        nn::Sequential(nn::Conv2d(nn::Conv2dOptions(in_ch, out_ch, 1).stride(stride).bias(false)),
+                       FrozenBatchNorm2d(out_ch)));
+  }
+}
+
+torch::Tensor BottleneckImpl::forward(const torch::Tensor& x) {
+  auto y = torch::relu(bn1(conv1(x)));
+  y = torch::relu(bn2(conv2(y)));
+  y = bn3(conv3(y));
+  return torch::relu(y + (downsample ? downsample->forward(x) : x));
+}
+
+ResNetImpl::ResNetImpl(const BackboneConfig& cfg) {
+  conv1 = register_module(
+      "conv1", nn::Conv2d(nn::Conv2dOptions(3, 64, 7).stride(2).padding(3).bias(false)));
+  bn1 = register_module("bn1", FrozenBatchNorm2d(64));
+  int in_ch = 64;
+  for (size_t i = 0; i < cfg.dims.size(); ++i) {
+    nn::Sequential layer;
+    const int out_ch = cfg.dims[i];
+    for (int k = 0; k < cfg.depths[i]; ++k) {
+      const int stride = (k == 0 && i > 0) ? 2 : 1;
+      layer->push_back(Bottleneck(in_ch, out_ch / 4, out_ch, stride));
+      in_ch = out_ch;
+    }
+    layers.push_back(register_module("layer" + std::to_string(i + 1), layer));
+  }
+  for (auto& m : modules(false))
+    if (auto* c = m->as<nn::Conv2d>())
+      nn::init::kaiming_normal_(c->weight, 0.0, torch::kFanOut, torch::kReLU);
+}
+
+std::vector<torch::Tensor> ResNetImpl::forward(const torch::Tensor& input) {
+  auto x = torch::relu(bn1(conv1(input)));
+  x = torch::max_pool2d(x, 3, 2, 1);
+  std::vector<torch::Tensor> out;
+  for (auto& layer : layers) {
+    x = layer->forward(x);
+    out.push_back(x);
+  }
+  return out;
+}
+
+BackboneImpl::BackboneImpl(const BackboneConfig& cfg) : channels_(cfg.dims) {
+  if (cfg.type == "convnext") {
+    dino_ = register_module("dino", ConvNeXt(cfg));
+  } else {
+    body_ = register_module("body", ResNet(cfg));
+  }
+}
+
+std::vector<torch::Tensor> BackboneImpl::forward(const torch::Tensor& x) {
+  return dino_ ? dino_->forward(x) : body_->forward(x);
+}
+
+}  // namespace traqpoint

@@ -1,0 +1,147 @@
+// Tests of TraqPoint model files: round trip, strict loading errors, corrupt files, --model.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "traqpoint/model/model_io.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+
+class ModelIoTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("traqpoint_model_io_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string ErrorOf(const std::function<void()>& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "";
+  }
+  fs::path dir_;
+};
+
+TEST_F(ModelIoTest, SaveLoadRoundTripGivesIdenticalOutputs) {
+  torch::manual_seed(5);
+  TraqPoint model(ModelConfig::Preset("traqpoint-t"));
+  model->eval();
+  {
+    // Non-default buffers must survive too.
+    torch::NoGradGuard ng;
+    for (auto& b : model->buffers())
+      if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
+  }
+  const fs::path path = dir_ / "t.tqpm";
+  SaveModel(path, model, {{"step", 7}});
+  const ModelFileHeader h = ReadModelFileHeader(path);
+  EXPECT_EQ(h.metadata.at("step"), 7);
+  EXPECT_EQ(h.config.at("name"), "traqpoint-t");
+  EXPECT_EQ(h.tensors.size(), NamedStateTensors(*model).size());
+
+  TraqPoint loaded = LoadModel(path);
+  EXPECT_EQ(loaded->config().ToJson(), model->config().ToJson());
+  torch::NoGradGuard ng;
+  auto img = torch::rand({1, 3, 64, 64});
+  auto a = model->Describe(img), b = loaded->Describe(img);
+  EXPECT_TRUE(torch::equal(a.descriptors, b.descriptors));
+  EXPECT_TRUE(torch::equal(a.matchability, b.matchability));
+  EXPECT_TRUE(torch::equal(model->DetectorLogits(img), loaded->DetectorLogits(img)));
+
+  // --model resolution: file path and PRESET:FILE.
+  TraqPoint resolved = ResolveModel(path.string());
+  EXPECT_TRUE(torch::equal(resolved->DetectorLogits(img), model->DetectorLogits(img)));
+  TraqPoint resolved2 = ResolveModel("traqpoint-t:" + path.string());
+  EXPECT_TRUE(torch::equal(resolved2->Describe(img).descriptors, a.descriptors));
+  EXPECT_EQ(ResolveModel("traqpoint-t")->config().name, "traqpoint-t");
+  EXPECT_NE(ErrorOf([&] { ResolveModel("no-such-model"); }).find("traqpoint-s"),
+            std::string::npos);
+}
+
+TEST_F(ModelIoTest, LoadingAnotherPresetNamesTheTensorAndBothShapes) {
+  TraqPoint t(ModelConfig::Preset("traqpoint-t"));
+  const fs::path path = dir_ / "t.tqpm";
+  SaveModel(path, t);
+  TraqPoint s(ModelConfig::Preset("traqpoint-s"));
+  const std::string msg = ErrorOf([&] { LoadWeights(s, path); });
+  ASSERT_FALSE(msg.empty());
+  // traqpoint-s and -t share the detector, so the first misfit is a descriptor tensor.
+  EXPECT_NE(msg.find("tensor 'descriptor."), std::string::npos) << msg;
+  EXPECT_NE(msg.find("shape ["), std::string::npos) << msg;
+  EXPECT_NE(msg.find("expects ["), std::string::npos) << msg;
+  EXPECT_NE(msg.find(path.string()), std::string::npos) << msg;
+}
+
+TEST_F(ModelIoTest, StrictLoadReportsMissingAndUnexpectedKeys) {
+  TraqPoint t(ModelConfig::Preset("traqpoint-t"));
+  std::map<std::string, torch::Tensor> sd;
+  for (const auto& [k, v] : NamedStateTensors(*t)) sd[k] = v.clone();
+  sd.erase("detector.policy_head.weight");
+  sd["extra.weight"] = torch::zeros({1});
+  const std::string msg = ErrorOf([&] { LoadStateDictInto(*t, sd, true, "test dict"); });
+  EXPECT_NE(msg.find("detector.policy_head.weight"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("extra.weight"), std::string::npos) << msg;
+  const LoadReport r = LoadStateDictInto(*t, sd, false);
+  EXPECT_EQ(r.missing, std::vector<std::string>{"detector.policy_head.weight"});
+  EXPECT_EQ(r.unexpected, std::vector<std::string>{"extra.weight"});
+  // Dtype conversion: a double tensor loads into a float parameter.
+  sd["detector.policy_head.weight"] =
+      torch::ones(t->detector()->policy_head->weight.sizes(), torch::kFloat64);
+  LoadStateDictInto(*t, sd, false);
+  EXPECT_EQ(t->detector()->policy_head->weight.sum().item<float>(),
+            float(t->detector()->policy_head->weight.numel()));
+}
+
+TEST_F(ModelIoTest, CorruptAndTruncatedFilesGiveClearErrors) {
+  TraqPoint t(ModelConfig::Preset("traqpoint-t"));
+  const fs::path good = dir_ / "good.tqpm";
+  SaveModel(good, t);
+  std::string bytes;
+  {
+    std::ifstream in(good, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto write = [&](const std::string& name, const std::string& content) {
+    const fs::path p = dir_ / name;
+    std::ofstream(p, std::ios::binary) << content;
+    return p;
+  };
+  const fs::path trunc = write("trunc.tqpm", bytes.substr(0, bytes.size() - 100));
+  EXPECT_NE(ErrorOf([&] { LoadModel(trunc); }).find("truncated"), std::string::npos);
+  const fs::path tiny = write("tiny.tqpm", bytes.substr(0, 10));
+  EXPECT_NE(ErrorOf([&] { LoadModel(tiny); }).find("truncated"), std::string::npos);
+  std::string bad = bytes;
+  bad[0] = 'X';
+  const fs::path magic = write("magic.tqpm", bad);
+  EXPECT_NE(ErrorOf([&] { LoadModel(magic); }).find("bad magic"), std::string::npos);
+  bad = bytes;
+  bad[24] = '#';  // first byte of the JSON header
+  const fs::path json = write("json.tqpm", bad);
+  EXPECT_NE(ErrorOf([&] { LoadModel(json); }).find("corrupt JSON"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { LoadModel(dir_ / "missing.tqpm"); }).find("not found"),
+            std::string::npos);
+}
+
+TEST_F(ModelIoTest, RegisteredReaderLoadsForeignFiles) {
+  TraqPoint t(ModelConfig::Preset("traqpoint-t"));
+  std::map<std::string, torch::Tensor> sd;
+  for (const auto& [k, v] : NamedStateTensors(*t)) sd[k] = torch::full_like(v, 0.25);
+  RegisterStateDictReader(".fakepth", [&](const fs::path&) { return sd; });
+  const fs::path p = dir_ / "w.fakepth";
+  std::ofstream(p) << "x";
+  TraqPoint m = ResolveModel("traqpoint-t:" + p.string());
+  EXPECT_FLOAT_EQ(m->detector()->policy_head->weight.mean().item<float>(), 0.25f);
+}
+
+}  // namespace
+}  // namespace traqpoint

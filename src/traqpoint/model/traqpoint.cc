@@ -1,0 +1,191 @@
+// The TraqPoint network: descriptor branch assembly, detector, and the public entry points.
+#include "traqpoint/model/traqpoint.h"
+
+#include <set>
+
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+namespace nn = torch::nn;
+namespace F = torch::nn::functional;
+
+namespace {
+
+// XFeat-style BasicLayer under the reference key `layer`: 1x1 conv (no bias), BatchNorm
+// without affine, ReLU.
+class BasicLayerImpl : public nn::Module {
+ public:
+  BasicLayerImpl(int in, int out) {
+    layer = register_module(
+        "layer", nn::Sequential(nn::Conv2d(nn::Conv2dOptions(in, out, 1).bias(false)),
+                                nn::BatchNorm2d(nn::BatchNorm2dOptions(out).affine(false)),
+                                nn::ReLU()));
+  }
+  torch::Tensor forward(const torch::Tensor& x) { return layer->forward(x); }
+  nn::Sequential layer{nullptr};
+};
+TORCH_MODULE(BasicLayer);
+
+const float kMean[3] = {0.485f, 0.456f, 0.406f};
+const float kStd[3] = {0.229f, 0.224f, 0.225f};
+
+}  // namespace
+
+void CheckModelInput(const torch::Tensor& rgb01) {
+  THROW_CHECK(rgb01.defined(), "model input is undefined");
+  THROW_CHECK(rgb01.dim() == 4 && rgb01.size(1) == 3, "model input must be [B,3,H,W], got ",
+              rgb01.sizes());
+  THROW_CHECK(rgb01.scalar_type() == torch::kFloat32, "model input must be float32");
+  THROW_CHECK(rgb01.size(2) % 32 == 0 && rgb01.size(3) % 32 == 0,
+              "model input H and W must be multiples of 32, got ", rgb01.size(2), "x",
+              rgb01.size(3));
+}
+
+DescriptorImpl::DescriptorImpl(const ModelConfig& cfg) : cfg_(cfg) {
+  const int d = cfg.encoder.d_model;
+  backbone0_ = Backbone(cfg.backbone);
+  backbone->push_back(backbone0_);
+  const auto chans = backbone0_->channels();
+  for (int l = 0; l < cfg.encoder.num_levels; ++l) {
+    nn::Sequential proj;
+    if (l < int(chans.size())) {
+      proj->push_back(nn::Conv2d(nn::Conv2dOptions(chans[l], d, 1)));
+    } else {
+      // Extra coarser levels (RDD with ResNet): 3x3 stride-2 conv on the previous level.
+      const int in = l == int(chans.size()) ? chans.back() : d;
+      proj->push_back(nn::Conv2d(nn::Conv2dOptions(in, d, 3).stride(2).padding(1)));
+    }
+    proj->push_back(nn::GroupNorm(32, d));
+    {
+      torch::NoGradGuard no_grad;
+      auto* conv = proj[0]->as<nn::Conv2d>();
+      nn::init::xavier_uniform_(conv->weight);
+      nn::init::zeros_(conv->bias);
+    }
+    input_proj->push_back(proj);
+  }
+  // Registration order = the reference state_dict order.
+  transformer = register_module("transformer", DeformableTransformer(cfg.encoder));
+  matchibility_head = register_module(
+      "matchibility_head", nn::Sequential(BasicLayer(d, d / 2), BasicLayer(d / 2, d / 4),
+                                          nn::Conv2d(nn::Conv2dOptions(d / 4, 1, 1)),
+                                          nn::Sigmoid()));
+  register_module("input_proj", input_proj);
+  register_module("backbone", backbone);
+}
+
+DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01) {
+  CheckModelInput(rgb01);
+  DescribeIntermediates out;
+  torch::Tensor x = rgb01;
+  const int64_t h16 = (x.size(2) + 15) / 16 * 16, w16 = (x.size(3) + 15) / 16 * 16;
+  if (h16 != x.size(2) || w16 != x.size(3)) {
+    x = F::interpolate(x, F::InterpolateFuncOptions()
+                              .size(std::vector<int64_t>{h16, w16})
+                              .mode(torch::kBicubic)
+                              .align_corners(false));
+  }
+  auto mean = torch::tensor({kMean[0], kMean[1], kMean[2]}, x.options()).view({1, 3, 1, 1});
+  auto stdv = torch::tensor({kStd[0], kStd[1], kStd[2]}, x.options()).view({1, 3, 1, 1});
+  // Channels-last makes the ConvNeXt permutes free and speeds up CPU convolutions.
+  x = ((x - mean) / stdv).contiguous(torch::MemoryFormat::ChannelsLast);
+  out.backbone_levels = backbone0_->forward(x);
+  const int n_bb = int(out.backbone_levels.size());
+  for (int l = 0; l < int(input_proj->size()); ++l) {
+    auto& proj = *input_proj[l]->as<nn::Sequential>();
+    torch::Tensor in = l < n_bb ? out.backbone_levels[l]
+                                : (l == n_bb ? out.backbone_levels.back() : out.srcs.back());
+    out.srcs.push_back(proj.forward(in));
+  }
+  for (const auto& s : out.srcs) {
+    out.spatial_shapes.emplace_back(s.size(2), s.size(3));
+    out.pos.push_back(SinePositionEncoding(s.size(2), s.size(3), cfg_.encoder.d_model,
+                                           s.options()));
+  }
+  out.encoder_out = transformer(out.srcs, out.pos);
+  // Split the encoder output back into maps and fuse at stride 4.
+  const int64_t B = rgb01.size(0), d = cfg_.encoder.d_model;
+  int64_t start = 0;
+  torch::Tensor fused;
+  for (size_t l = 0; l < out.spatial_shapes.size(); ++l) {
+    const auto [h, w] = out.spatial_shapes[l];
+    out.level_start_index.push_back(start);
+    auto m = out.encoder_out.narrow(1, start, h * w).transpose(1, 2).reshape({B, d, h, w});
+    start += h * w;
+    if (l == 0) {
+      fused = m;
+    } else {
+      fused = fused + F::interpolate(m, F::InterpolateFuncOptions()
+                                            .size(std::vector<int64_t>{out.spatial_shapes[0].first,
+                                                                       out.spatial_shapes[0].second})
+                                            .mode(torch::kBilinear)
+                                            .align_corners(true));
+    }
+  }
+  out.dense.descriptors = fused.contiguous();
+  out.dense.matchability = matchibility_head->forward(out.dense.descriptors);
+  return out;
+}
+
+DenseOutput DescriptorImpl::forward(const torch::Tensor& rgb01) {
+  return forward_debug(rgb01).dense;
+}
+
+TraqPointImpl::TraqPointImpl(const ModelConfig& cfg) : cfg_(cfg) {
+  cfg_.Check();
+  // Registration order = the reference state_dict order (detector first).
+  detector_ = register_module("detector", Detector(cfg_.detector));
+  descriptor_ = register_module("descriptor", Descriptor(cfg_));
+}
+
+DenseOutput TraqPointImpl::Describe(const torch::Tensor& rgb01) {
+  return descriptor_->forward(rgb01);
+}
+
+DescribeIntermediates TraqPointImpl::DescribeDebug(const torch::Tensor& rgb01) {
+  return descriptor_->forward_debug(rgb01);
+}
+
+torch::Tensor TraqPointImpl::DetectorLogits(const torch::Tensor& rgb01) {
+  CheckModelInput(rgb01);
+  return detector_->forward(rgb01);
+}
+
+void TraqPointImpl::FreezeDescriptor(bool frozen) {
+  for (auto& p : descriptor_->parameters()) p.set_requires_grad(!frozen);
+}
+
+torch::Tensor GlobalLogSoftmax(const torch::Tensor& logits) {
+  THROW_CHECK(logits.dim() == 4 && logits.size(1) == 1, "logits must be [B,1,H,W], got ",
+              logits.sizes());
+  return torch::log_softmax(logits.flatten(1), 1).view_as(logits);
+}
+
+int64_t CountParameters(const torch::nn::Module& module) {
+  std::set<const void*> seen;
+  int64_t n = 0;
+  for (const auto& p : module.parameters())
+    if (seen.insert(p.data_ptr()).second) n += p.numel();
+  return n;
+}
+
+std::vector<std::pair<std::string, torch::Tensor>> NamedStateTensors(
+    const torch::nn::Module& module) {
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  // Same order as a PyTorch state_dict: a module's own parameters, then its buffers, then
+  // its children recursively.
+  std::function<void(const nn::Module&, const std::string&)> visit =
+      [&](const nn::Module& m, const std::string& prefix) {
+        // Undefined tensors (BatchNorm without affine registers empty weight/bias) are not
+        // part of a state_dict.
+        for (const auto& kv : m.named_parameters(/*recurse=*/false))
+          if (kv.value().defined()) out.emplace_back(prefix + kv.key(), kv.value());
+        for (const auto& kv : m.named_buffers(/*recurse=*/false))
+          if (kv.value().defined()) out.emplace_back(prefix + kv.key(), kv.value());
+        for (const auto& kv : m.named_children()) visit(*kv.value(), prefix + kv.key() + ".");
+      };
+  visit(module, "");
+  return out;
+}
+
+}  // namespace traqpoint
