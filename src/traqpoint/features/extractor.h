@@ -35,6 +35,10 @@ class Extractor {
 // a missing or malformed model file, or a checkpoint of another architecture.
 std::unique_ptr<Extractor> CreateExtractor(const ExtractorOptions& options);
 
+// The TraqPoint branch of CreateExtractor: options.model goes to ResolveModel
+// (model/model_io.h); defined in traqpoint_extractor.cc.
+std::unique_ptr<Extractor> CreateTraqPointExtractor(const ExtractorOptions& options);
+
 // True when `name` is one of the OpenCV baselines.
 bool IsBaselineName(const std::string& name);
 

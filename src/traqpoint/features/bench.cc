@@ -1,0 +1,119 @@
+// Extraction and matching benchmarks, all methods timed in the same process and run.
+#include "traqpoint/features/bench.h"
+
+#include <torch/torch.h>
+
+#include <cstdio>
+
+#include "traqpoint/features/demo.h"
+#include "traqpoint/features/dense_match.h"
+#include "traqpoint/features/extractor.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/log.h"
+#include "traqpoint/util/timer.h"
+
+namespace traqpoint {
+
+bool BenchExtractOptions::Check() const {
+  if (methods.empty()) THROW_USER_ERROR("bench extract: no method given");
+  if (width < 32 || height < 32) THROW_USER_ERROR("bench extract: image must be >= 32x32");
+  if (max_keypoints <= 0) THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
+  if (repeats <= 0) THROW_USER_ERROR("--repeats must be > 0, got ", repeats);
+  if (warmup < 0) THROW_USER_ERROR("--warmup must be >= 0, got ", warmup);
+  return true;
+}
+
+bool BenchMatchOptions::Check() const {
+  if (num0 <= 0 || num1 <= 0 || dim <= 0) THROW_USER_ERROR("bench match: sizes must be > 0");
+  if (repeats <= 0) THROW_USER_ERROR("--repeats must be > 0, got ", repeats);
+  if (warmup < 0) THROW_USER_ERROR("--warmup must be >= 0, got ", warmup);
+  return true;
+}
+
+std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
+  o.Check();
+  const cv::Mat image = ProceduralImage(o.width, o.height, 1);
+  std::vector<BenchLine> out;
+  for (const auto& m : o.methods) {
+    ExtractorOptions eo;
+    eo.model = m;
+    eo.max_keypoints = o.max_keypoints;
+    const auto ex = CreateExtractor(eo);
+    for (int i = 0; i < o.warmup; ++i) ex->Extract(image);
+    std::vector<double> ms;
+    int n = 0;
+    for (int i = 0; i < o.repeats; ++i) {
+      Timer t;
+      n = ex->Extract(image).size();
+      ms.push_back(t.Millis());
+    }
+    LogInfo("bench extract: " + m + " " + std::to_string(n) + " keypoints");
+    out.push_back({m, Median(ms)});
+  }
+  return out;
+}
+
+std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
+  double sift = 0;
+  for (const auto& l : lines)
+    if (l.name == "sift") sift = l.median_ms;
+  std::string s;
+  char buf[256];
+  for (const auto& l : lines) {
+    if (sift > 0) {
+      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  %.2fx SIFT\n", l.name.c_str(), l.median_ms,
+                    l.median_ms / sift);
+    } else {
+      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  n/a SIFT\n", l.name.c_str(), l.median_ms);
+    }
+    s += buf;
+  }
+  return s;
+}
+
+BenchMatchResult BenchMatch(const BenchMatchOptions& o) {
+  o.Check();
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(0);
+  const auto unit = [](torch::Tensor t) { return t / t.norm(2, 1, true); };
+  const torch::Tensor d0 = unit(torch::randn({o.num0, o.dim}));
+  const torch::Tensor d1 = unit(torch::randn({o.num1, o.dim}));
+  const double gflop = 2.0 * o.num0 * o.num1 * o.dim * 1e-9;
+  std::vector<double> ds, mm;
+  int64_t sink = 0;  // keeps results alive so nothing is optimised away
+  for (int i = 0; i < o.warmup + o.repeats; ++i) {
+    Timer t;
+    const torch::Tensor p = torch::mm(d0, d1.t());
+    sink += p.size(0);
+    const double mm_ms = t.Millis();
+    t.Reset();
+    const DenseMatches m = DualSoftmaxMatch(d0, d1, 20.0f, 0.01f);
+    sink += m.matches0.size(0);
+    const double ds_ms = t.Millis();
+    if (i >= o.warmup) {
+      mm.push_back(mm_ms);
+      ds.push_back(ds_ms);
+    }
+  }
+  THROW_CHECK_GT(sink, 0);
+  BenchMatchResult r;
+  r.dual_softmax_ms = Median(ds);
+  r.matmul_ms = Median(mm);
+  r.dual_softmax_gflops = gflop / (r.dual_softmax_ms * 1e-3);
+  r.matmul_gflops = gflop / (r.matmul_ms * 1e-3);
+  return r;
+}
+
+std::string FormatBenchMatch(const BenchMatchOptions& o, const BenchMatchResult& r) {
+  char buf[512];
+  std::snprintf(buf, sizeof(buf),
+                "dual-softmax %dx%dx%d  %.1f ms  %.1f GFLOP/s\n"
+                "matmul       %dx%dx%d  %.1f ms  %.1f GFLOP/s\n"
+                "dual-softmax / matmul: %.0f%% of the matrix-multiply GFLOP/s\n",
+                o.num0, o.num1, o.dim, r.dual_softmax_ms, r.dual_softmax_gflops, o.num0, o.num1,
+                o.dim, r.matmul_ms, r.matmul_gflops,
+                100.0 * r.dual_softmax_gflops / r.matmul_gflops);
+  return buf;
+}
+
+}  // namespace traqpoint

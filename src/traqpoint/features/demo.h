@@ -1,0 +1,49 @@
+// The demo (main job): image pairs related by a known homography, extracted and matched with
+// the best TraqPoint model available and with SIFT; match drawings and a summary. Torch-free.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace traqpoint {
+
+struct DemoOptions {
+  std::filesystem::path out;         // output folder (required)
+  std::string model = "auto";        // "auto": a model file under models/, else traqpoint-s
+  std::vector<std::string> baselines{"sift"};  // always compared against
+  int max_keypoints = 2048;          // per image
+  int num_pairs = 2;                 // image pairs (photos if found, else procedural)
+  int width = 640, height = 480;     // demo image size
+  float inlier_threshold = 3.0f;     // px, reprojection error under the true homography
+  uint64_t seed = 0;                 // homographies and procedural images
+  std::filesystem::path image_dir = "/usr/share/backgrounds";  // photos from Debian packages
+  bool Check() const;
+};
+
+struct DemoResult {
+  std::string pair, method;
+  int keypoints0 = 0, keypoints1 = 0, matches = 0, inliers = 0;
+  double inlier_ratio = 0, mean_error_px = 0, extract_ms = 0;
+};
+
+// Runs the demo, writes <out>/<pair>_<method>.png, <out>/summary.txt and summary.json, and
+// returns the per-pair, per-method results.
+std::vector<DemoResult> RunDemo(const DemoOptions& options);
+
+// "auto" -> the first TraqPoint model file under ./models or <exe>/../../models (sorted),
+// else "traqpoint-s"; anything else is returned unchanged.
+std::string ResolveDemoModel(const std::string& model);
+
+// A textured, deterministic test image (gradients, shapes, noise): the fallback when no
+// photo is installed, and the benchmark image.
+cv::Mat ProceduralImage(int width, int height, uint64_t seed);
+
+// A random but moderate homography (rotation, scale, perspective) mapping an image of this
+// size onto itself with most of it still in view.
+cv::Matx33d RandomHomography(int width, int height, uint64_t seed);
+
+}  // namespace traqpoint

@@ -1,0 +1,168 @@
+// Soft detection (NMS, border, top-k, soft-argmax refinement) and descriptor sampling.
+#include "traqpoint/features/detect.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+namespace F = torch::nn::functional;
+
+bool DetectOptions::Check() const {
+  if (nms_radius < 0) THROW_USER_ERROR("detect: nms_radius must be >= 0, got ", nms_radius);
+  if (nms_rounds < 0) THROW_USER_ERROR("detect: nms_rounds must be >= 0, got ", nms_rounds);
+  if (border_top_left < 0 || border_bottom_right < 0)
+    THROW_USER_ERROR("detect: borders must be >= 0, got ", border_top_left, " and ",
+                     border_bottom_right);
+  if (top_k <= 0) THROW_USER_ERROR("detect: top_k (--max-keypoints) must be > 0, got ", top_k);
+  if (refine_radius < 0)
+    THROW_USER_ERROR("detect: refine_radius must be >= 0, got ", refine_radius);
+  if (!(temperature > 0.0f))
+    THROW_USER_ERROR("detect: temperature must be > 0, got ", temperature);
+  return true;
+}
+
+namespace {
+
+torch::Tensor MaxPool(const torch::Tensor& x, int radius) {
+  return torch::max_pool2d(x, {2 * radius + 1, 2 * radius + 1}, {1, 1}, {radius, radius});
+}
+
+void CheckMap(const torch::Tensor& map, const char* what) {
+  THROW_CHECK_EQ(map.dim(), 4, what, " must be [B,C,H,W]");
+}
+
+}  // namespace
+
+torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds) {
+  CheckMap(scores, "SimpleNms: scores");
+  THROW_CHECK_EQ(scores.size(1), 1);
+  const torch::Tensor zeros = torch::zeros_like(scores);
+  torch::Tensor is_max = scores == MaxPool(scores, radius);
+  for (int i = 0; i < rounds; ++i) {
+    // Pixels near a kept maximum are suppressed; a maximum of what remains is kept too, so
+    // a peak next to a stronger one that was itself suppressed is not lost.
+    const torch::Tensor suppressed = MaxPool(is_max.to(scores.dtype()), radius) > 0;
+    const torch::Tensor rest = torch::where(suppressed, zeros, scores);
+    const torch::Tensor new_max = rest == MaxPool(rest, radius);
+    is_max = is_max | (new_max & suppressed.logical_not());
+  }
+  return torch::where(is_max, scores, zeros);
+}
+
+void ZeroBorder(torch::Tensor& map, int top_left, int bottom_right) {
+  CheckMap(map, "ZeroBorder: map");
+  const int64_t h = map.size(2), w = map.size(3);
+  const int64_t tl_h = std::min<int64_t>(top_left, h), tl_w = std::min<int64_t>(top_left, w);
+  const int64_t br_h = std::min<int64_t>(bottom_right, h);
+  const int64_t br_w = std::min<int64_t>(bottom_right, w);
+  if (tl_h > 0) map.slice(2, 0, tl_h).zero_();
+  if (tl_w > 0) map.slice(3, 0, tl_w).zero_();
+  if (br_h > 0) map.slice(2, h - br_h, h).zero_();
+  if (br_w > 0) map.slice(3, w - br_w, w).zero_();
+}
+
+torch::Tensor SampleBilinear(const torch::Tensor& map, const torch::Tensor& points) {
+  CheckMap(map, "SampleBilinear: map");
+  THROW_CHECK_EQ(points.dim(), 3);
+  const int64_t h = map.size(2), w = map.size(3);
+  const torch::Tensor wh =
+      torch::tensor({float(w - 1), float(h - 1)}, points.options().dtype(torch::kFloat));
+  const torch::Tensor grid = (points / wh * 2 - 1).unsqueeze(1);  // [B,1,K,2]
+  // mode 0 = bilinear, padding 0 = zeros.
+  const torch::Tensor s = torch::grid_sampler(map, grid.to(map.dtype()), 0, 0, true);
+  return s.squeeze(2).permute({0, 2, 1}).contiguous();  // [B,K,C]
+}
+
+Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& options) {
+  options.Check();
+  CheckMap(score_map, "SoftDetect: score_map");
+  THROW_CHECK_EQ(score_map.size(1), 1, "SoftDetect: score_map must have one channel");
+  torch::NoGradGuard no_grad;
+  const torch::Tensor scores = score_map.to(torch::kFloat).contiguous();
+  const int64_t b = scores.size(0), h = scores.size(2), w = scores.size(3);
+
+  torch::Tensor nms = SimpleNms(scores, options.nms_radius, options.nms_rounds);
+  ZeroBorder(nms, options.border_top_left, options.border_bottom_right);
+  const int64_t k = std::min<int64_t>(options.top_k, h * w);
+  const auto top = torch::topk(nms.view({b, h * w}), k, /*dim=*/1);
+  const torch::Tensor peaks = std::get<1>(top);  // [B,K]
+  const torch::Tensor px = (peaks % w), py = torch::div(peaks, w, "floor");
+
+  // Gather the (2r+1)^2 patch around each peak from a zero-padded map.
+  const int r = options.refine_radius, side = 2 * r + 1;
+  const torch::Tensor padded = F::pad(scores, F::PadFuncOptions({r, r, r, r}));
+  const int64_t wp = w + 2 * r;
+  const torch::Tensor d = torch::arange(-r, r + 1, peaks.options());
+  const torch::Tensor dy = d.view({side, 1}).expand({side, side}).reshape({-1});
+  const torch::Tensor dx = d.view({1, side}).expand({side, side}).reshape({-1});
+  const torch::Tensor offsets = (dy + r) * wp + (dx + r);                  // [S]
+  const torch::Tensor base = py * wp + px;                                 // [B,K]
+  const torch::Tensor index = (base.unsqueeze(-1) + offsets).view({b, -1});  // [B,K*S]
+  const torch::Tensor patch =
+      padded.view({b, -1}).gather(1, index).view({b, k, side * side});  // [B,K,S]
+
+  const torch::Tensor max_v = std::get<0>(patch.max(-1, true));
+  const torch::Tensor e = ((patch - max_v) / options.temperature).exp();
+  const torch::Tensor grid =
+      torch::stack({dx, dy}, 1).to(torch::kFloat);  // [S,2], (dx, dy) at k = (dy+r)*side+dx+r
+  const torch::Tensor sum_e = e.sum(-1, true);
+  const torch::Tensor residual = torch::matmul(e, grid) / sum_e;  // [B,K,2]
+  const float rr = std::max(r, 1);
+  const torch::Tensor dist2 =
+      ((grid.unsqueeze(0).unsqueeze(0) - residual.unsqueeze(2)) / rr).pow(2).sum(-1);
+  const torch::Tensor dispersity = (e * dist2).sum(-1) / sum_e.squeeze(-1);
+
+  const torch::Tensor kpts = torch::stack({px, py}, -1).to(torch::kFloat) + residual;
+  Detections out;
+  out.keypoints = kpts;
+  out.scores = SampleBilinear(scores, kpts).squeeze(-1);
+  out.dispersity = dispersity;
+  out.peaks = peaks;
+  out.valid = out.scores > options.score_threshold;
+  return out;
+}
+
+torch::Tensor SampleDescriptors(const torch::Tensor& desc_map, const torch::Tensor& kpts,
+                                int image_width, int image_height) {
+  CheckMap(desc_map, "SampleDescriptors: desc_map");
+  THROW_CHECK_EQ(kpts.dim(), 3);
+  THROW_CHECK_EQ(kpts.size(0), desc_map.size(0));
+  THROW_CHECK_GT(image_width, 1);
+  THROW_CHECK_GT(image_height, 1);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor map = F::normalize(desc_map, F::NormalizeFuncOptions().dim(1));
+  const torch::Tensor wh = torch::tensor({float(image_width - 1), float(image_height - 1)},
+                                         kpts.options().dtype(torch::kFloat));
+  const torch::Tensor grid = (2 * (kpts.to(torch::kFloat) / wh) - 1).unsqueeze(1);
+  // mode 2 = bicubic, padding 0 = zeros.
+  const torch::Tensor s = torch::grid_sampler(map, grid.to(map.dtype()), 2, 0, true);
+  const torch::Tensor desc = s.squeeze(2).permute({0, 2, 1});  // [B,K,D]
+  return F::normalize(desc, F::NormalizeFuncOptions().dim(-1)).contiguous();
+}
+
+torch::Tensor MapToOriginal(const torch::Tensor& points, int net_w, int net_h, int orig_w,
+                            int orig_h, bool reference_quirk) {
+  THROW_CHECK_EQ(points.size(-1), 2);
+  const auto opts = points.options().dtype(torch::kFloat);
+  if (reference_quirk) {
+    const torch::Tensor scale =
+        torch::tensor({float(net_w) / float(net_w - 1) * (float(orig_w) / float(net_w)),
+                       float(net_h) / float(net_h - 1) * (float(orig_h) / float(net_h))},
+                      opts);
+    return points * scale;
+  }
+  const torch::Tensor scale =
+      torch::tensor({float(orig_w) / float(net_w), float(orig_h) / float(net_h)}, opts);
+  return (points + 0.5f) * scale - 0.5f;
+}
+
+void RoundedSize(int width, int height, int multiple, int* out_width, int* out_height) {
+  THROW_CHECK_GT(multiple, 0);
+  *out_width = std::max(multiple, width / multiple * multiple);
+  *out_height = std::max(multiple, height / multiple * multiple);
+}
+
+}  // namespace traqpoint

@@ -1,0 +1,178 @@
+// Tests of soft detection (NMS, border, top-k, soft-argmax) and descriptor sampling on
+// hand-made maps.
+#include "traqpoint/features/detect.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+
+namespace traqpoint {
+namespace {
+
+torch::Tensor Map(int h, int w) { return torch::zeros({1, 1, h, w}); }
+
+TEST(SimpleNms, KeepsMaximaAndReadmitsPeaksHiddenBySuppressedNeighbours) {
+  torch::Tensor s = Map(5, 12);
+  s[0][0][2][2] = 0.9f;  // A: global max
+  s[0][0][2][4] = 0.8f;  // B: within A's window -> suppressed
+  s[0][0][2][6] = 0.7f;  // C: B is in its window, but B is suppressed -> kept in round 1
+  s[0][0][2][10] = 0.6f; // D: isolated
+  const torch::Tensor one_round = SimpleNms(s, 2, 1);
+  EXPECT_FLOAT_EQ(one_round[0][0][2][2].item<float>(), 0.9f);
+  EXPECT_FLOAT_EQ(one_round[0][0][2][4].item<float>(), 0.0f);
+  EXPECT_FLOAT_EQ(one_round[0][0][2][6].item<float>(), 0.7f);
+  EXPECT_FLOAT_EQ(one_round[0][0][2][10].item<float>(), 0.6f);
+  EXPECT_EQ((one_round > 0).sum().item<int64_t>(), 3);
+  // Without suppression rounds C is not a local maximum (B is in its window).
+  const torch::Tensor plain = SimpleNms(s, 2, 0);
+  EXPECT_FLOAT_EQ(plain[0][0][2][6].item<float>(), 0.0f);
+  EXPECT_EQ((plain > 0).sum().item<int64_t>(), 2);
+}
+
+TEST(ZeroBorder, ZeroesAsymmetricBorders) {
+  torch::Tensor m = torch::ones({1, 1, 10, 12});
+  ZeroBorder(m, 3, 2);
+  // Rows 0..2 and 8..9, cols 0..2 and 10..11 are zero; the rest is one.
+  EXPECT_EQ(m.sum().item<float>(), float((10 - 5) * (12 - 5)));
+  EXPECT_EQ(m[0][0][3][3].item<float>(), 1.0f);
+  EXPECT_EQ(m[0][0][7][9].item<float>(), 1.0f);
+  EXPECT_EQ(m[0][0][2][5].item<float>(), 0.0f);
+  EXPECT_EQ(m[0][0][8][5].item<float>(), 0.0f);
+  EXPECT_EQ(m[0][0][5][10].item<float>(), 0.0f);
+}
+
+TEST(SoftDetect, TopKOrderBorderAndThreshold) {
+  torch::Tensor s = Map(16, 16);
+  s[0][0][5][5] = 0.5f;
+  s[0][0][10][12] = 0.9f;  // x = 12 = W-4: inside the 2-px right border
+  s[0][0][8][2] = 0.99f;   // x = 2: inside the 3-px left border -> removed
+  s[0][0][13][8] = 0.3f;   // y = 13 = H-3: kept; y = 14 would be removed
+  s[0][0][14][4] = 0.95f;  // y = 14: removed
+  DetectOptions o;
+  o.top_k = 3;
+  o.score_threshold = 0.31f;
+  const Detections d = SoftDetect(s, o);
+  ASSERT_EQ(d.peaks.size(1), 3);
+  EXPECT_EQ(d.peaks[0][0].item<int64_t>(), 10 * 16 + 12);
+  EXPECT_EQ(d.peaks[0][1].item<int64_t>(), 5 * 16 + 5);
+  EXPECT_EQ(d.peaks[0][2].item<int64_t>(), 13 * 16 + 8);
+  // Isolated peaks: the soft-argmax residual is 0 by symmetry and the score is the peak.
+  EXPECT_NEAR(d.keypoints[0][0][0].item<float>(), 12.0f, 1e-5);
+  EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), 10.0f, 1e-5);
+  EXPECT_NEAR(d.scores[0][0].item<float>(), 0.9f, 1e-6);
+  EXPECT_TRUE(d.valid[0][1].item<bool>());
+  EXPECT_FALSE(d.valid[0][2].item<bool>());  // 0.3 <= 0.31, applied after top-k
+}
+
+TEST(SoftDetect, SoftArgmaxResidualMatchesHandComputation) {
+  torch::Tensor s = Map(12, 12);
+  s[0][0][6][6] = 1.0f;
+  s[0][0][6][7] = 0.9f;  // right neighbour (dx = +1, dy = 0)
+  s[0][0][7][5] = 0.8f;  // dx = -1, dy = +1
+  DetectOptions o;
+  o.top_k = 1;
+  const Detections d = SoftDetect(s, o);
+  ASSERT_EQ(d.peaks[0][0].item<int64_t>(), 6 * 12 + 6);
+  const double t = 0.1;
+  const double e_c = 1.0, e_r = std::exp((0.9 - 1) / t), e_d = std::exp((0.8 - 1) / t);
+  const double e_0 = std::exp((0.0 - 1) / t);  // the other 22 cells of the 5x5 window
+  // Sum of dx (and dy) over all 25 cells is 0; remove the three non-zero cells.
+  const double sum_e = e_c + e_r + e_d + 22 * e_0;
+  const double sx = e_r * 1 + e_d * -1 + e_0 * (0 - 1 - (-1) - 0);
+  const double sy = e_d * 1 + e_0 * (0 - 0 - 1);
+  const double rx = sx / sum_e, ry = sy / sum_e;
+  EXPECT_NEAR(d.keypoints[0][0][0].item<float>(), 6 + rx, 1e-5);
+  EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), 6 + ry, 1e-5);
+  // Score: bilinear sample of the map at (6+rx, 6+ry); rx > 0, ry > 0 here.
+  ASSERT_GT(rx, 0);
+  ASSERT_GT(ry, 0);
+  const double v00 = 1.0, v10 = 0.9, v01 = 0.0, v11 = 0.0;  // (x,y): (6,6),(7,6),(6,7),(7,7)
+  const double expect = v00 * (1 - rx) * (1 - ry) + v10 * rx * (1 - ry) +
+                        v01 * (1 - rx) * ry + v11 * rx * ry;
+  EXPECT_NEAR(d.scores[0][0].item<float>(), expect, 1e-5);
+}
+
+TEST(SoftDetect, KernelIndexOrderIsRowMajorDyThenDx) {
+  // One off-centre value at (dx=+2, dy=-1) pulls the point there; a transposed kernel
+  // order would pull it to (dx=-1, dy=+2) instead.
+  torch::Tensor s = Map(12, 12);
+  s[0][0][6][6] = 0.5f;
+  s[0][0][5][8] = 0.49f;  // not a peak of its own (0.5 is in its window)
+  DetectOptions o;
+  o.top_k = 1;
+  const Detections d = SoftDetect(s, o);
+  const double e_off = std::exp(-0.1), e_0 = std::exp(-5.0);
+  const double sum_e = 1 + e_off + 23 * e_0;
+  const double rx = (2 * e_off + e_0 * -2) / sum_e, ry = (-1 * e_off + e_0 * 1) / sum_e;
+  EXPECT_NEAR(d.keypoints[0][0][0].item<float>(), 6 + rx, 1e-5);
+  EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), 6 + ry, 1e-5);
+}
+
+TEST(SoftDetect, TopKClampedToMapSize) {
+  DetectOptions o;
+  o.top_k = 1000;
+  const Detections d = SoftDetect(torch::rand({2, 1, 8, 8}), o);
+  EXPECT_EQ(d.keypoints.size(0), 2);
+  EXPECT_EQ(d.keypoints.size(1), 64);
+}
+
+TEST(DetectOptions, RejectsBadValues) {
+  DetectOptions o;
+  o.top_k = 0;
+  EXPECT_THROW(o.Check(), std::exception);
+  o = DetectOptions();
+  o.temperature = 0;
+  EXPECT_THROW(o.Check(), std::exception);
+}
+
+TEST(SampleDescriptors, CornersHitMapNodesAndOutputIsNormalised) {
+  // Map 4x5 (h x w) of an image 16x20: the image corners map onto map corners.
+  const torch::Tensor map = torch::randn({1, 8, 4, 5});
+  const torch::Tensor kpts = torch::tensor({0.0f, 0.0f, 19.0f, 15.0f}).view({1, 2, 2});
+  const torch::Tensor d = SampleDescriptors(map, kpts, 20, 16);
+  ASSERT_EQ(d.sizes(), (std::vector<int64_t>{1, 2, 8}));
+  const torch::Tensor n = map / map.norm(2, 1, true);
+  EXPECT_TRUE(torch::allclose(d[0][0], n[0].select(1, 0).select(1, 0), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(d[0][1], n[0].select(1, 3).select(1, 4), 1e-5, 1e-5));
+  EXPECT_NEAR(d[0][0].norm().item<float>(), 1.0f, 1e-5);
+}
+
+TEST(SampleDescriptors, BicubicDiffersFromBilinearBetweenNodes) {
+  torch::manual_seed(0);
+  const torch::Tensor map = torch::randn({1, 4, 6, 6});
+  const torch::Tensor kpts = torch::tensor({7.3f, 9.1f}).view({1, 1, 2});
+  const torch::Tensor d = SampleDescriptors(map, kpts, 24, 24);
+  const torch::Tensor n = map / map.norm(2, 1, true);
+  const torch::Tensor lin = SampleBilinear(n, kpts * (5.0f / 23.0f));
+  const torch::Tensor lin_n = lin / lin.norm(2, -1, true);
+  EXPECT_FALSE(torch::allclose(d, lin_n, 1e-4, 1e-4));
+  EXPECT_NEAR(d.norm().item<float>(), 1.0f, 1e-5);
+}
+
+TEST(MapToOriginal, GeometricAndQuirk) {
+  const torch::Tensor p = torch::tensor({0.0f, 0.0f, 223.0f, 159.0f}).view({2, 2});
+  // No resize: geometric mapping is the identity.
+  EXPECT_TRUE(torch::allclose(MapToOriginal(p, 224, 160, 224, 160, false), p));
+  // Quirk: x * w / (w - 1).
+  const torch::Tensor q = MapToOriginal(p, 224, 160, 224, 160, true);
+  EXPECT_NEAR(q[1][0].item<float>(), 224.0f, 1e-4);
+  EXPECT_NEAR(q[1][1].item<float>(), 160.0f, 1e-4);
+  // Halving resolution: pixel centre 0 of the small image is at 0.5 in the large one.
+  const torch::Tensor g = MapToOriginal(p, 224, 160, 448, 320, false);
+  EXPECT_NEAR(g[0][0].item<float>(), 0.5f, 1e-5);
+  EXPECT_NEAR(g[1][0].item<float>(), 446.5f, 1e-4);
+}
+
+TEST(RoundedSize, FloorsToMultiple) {
+  int w, h;
+  RoundedSize(650, 481, 32, &w, &h);
+  EXPECT_EQ(w, 640);
+  EXPECT_EQ(h, 480);
+  RoundedSize(20, 64, 32, &w, &h);
+  EXPECT_EQ(w, 32);
+  EXPECT_EQ(h, 64);
+}
+
+}  // namespace
+}  // namespace traqpoint

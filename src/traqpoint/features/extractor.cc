@@ -1,0 +1,42 @@
+// Extractor factory: OpenCV baselines by name, anything else is a TraqPoint model spec.
+#include "traqpoint/features/extractor.h"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "traqpoint/features/baselines.h"
+#include "traqpoint/model/config.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+
+bool ExtractorOptions::Check() const {
+  if (model.empty()) THROW_USER_ERROR("--model must not be empty");
+  if (max_keypoints <= 0)
+    THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
+  if (resize < 0) THROW_USER_ERROR("--resize must be >= 0 (0 = keep size), got ", resize);
+  if (resize > 0 && resize < 32) THROW_USER_ERROR("--resize must be >= 32, got ", resize);
+  return true;
+}
+
+bool IsBaselineName(const std::string& name) {
+  return name == "sift" || name == "rootsift" || name == "orb" || name == "akaze";
+}
+
+std::unique_ptr<Extractor> CreateExtractor(const ExtractorOptions& options) {
+  options.Check();
+  if (IsBaselineName(options.model)) return CreateBaselineExtractor(options.model, options);
+  const auto presets = ModelConfig::PresetNames();
+  const bool preset =
+      std::find(presets.begin(), presets.end(), options.model) != presets.end();
+  const bool combined = options.model.find(':') != std::string::npos;
+  if (!preset && !combined && !std::filesystem::exists(options.model)) {
+    std::string known;
+    for (const auto& p : presets) known += p + ", ";
+    THROW_USER_ERROR("--model '", options.model, "': no such model file, and not a preset (",
+                     known, "or a baseline: sift, rootsift, orb, akaze)");
+  }
+  return CreateTraqPointExtractor(options);
+}
+
+}  // namespace traqpoint

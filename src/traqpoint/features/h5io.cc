@@ -1,0 +1,318 @@
+// hloc-layout HDF5 reading and writing with the HDF5 C API.
+#include "traqpoint/features/h5io.h"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <cstring>
+
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
+
+namespace traqpoint {
+namespace fs = std::filesystem;
+
+namespace {
+
+// HDF5 prints its own error stack by default; we report errors ourselves with file names.
+void SilenceHdf5() {
+  static const bool done = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)done;
+}
+
+// Closes an HDF5 handle of any kind when it goes out of scope.
+class Handle {
+ public:
+  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Handle() {
+    if (id_ >= 0) close_(id_);
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  hid_t get() const { return id_; }
+  bool ok() const { return id_ >= 0; }
+
+ private:
+  hid_t id_;
+  herr_t (*close_)(hid_t);
+};
+
+hid_t CreateFile(const fs::path& path) {
+  SilenceHdf5();
+  if (path.has_parent_path() && !path.parent_path().empty())
+    fs::create_directories(path.parent_path());
+  const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (f < 0) THROW_USER_ERROR("cannot create HDF5 file: ", path.string());
+  return f;
+}
+
+hid_t OpenFile(const fs::path& path) {
+  SilenceHdf5();
+  CheckFileExists(path, "HDF5 file");
+  if (H5Fis_hdf5(path.c_str()) <= 0) THROW_USER_ERROR("not an HDF5 file: ", path.string());
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (f < 0) THROW_USER_ERROR("cannot open HDF5 file: ", path.string());
+  return f;
+}
+
+// Creates group `name`, with intermediate groups for every '/' in it.
+hid_t CreateGroup(hid_t file, const std::string& name, const fs::path& path) {
+  if (name.empty() || name.front() == '/' || name.back() == '/' ||
+      name.find("//") != std::string::npos)
+    THROW_USER_ERROR("invalid name '", name, "' for HDF5 file ", path.string());
+  if (H5Lexists(file, name.c_str(), H5P_DEFAULT) > 0)
+    THROW_USER_ERROR("duplicate entry '", name, "' in ", path.string());
+  Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
+  H5Pset_create_intermediate_group(lcpl.get(), 1);
+  const hid_t g = H5Gcreate2(file, name.c_str(), lcpl.get(), H5P_DEFAULT, H5P_DEFAULT);
+  if (g < 0) THROW_USER_ERROR("cannot create group '", name, "' in ", path.string());
+  return g;
+}
+
+void WriteDataset(hid_t group, const char* name, hid_t file_type, hid_t mem_type,
+                  const std::vector<hsize_t>& dims, const void* data, const fs::path& path) {
+  Handle space(H5Screate_simple(int(dims.size()), dims.data(), nullptr), H5Sclose);
+  Handle ds(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT,
+                       H5P_DEFAULT),
+            H5Dclose);
+  if (!ds.ok()) THROW_USER_ERROR("cannot create dataset '", name, "' in ", path.string());
+  hsize_t total = 1;
+  for (hsize_t d : dims) total *= d;
+  if (total > 0 && H5Dwrite(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+    THROW_USER_ERROR("cannot write dataset '", name, "' in ", path.string());
+}
+
+struct Dataset {
+  std::vector<hsize_t> dims;
+  bool integer_u8 = false;  // on-disk type is a 1-byte integer
+};
+
+Dataset InspectDataset(hid_t group, const std::string& where, const char* name) {
+  if (H5Lexists(group, name, H5P_DEFAULT) <= 0)
+    THROW_USER_ERROR("missing dataset '", name, "' in ", where);
+  Handle ds(H5Dopen2(group, name, H5P_DEFAULT), H5Dclose);
+  if (!ds.ok()) THROW_USER_ERROR("cannot open dataset '", name, "' in ", where);
+  Handle space(H5Dget_space(ds.get()), H5Sclose);
+  Dataset out;
+  const int rank = H5Sget_simple_extent_ndims(space.get());
+  if (rank < 0) THROW_USER_ERROR("bad dataspace of '", name, "' in ", where);
+  out.dims.resize(rank);
+  H5Sget_simple_extent_dims(space.get(), out.dims.data(), nullptr);
+  Handle type(H5Dget_type(ds.get()), H5Tclose);
+  out.integer_u8 = H5Tget_class(type.get()) == H5T_INTEGER && H5Tget_size(type.get()) == 1;
+  return out;
+}
+
+// Reads a whole dataset converted to `mem_type` into `data` (sized by the caller).
+void ReadDataset(hid_t group, const std::string& where, const char* name, hid_t mem_type,
+                 void* data, size_t count) {
+  if (count == 0) return;
+  Handle ds(H5Dopen2(group, name, H5P_DEFAULT), H5Dclose);
+  if (!ds.ok() || H5Dread(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+    THROW_USER_ERROR("cannot read dataset '", name, "' in ", where);
+}
+
+hid_t OpenGroup(hid_t file, const std::string& name, const fs::path& path,
+                const std::string& what) {
+  // H5Lexists fails on a missing intermediate group, so check each prefix.
+  size_t pos = 0;
+  while (true) {
+    pos = name.find('/', pos + 1);
+    const std::string prefix = name.substr(0, pos);
+    if (prefix.empty() || H5Lexists(file, prefix.c_str(), H5P_DEFAULT) <= 0)
+      THROW_USER_ERROR(what, " '", name, "' not found in ", path.string());
+    if (pos == std::string::npos) break;
+  }
+  const hid_t g = H5Gopen2(file, name.c_str(), H5P_DEFAULT);
+  if (g < 0) THROW_USER_ERROR("cannot open ", what, " '", name, "' in ", path.string());
+  return g;
+}
+
+}  // namespace
+
+FeatureFileWriter::FeatureFileWriter(const fs::path& path) : path_(path) {
+  file_ = CreateFile(path);
+}
+
+FeatureFileWriter::~FeatureFileWriter() {
+  if (file_ >= 0) H5Fclose(file_);
+}
+
+void FeatureFileWriter::Close() {
+  THROW_CHECK_GE(file_, 0, "file already closed");
+  const herr_t st = H5Fclose(file_);
+  file_ = -1;
+  if (st < 0) THROW_USER_ERROR("cannot close HDF5 file: ", path_.string());
+}
+
+void FeatureFileWriter::Write(const std::string& name, const Features& f) {
+  THROW_CHECK_GE(file_, 0, "file already closed");
+  const int n = f.size();
+  THROW_CHECK(n == 0 || (f.keypoints.cols == 2 && f.keypoints.type() == CV_32F), "keypoints");
+  THROW_CHECK(f.scores.empty() || int(f.scores.total()) == n, "scores size");
+  THROW_CHECK(f.descriptors.empty() || f.descriptors.rows == n, "descriptor rows");
+  Handle g(CreateGroup(file_, name, path_), H5Gclose);
+  const cv::Mat kp = n ? f.keypoints.clone() : cv::Mat(0, 2, CV_32F);
+  WriteDataset(g.get(), "keypoints", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT,
+               {hsize_t(n), 2}, kp.ptr(), path_);
+  // hloc stores descriptors transposed, [D,N].
+  const int d = f.descriptors.cols;
+  const bool binary = f.descriptors.type() == CV_8U;
+  cv::Mat dt;
+  if (n > 0 && d > 0) cv::transpose(f.descriptors, dt);
+  WriteDataset(g.get(), "descriptors", binary ? H5T_STD_U8LE : H5T_IEEE_F32LE,
+               binary ? H5T_NATIVE_UINT8 : H5T_NATIVE_FLOAT, {hsize_t(d), hsize_t(n)},
+               dt.empty() ? nullptr : dt.ptr(), path_);
+  std::vector<float> scores(n, 1.0f);
+  for (int i = 0; i < n && !f.scores.empty(); ++i) scores[i] = f.scores.at<float>(i);
+  WriteDataset(g.get(), "scores", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {hsize_t(n)},
+               scores.data(), path_);
+  const int64_t size[2] = {f.image_size.width, f.image_size.height};
+  WriteDataset(g.get(), "image_size", H5T_STD_I64LE, H5T_NATIVE_INT64, {2}, size, path_);
+}
+
+MatchFileWriter::MatchFileWriter(const fs::path& path) : path_(path) {
+  file_ = CreateFile(path);
+}
+
+MatchFileWriter::~MatchFileWriter() {
+  if (file_ >= 0) H5Fclose(file_);
+}
+
+void MatchFileWriter::Close() {
+  THROW_CHECK_GE(file_, 0, "file already closed");
+  const herr_t st = H5Fclose(file_);
+  file_ = -1;
+  if (st < 0) THROW_USER_ERROR("cannot close HDF5 file: ", path_.string());
+}
+
+void MatchFileWriter::Write(const std::string& name0, const std::string& name1,
+                            const Matches& m) {
+  THROW_CHECK_GE(file_, 0, "file already closed");
+  THROW_CHECK_EQ(m.matches0.size(), m.scores0.size());
+  Handle g(CreateGroup(file_, PairKey(name0, name1), path_), H5Gclose);
+  std::vector<int32_t> idx(m.matches0.begin(), m.matches0.end());
+  const hsize_t n = idx.size();
+  WriteDataset(g.get(), "matches0", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, idx.data(), path_);
+  WriteDataset(g.get(), "matching_scores0", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n},
+               m.scores0.data(), path_);
+}
+
+std::string PairKey(const std::string& name0, const std::string& name1) {
+  std::string a = name0, b = name1;
+  std::replace(a.begin(), a.end(), '/', '-');
+  std::replace(b.begin(), b.end(), '/', '-');
+  return a + "/" + b;
+}
+
+namespace {
+
+herr_t CollectFeatureGroups(hid_t group, const char* name, const H5L_info_t* info,
+                            void* op_data) {
+  auto* names = static_cast<std::vector<std::string>*>(op_data);
+  const std::string n = name;
+  const std::string suffix = "keypoints";
+  if (n == suffix) {
+    names->push_back("");  // keypoints at the root: an unnamed group, ignored below
+  } else if (n.size() > suffix.size() + 1 &&
+             n.compare(n.size() - suffix.size() - 1, std::string::npos, "/" + suffix) == 0) {
+    names->push_back(n.substr(0, n.size() - suffix.size() - 1));
+  }
+  return 0;
+}
+
+}  // namespace
+
+std::vector<std::string> ListFeatureNames(const fs::path& path) {
+  Handle f(OpenFile(path), H5Fclose);
+  std::vector<std::string> names;
+  if (H5Lvisit(f.get(), H5_INDEX_NAME, H5_ITER_INC, CollectFeatureGroups, &names) < 0)
+    THROW_USER_ERROR("cannot list the contents of ", path.string());
+  names.erase(std::remove(names.begin(), names.end(), std::string()), names.end());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+Features ReadFeatures(const fs::path& path, const std::string& name) {
+  Handle f(OpenFile(path), H5Fclose);
+  Handle g(OpenGroup(f.get(), name, path, "image"), H5Gclose);
+  const std::string where = "'" + name + "' of " + path.string();
+  Features out;
+  const Dataset kd = InspectDataset(g.get(), where, "keypoints");
+  if (kd.dims.size() != 2 || kd.dims[1] != 2)
+    THROW_USER_ERROR("keypoints must be [N,2] in ", where);
+  const int n = int(kd.dims[0]);
+  out.keypoints.create(n, 2, CV_32F);
+  ReadDataset(g.get(), where, "keypoints", H5T_NATIVE_FLOAT, out.keypoints.ptr(), 2 * n);
+
+  out.scores = cv::Mat(n, 1, CV_32F, cv::Scalar(1.0f));
+  if (H5Lexists(g.get(), "scores", H5P_DEFAULT) > 0) {
+    const Dataset sd = InspectDataset(g.get(), where, "scores");
+    hsize_t total = 1;
+    for (hsize_t d : sd.dims) total *= d;
+    if (total != hsize_t(n)) THROW_USER_ERROR("scores must have N=", n, " values in ", where);
+    ReadDataset(g.get(), where, "scores", H5T_NATIVE_FLOAT, out.scores.ptr(), n);
+  }
+
+  if (H5Lexists(g.get(), "descriptors", H5P_DEFAULT) > 0) {
+    const Dataset dd = InspectDataset(g.get(), where, "descriptors");
+    if (dd.dims.size() != 2 || dd.dims[1] != hsize_t(n))
+      THROW_USER_ERROR("descriptors must be [D,N] with N=", n, " in ", where);
+    const int d = int(dd.dims[0]);
+    cv::Mat dt(d, n, dd.integer_u8 ? CV_8U : CV_32F);
+    ReadDataset(g.get(), where, "descriptors",
+                dd.integer_u8 ? H5T_NATIVE_UINT8 : H5T_NATIVE_FLOAT, dt.ptr(), size_t(d) * n);
+    if (n > 0 && d > 0) {
+      cv::transpose(dt, out.descriptors);
+    } else {
+      out.descriptors.create(n, d, dt.type());
+    }
+  } else {
+    out.descriptors.create(n, 0, CV_32F);
+  }
+
+  if (H5Lexists(g.get(), "image_size", H5P_DEFAULT) > 0) {
+    const Dataset id = InspectDataset(g.get(), where, "image_size");
+    if (id.dims.size() != 1 || id.dims[0] != 2)
+      THROW_USER_ERROR("image_size must have 2 values in ", where);
+    int64_t size[2];
+    ReadDataset(g.get(), where, "image_size", H5T_NATIVE_INT64, size, 2);
+    out.image_size = cv::Size(int(size[0]), int(size[1]));
+  }
+  return out;
+}
+
+Matches ReadMatches(const fs::path& path, const std::string& name0, const std::string& name1) {
+  Handle f(OpenFile(path), H5Fclose);
+  const std::string key = PairKey(name0, name1);
+  Handle g(OpenGroup(f.get(), key, path, "pair"), H5Gclose);
+  const std::string where = "pair '" + key + "' of " + path.string();
+  const Dataset md = InspectDataset(g.get(), where, "matches0");
+  if (md.dims.size() != 1) THROW_USER_ERROR("matches0 must be [N0] in ", where);
+  const size_t n = md.dims[0];
+  Matches out;
+  out.matches0.resize(n);
+  ReadDataset(g.get(), where, "matches0", H5T_NATIVE_INT, out.matches0.data(), n);
+  out.scores0.assign(n, 0.0f);
+  if (H5Lexists(g.get(), "matching_scores0", H5P_DEFAULT) > 0) {
+    const Dataset sd = InspectDataset(g.get(), where, "matching_scores0");
+    if (sd.dims.size() != 1 || sd.dims[0] != n)
+      THROW_USER_ERROR("matching_scores0 must be [N0] in ", where);
+    ReadDataset(g.get(), where, "matching_scores0", H5T_NATIVE_FLOAT, out.scores0.data(), n);
+  }
+  return out;
+}
+
+void WriteFeaturesFile(const fs::path& path,
+                       const std::vector<std::pair<std::string, Features>>& features) {
+  WriteFileAtomically(path, [&](const fs::path& tmp) {
+    FeatureFileWriter w(tmp);
+    for (const auto& [name, f] : features) w.Write(name, f);
+    w.Close();
+  });
+}
+
+}  // namespace traqpoint

@@ -1,0 +1,109 @@
+// Round trips of the hloc-layout HDF5 files, and their errors.
+#include "traqpoint/features/h5io.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("traqpoint_h5io_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+Features MakeFeatures(int n, int d, bool binary, int seed) {
+  cv::RNG rng(seed);
+  Features f;
+  f.keypoints.create(n, 2, CV_32F);
+  f.scores.create(n, 1, CV_32F);
+  f.descriptors.create(n, d, binary ? CV_8U : CV_32F);
+  if (n > 0) {
+    rng.fill(f.keypoints, cv::RNG::UNIFORM, 0, 100);
+    rng.fill(f.scores, cv::RNG::UNIFORM, 0, 1);
+    rng.fill(f.descriptors, cv::RNG::UNIFORM, 0, binary ? 256 : 1);
+  }
+  f.image_size = cv::Size(640, 480);
+  return f;
+}
+
+bool Equal(const cv::Mat& a, const cv::Mat& b) {
+  return a.size() == b.size() && a.type() == b.type() &&
+         (a.empty() || cv::norm(a, b, cv::NORM_INF) == 0);
+}
+
+TEST(H5io, FeaturesRoundTripWithNestedNamesAndBinary) {
+  const fs::path dir = TempDir("features");
+  const fs::path path = dir / "features.h5";
+  const Features a = MakeFeatures(17, 8, false, 1);
+  const Features b = MakeFeatures(5, 32, true, 2);
+  const Features empty = MakeFeatures(0, 8, false, 3);
+  WriteFeaturesFile(path, {{"scene/a.jpg", a}, {"scene/deeper/b.png", b}, {"c.jpg", empty}});
+  EXPECT_EQ(ListFeatureNames(path),
+            (std::vector<std::string>{"c.jpg", "scene/a.jpg", "scene/deeper/b.png"}));
+  const Features ra = ReadFeatures(path, "scene/a.jpg");
+  EXPECT_TRUE(Equal(ra.keypoints, a.keypoints));
+  EXPECT_TRUE(Equal(ra.scores, a.scores));
+  EXPECT_TRUE(Equal(ra.descriptors, a.descriptors));
+  EXPECT_EQ(ra.image_size, a.image_size);
+  const Features rb = ReadFeatures(path, "scene/deeper/b.png");
+  EXPECT_TRUE(rb.binary());
+  EXPECT_TRUE(Equal(rb.descriptors, b.descriptors));
+  const Features rc = ReadFeatures(path, "c.jpg");
+  EXPECT_EQ(rc.size(), 0);
+  EXPECT_EQ(rc.descriptors.cols, 8);
+  // No temporary files are left behind.
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1);
+}
+
+TEST(H5io, MatchesRoundTripUsesHlocPairKeys) {
+  const fs::path path = TempDir("matches") / "matches.h5";
+  Matches m;
+  m.matches0 = {3, -1, 0, 7};
+  m.scores0 = {0.9f, 0.0f, 0.5f, 0.25f};
+  {
+    MatchFileWriter w(path);
+    w.Write("a/x.jpg", "b/y.jpg", m);
+    EXPECT_THROW(w.Write("a/x.jpg", "b/y.jpg", m), std::exception);  // duplicate
+    w.Close();
+  }
+  EXPECT_EQ(PairKey("a/x.jpg", "b/y.jpg"), "a-x.jpg/b-y.jpg");
+  const Matches r = ReadMatches(path, "a/x.jpg", "b/y.jpg");
+  EXPECT_EQ(r.matches0, m.matches0);
+  EXPECT_EQ(r.scores0, m.scores0);
+  EXPECT_THROW(ReadMatches(path, "b/y.jpg", "a/x.jpg"), std::exception);
+}
+
+TEST(H5io, ErrorsNameTheFile) {
+  const fs::path dir = TempDir("errors");
+  try {
+    ReadFeatures(dir / "missing.h5", "a");
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.h5"), std::string::npos) << e.what();
+  }
+  std::ofstream(dir / "junk.h5") << "not hdf5";
+  EXPECT_THROW(ListFeatureNames(dir / "junk.h5"), std::exception);
+  WriteFeaturesFile(dir / "f.h5", {{"a", MakeFeatures(2, 4, false, 1)}});
+  try {
+    ReadFeatures(dir / "f.h5", "nope/b");
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("nope/b"), std::string::npos) << e.what();
+  }
+  // A failing writer leaves no file.
+  EXPECT_THROW(WriteFeaturesFile(dir / "g.h5", {{"a", MakeFeatures(2, 4, false, 1)},
+                                                 {"a", MakeFeatures(2, 4, false, 1)}}),
+               std::exception);
+  EXPECT_FALSE(fs::exists(dir / "g.h5"));
+}
+
+}  // namespace
+}  // namespace traqpoint

@@ -1,0 +1,191 @@
+// Matchers: dual-softmax, mutual NN and ratio test in libtorch; Hamming for binary descriptors.
+#include "traqpoint/features/matcher.h"
+
+#include <torch/torch.h>
+
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
+
+#include "traqpoint/features/dense_match.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+
+bool MatcherOptions::Check() const {
+  if (method != "dual-softmax" && method != "mnn" && method != "ratio" &&
+      method != "hamming-ratio" && method != "hamming-mnn")
+    THROW_USER_ERROR("--matcher: unknown method '", method,
+                     "' (known: dual-softmax, mnn, ratio, hamming-ratio, hamming-mnn)");
+  if (!(temperature > 0.0f)) THROW_USER_ERROR("matcher: temperature must be > 0");
+  if (!(min_probability >= 0.0f && min_probability <= 1.0f))
+    THROW_USER_ERROR("matcher: min_probability must be in [0,1], got ", min_probability);
+  if (!(ratio > 0.0f && ratio <= 1.0f))
+    THROW_USER_ERROR("--ratio must be in (0,1], got ", ratio);
+  return true;
+}
+
+namespace {
+
+DenseMatches Empty(int64_t n) {
+  return {torch::full({n}, -1, torch::kLong), torch::zeros({n}, torch::kFloat)};
+}
+
+void CheckPair(const torch::Tensor& d0, const torch::Tensor& d1) {
+  THROW_CHECK_EQ(d0.dim(), 2, "descriptors must be [N,D]");
+  THROW_CHECK_EQ(d1.dim(), 2, "descriptors must be [N,D]");
+  THROW_CHECK_EQ(d0.size(1), d1.size(1), "descriptor dimensions differ");
+}
+
+// Keeps i -> best1[i] when best0[best1[i]] == i.
+torch::Tensor MutualMask(const torch::Tensor& best1, const torch::Tensor& best0) {
+  const torch::Tensor back = best0.index_select(0, best1);
+  return back == torch::arange(best1.size(0), best1.options());
+}
+
+}  // namespace
+
+torch::Tensor DualSoftmaxProbabilities(const torch::Tensor& d0, const torch::Tensor& d1,
+                                       float temperature) {
+  CheckPair(d0, d1);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor s = torch::mm(d0.to(torch::kFloat), d1.to(torch::kFloat).t()) * temperature;
+  return torch::softmax(s, 0) * torch::softmax(s, 1);
+}
+
+DenseMatches DualSoftmaxMatch(const torch::Tensor& d0, const torch::Tensor& d1,
+                              float temperature, float min_prob) {
+  CheckPair(d0, d1);
+  const int64_t n = d0.size(0), m = d1.size(0);
+  if (n == 0 || m == 0) return Empty(n);
+  torch::NoGradGuard no_grad;
+  // Scaling d0 (N*D values) is cheaper than scaling S (N*M values).
+  torch::Tensor s = torch::mm(d0.to(torch::kFloat) * temperature, d1.to(torch::kFloat).t());
+  const torch::Tensor lse_rows = torch::logsumexp(s, 1, true);  // [N,1]
+  const torch::Tensor lse_cols = torch::logsumexp(s, 0, true);  // [1,M]
+  // log P = (S - lse_rows) + (S - lse_cols), in place to avoid another N*M buffer.
+  s.mul_(2).sub_(lse_rows).sub_(lse_cols);
+  const auto row = s.max(1);
+  const torch::Tensor best1 = std::get<1>(row);
+  const torch::Tensor best0 = std::get<1>(s.max(0));
+  const torch::Tensor prob = std::get<0>(row).exp();
+  const torch::Tensor keep = MutualMask(best1, best0) & (prob >= min_prob);
+  return {torch::where(keep, best1, torch::full_like(best1, -1)),
+          torch::where(keep, prob, torch::zeros_like(prob))};
+}
+
+DenseMatches MutualNearestMatch(const torch::Tensor& d0, const torch::Tensor& d1) {
+  CheckPair(d0, d1);
+  const int64_t n = d0.size(0), m = d1.size(0);
+  if (n == 0 || m == 0) return Empty(n);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor s = torch::mm(d0.to(torch::kFloat), d1.to(torch::kFloat).t());
+  const auto row = s.max(1);
+  const torch::Tensor best1 = std::get<1>(row);
+  const torch::Tensor keep = MutualMask(best1, std::get<1>(s.max(0)));
+  return {torch::where(keep, best1, torch::full_like(best1, -1)),
+          torch::where(keep, std::get<0>(row), torch::zeros_like(std::get<0>(row)))};
+}
+
+DenseMatches RatioMatch(const torch::Tensor& d0, const torch::Tensor& d1, float ratio,
+                        bool mutual) {
+  CheckPair(d0, d1);
+  const int64_t n = d0.size(0), m = d1.size(0);
+  if (n == 0 || m == 0) return Empty(n);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor a = d0.to(torch::kFloat), b = d1.to(torch::kFloat);
+  // Squared distances; clamped because the expansion can go slightly negative.
+  const torch::Tensor dist2 =
+      (a.pow(2).sum(1, true) + b.pow(2).sum(1).unsqueeze(0) - 2 * torch::mm(a, b.t()))
+          .clamp_min(0);
+  const auto top = torch::topk(dist2, std::min<int64_t>(2, m), 1, /*largest=*/false);
+  const torch::Tensor dist = std::get<0>(top).sqrt();
+  const torch::Tensor best1 = std::get<1>(top).select(1, 0).contiguous();
+  torch::Tensor r = torch::zeros({n}, torch::kFloat);
+  if (m >= 2) r = dist.select(1, 0) / dist.select(1, 1).clamp_min(1e-12);
+  torch::Tensor keep = r < ratio;
+  if (mutual) keep = keep & MutualMask(best1, std::get<1>(dist2.min(0)));
+  return {torch::where(keep, best1, torch::full_like(best1, -1)),
+          torch::where(keep, 1 - r, torch::zeros_like(r))};
+}
+
+namespace {
+
+// Hamming-distance matching of binary descriptors with OpenCV's brute-force matcher.
+Matches MatchBinary(const cv::Mat& desc0, const cv::Mat& desc1, const MatcherOptions& o) {
+  Matches out;
+  out.matches0.assign(desc0.rows, -1);
+  out.scores0.assign(desc0.rows, 0.0f);
+  if (desc0.rows == 0 || desc1.rows == 0) return out;
+  const bool ratio_test = o.method == "ratio" || o.method == "hamming-ratio";
+  cv::BFMatcher bf(cv::NORM_HAMMING);
+  std::vector<std::vector<cv::DMatch>> knn;
+  bf.knnMatch(desc0, desc1, knn, 2);
+  std::vector<int> back(desc1.rows, -1);
+  if (o.mutual || !ratio_test) {
+    std::vector<cv::DMatch> rev;
+    bf.match(desc1, desc0, rev);
+    for (const auto& mt : rev) back[mt.queryIdx] = mt.trainIdx;
+  }
+  const int bits = desc0.cols * 8;
+  for (const auto& cand : knn) {
+    if (cand.empty()) continue;
+    const cv::DMatch& best = cand[0];
+    float r = 0.0f;
+    if (cand.size() > 1) r = best.distance / std::max(cand[1].distance, 1e-6f);
+    if (ratio_test && r >= o.ratio) continue;
+    if ((o.mutual || !ratio_test) && back[best.trainIdx] != best.queryIdx) continue;
+    out.matches0[best.queryIdx] = best.trainIdx;
+    out.scores0[best.queryIdx] = ratio_test ? 1.0f - r : 1.0f - best.distance / bits;
+  }
+  return out;
+}
+
+torch::Tensor MatToTensor(const cv::Mat& m) {
+  THROW_CHECK_EQ(m.type(), CV_32F, "float descriptors expected");
+  const cv::Mat c = m.isContinuous() ? m : m.clone();
+  return torch::from_blob(const_cast<float*>(c.ptr<float>()), {c.rows, c.cols}, torch::kFloat)
+      .clone();
+}
+
+}  // namespace
+
+Matches MatchDescriptors(const cv::Mat& desc0, const cv::Mat& desc1,
+                         const MatcherOptions& options) {
+  options.Check();
+  if (desc0.type() != desc1.type())
+    THROW_USER_ERROR("cannot match descriptors of different types (binary vs float)");
+  if (!desc0.empty() && !desc1.empty() && desc0.cols != desc1.cols)
+    THROW_USER_ERROR("cannot match descriptors of different sizes: ", desc0.cols, " vs ",
+                     desc1.cols);
+  const bool binary = desc0.type() == CV_8U;
+  if (binary) {
+    if (options.method == "dual-softmax")
+      THROW_USER_ERROR("--matcher dual-softmax needs float descriptors; binary descriptors "
+                       "(ORB, AKAZE) match with hamming-ratio or mnn");
+    return MatchBinary(desc0, desc1, options);
+  }
+  if (options.method.rfind("hamming", 0) == 0)
+    THROW_USER_ERROR("--matcher ", options.method, " needs binary descriptors");
+  Matches out;
+  out.matches0.assign(desc0.rows, -1);
+  out.scores0.assign(desc0.rows, 0.0f);
+  if (desc0.rows == 0 || desc1.rows == 0) return out;
+  const torch::Tensor a = MatToTensor(desc0), b = MatToTensor(desc1);
+  DenseMatches dm;
+  if (options.method == "dual-softmax") {
+    dm = DualSoftmaxMatch(a, b, options.temperature, options.min_probability);
+  } else if (options.method == "mnn") {
+    dm = MutualNearestMatch(a, b);
+  } else {
+    dm = RatioMatch(a, b, options.ratio, options.mutual);
+  }
+  const auto m = dm.matches0.accessor<int64_t, 1>();
+  const auto s = dm.scores0.accessor<float, 1>();
+  for (int i = 0; i < desc0.rows; ++i) {
+    out.matches0[i] = static_cast<int>(m[i]);
+    out.scores0[i] = s[i];
+  }
+  return out;
+}
+
+}  // namespace traqpoint

@@ -1,0 +1,90 @@
+// TraqPoint inference: image -> network input -> score map -> keypoints and descriptors.
+#include "traqpoint/features/traqpoint_extractor.h"
+
+#include <torch/torch.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "traqpoint/features/baselines.h"
+#include "traqpoint/model/model_io.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+
+torch::Tensor ImageToTensor(const cv::Mat& image) {
+  if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
+  if (image.depth() != CV_8U) THROW_USER_ERROR("extractor needs an 8-bit image");
+  cv::Mat rgb;
+  switch (image.channels()) {
+    case 1: cv::cvtColor(image, rgb, cv::COLOR_GRAY2RGB); break;
+    case 3: cv::cvtColor(image, rgb, cv::COLOR_BGR2RGB); break;
+    case 4: cv::cvtColor(image, rgb, cv::COLOR_BGRA2RGB); break;
+    default: THROW_USER_ERROR("extractor: unsupported channel count ", image.channels());
+  }
+  const torch::Tensor t =
+      torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kUInt8).clone();
+  return t.permute({2, 0, 1}).unsqueeze(0).to(torch::kFloat).div_(255.0f).contiguous();
+}
+
+TraqPointExtractor::TraqPointExtractor(TraqPoint model, const ExtractorOptions& options,
+                                       DetectOptions detect)
+    : model_(std::move(model)), options_(options), detect_(detect) {
+  options_.Check();
+  detect_.top_k = options_.max_keypoints;
+  detect_.score_threshold = options_.score_threshold;
+  detect_.Check();
+  model_->eval();
+}
+
+std::string TraqPointExtractor::name() const { return model_->config().name; }
+
+Features TraqPointExtractor::Extract(const cv::Mat& image) {
+  if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
+  torch::NoGradGuard no_grad;
+  float sx = 1, sy = 1;  // --resize step (original -> resized)
+  const cv::Mat resized = ResizeLongSide(image, options_.resize, &sx, &sy);
+  torch::Tensor x = ImageToTensor(resized);
+  const int w = resized.cols, h = resized.rows;
+  int nw = 0, nh = 0;
+  RoundedSize(w, h, 32, &nw, &nh);
+  if (nw != w || nh != h) {
+    x = torch::upsample_bilinear2d(x, {nh, nw}, /*align_corners=*/false);
+  }
+  const torch::Tensor scores = torch::sigmoid(model_->DetectorLogits(x));
+  const Detections det = SoftDetect(scores, detect_);
+  const DenseOutput dense = model_->Describe(x);
+
+  const torch::Tensor valid = det.valid[0];
+  const torch::Tensor kpts = det.keypoints[0].index({valid});  // [N,2] in net pixels
+  const torch::Tensor kscores = det.scores[0].index({valid});
+  // The reference samples descriptors at its (quirky) pixel coordinates; default mode
+  // samples at the refined point itself.
+  torch::Tensor sample_at = kpts;
+  if (options_.reference_coordinate_quirk) {
+    sample_at = kpts * torch::tensor({float(nw) / float(nw - 1), float(nh) / float(nh - 1)});
+  }
+  const torch::Tensor desc =
+      SampleDescriptors(dense.descriptors, sample_at.unsqueeze(0), nw, nh)[0];  // [N,D]
+  torch::Tensor out_kpts =
+      MapToOriginal(kpts, nw, nh, w, h, options_.reference_coordinate_quirk);
+  if (sx != 1.0f || sy != 1.0f) {
+    out_kpts = (out_kpts + 0.5f) * torch::tensor({sx, sy}) - 0.5f;
+  }
+  out_kpts = out_kpts.contiguous();
+  const torch::Tensor d = desc.contiguous();
+  const torch::Tensor s = kscores.contiguous();
+  const int n = int(out_kpts.size(0)), dim = int(d.size(1));
+  Features f;
+  f.image_size = image.size();
+  f.keypoints = cv::Mat(n, 2, CV_32F, out_kpts.data_ptr<float>()).clone();
+  f.scores = cv::Mat(n, 1, CV_32F, s.data_ptr<float>()).clone();
+  f.descriptors = cv::Mat(n, dim, CV_32F, d.data_ptr<float>()).clone();
+  return f;
+}
+
+std::unique_ptr<Extractor> CreateTraqPointExtractor(const ExtractorOptions& options) {
+  options.Check();
+  return std::make_unique<TraqPointExtractor>(ResolveModel(options.model), options);
+}
+
+}  // namespace traqpoint

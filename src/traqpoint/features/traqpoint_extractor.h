@@ -1,0 +1,34 @@
+// The TraqPoint extractor: model inference + soft detection + descriptor sampling.
+#pragma once
+
+#include <memory>
+
+#include "traqpoint/features/detect.h"
+#include "traqpoint/features/extractor.h"
+#include "traqpoint/model/traqpoint.h"
+
+namespace traqpoint {
+
+// Runs `model` (eval mode) on an 8-bit BGR/gray image: RGB in [0,1], optional long-side
+// resize (options.resize), bilinear resize to a multiple of 32, sigmoid of the detector
+// logits -> SoftDetect, descriptors sampled from the dense map; keypoints mapped back to the
+// input image (geometrically, or with the reference quirk).
+class TraqPointExtractor : public Extractor {
+ public:
+  TraqPointExtractor(TraqPoint model, const ExtractorOptions& options,
+                     DetectOptions detect = DetectOptions());
+  Features Extract(const cv::Mat& image) override;
+  std::string name() const override;
+  std::string default_matcher() const override { return "dual-softmax"; }
+  TraqPoint model() { return model_; }
+
+ private:
+  TraqPoint model_;
+  ExtractorOptions options_;
+  DetectOptions detect_;
+};
+
+// cv::Mat (8-bit BGR/BGRA/gray) -> [1,3,H,W] float RGB in [0,1].
+torch::Tensor ImageToTensor(const cv::Mat& image);
+
+}  // namespace traqpoint
