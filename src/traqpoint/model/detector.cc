@@ -1,0 +1,94 @@
+// Keypoint branch: the policy network (RDD/ALIKE-style multi-scale conv net, logits at full
+// resolution).
+#include "traqpoint/model/modules.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+namespace nn = torch::nn;
+namespace F = torch::nn::functional;
+
+namespace {
+nn::Conv2d Conv3x3(int in, int out) {
+  return nn::Conv2d(nn::Conv2dOptions(in, out, 3).padding(1).bias(false));
+}
+nn::Conv2d Conv1x1(int in, int out, bool bias = false) {
+  return nn::Conv2d(nn::Conv2dOptions(in, out, 1).bias(bias));
+}
+torch::Tensor Upsample(const torch::Tensor& x, int64_t h, int64_t w) {
+  return F::interpolate(x, F::InterpolateFuncOptions()
+                               .size(std::vector<int64_t>{h, w})
+                               .mode(torch::kBilinear)
+                               .align_corners(true));
+}
+// conv -> BatchNorm. In eval mode the BatchNorm is folded into the conv (one pass over the
+// full-resolution maps instead of two); in training mode it uses batch statistics.
+torch::Tensor ConvBn(const torch::Tensor& x, nn::Conv2d& conv, nn::BatchNorm2d& bn) {
+  if (bn->is_training()) return bn(conv(x));
+  const double eps = bn->options.eps();
+  auto scale = bn->weight * (bn->running_var + eps).rsqrt();
+  auto w = conv->weight * scale.view({-1, 1, 1, 1});
+  auto b = bn->bias - bn->running_mean * scale;
+  return torch::conv2d(x, w, b, conv->options.stride(), 1);
+}
+}  // namespace
+
+ConvBlockImpl::ConvBlockImpl(int in_ch, int out_ch) {
+  conv1 = register_module("conv1", Conv3x3(in_ch, out_ch));
+  bn1 = register_module("bn1", nn::BatchNorm2d(out_ch));
+  conv2 = register_module("conv2", Conv3x3(out_ch, out_ch));
+  bn2 = register_module("bn2", nn::BatchNorm2d(out_ch));
+}
+
+torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
+  auto y = torch::relu(ConvBn(x, conv1, bn1));
+  return torch::relu(ConvBn(y, conv2, bn2));
+}
+
+ResBlockImpl::ResBlockImpl(int in_ch, int out_ch) {
+  conv1 = register_module("conv1", Conv3x3(in_ch, out_ch));
+  bn1 = register_module("bn1", nn::BatchNorm2d(out_ch));
+  conv2 = register_module("conv2", Conv3x3(out_ch, out_ch));
+  bn2 = register_module("bn2", nn::BatchNorm2d(out_ch));
+  downsample = register_module("downsample", Conv1x1(in_ch, out_ch, /*bias=*/true));
+}
+
+torch::Tensor ResBlockImpl::forward(const torch::Tensor& x) {
+  auto y = torch::relu(ConvBn(x, conv1, bn1));
+  y = ConvBn(y, conv2, bn2);
+  return torch::relu(y + downsample(x));
+}
+
+DetectorImpl::DetectorImpl(const DetectorConfig& cfg) {
+  const auto& c = cfg.block_dims;
+  THROW_CHECK_EQ(c.size(), size_t(4));
+  block1 = register_module("block1", ConvBlock(3, c[0]));
+  block2 = register_module("block2", ResBlock(c[0], c[1]));
+  block3 = register_module("block3", ResBlock(c[1], c[2]));
+  block4 = register_module("block4", ResBlock(c[2], c[3]));
+  conv1 = register_module("conv1", Conv1x1(c[0], cfg.head_dim));
+  conv2 = register_module("conv2", Conv1x1(c[1], cfg.head_dim));
+  conv3 = register_module("conv3", Conv1x1(c[2], cfg.head_dim));
+  conv4 = register_module("conv4", Conv1x1(c[3], cfg.head_dim));
+  policy_head = register_module("policy_head", Conv1x1(4 * cfg.head_dim, 1));
+}
+
+torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
+  const int64_t h = rgb01.size(2), w = rgb01.size(3);
+  THROW_CHECK(h % 32 == 0 && w % 32 == 0, "detector input must be a multiple of 32, got ", h,
+              "x", w);
+  auto x1 = block1(rgb01);                          // stride 1
+  auto x2 = block2(torch::max_pool2d(x1, 2, 2));    // stride 2
+  auto x3 = block3(torch::max_pool2d(x2, 4, 4));    // stride 8
+  auto x4 = block4(torch::max_pool2d(x3, 4, 4));    // stride 32
+  // policy_head(cat(f1, up(f2), up(f3), up(f4))) with a bias-free 1x1 head equals
+  // sum_k up(W_k * f_k), because bilinear upsampling is linear: applying each slice of the
+  // head before upsampling moves 1 instead of head_dim channels at full resolution.
+  auto wk = policy_head->weight.chunk(4, 1);
+  auto s1 = torch::conv2d(torch::relu(conv1(x1)), wk[0]);
+  auto s2 = torch::conv2d(torch::relu(conv2(x2)), wk[1]);
+  auto s3 = torch::conv2d(torch::relu(conv3(x3)), wk[2]);
+  auto s4 = torch::conv2d(torch::relu(conv4(x4)), wk[3]);
+  return s1 + Upsample(s2, h, w) + Upsample(s3, h, w) + Upsample(s4, h, w);
+}
+
+}  // namespace traqpoint

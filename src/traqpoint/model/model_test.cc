@@ -1,0 +1,284 @@
+// Tests of the TraqPoint network: presets and config JSON, module output shapes, reference
+// key names and shapes, GELU gradients, position encoding and deformable attention.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+
+#include "traqpoint/model/config.h"
+#include "traqpoint/model/traqpoint.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/json.h"
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(ModelConfig, PresetsRoundTripThroughJson) {
+  const auto names = ModelConfig::PresetNames();
+  ASSERT_GE(names.size(), 4u);
+  for (const auto& name : names) {
+    const ModelConfig c = ModelConfig::Preset(name);
+    EXPECT_EQ(c.name, name);
+    EXPECT_NO_THROW(c.Check());
+    const Json j = c.ToJson();
+    const ModelConfig d = ModelConfig::FromJson(Json::parse(j.dump()));
+    EXPECT_EQ(d.ToJson(), j) << name;
+  }
+}
+
+TEST(ModelConfig, BasePresetIsTheReferenceArchitecture) {
+  const ModelConfig c = ModelConfig::Preset("traqpoint-b");
+  EXPECT_EQ(c.backbone.type, "convnext");
+  EXPECT_EQ(c.backbone.depths, (std::vector<int>{3, 3, 27, 3}));
+  EXPECT_EQ(c.backbone.dims, (std::vector<int>{128, 256, 512, 1024}));
+  EXPECT_EQ(c.encoder.num_layers, 4);
+  EXPECT_EQ(c.encoder.num_heads, 8);
+  EXPECT_EQ(c.encoder.num_points, 8);
+  EXPECT_EQ(c.encoder.num_levels, 4);
+  EXPECT_EQ(c.encoder.d_model, 256);
+  EXPECT_EQ(c.encoder.ffn_dim, 1024);
+  EXPECT_EQ(c.descriptor_dim, 256);
+}
+
+TEST(ModelConfig, CheckRejectsBadValuesNamingTheField) {
+  ModelConfig c = ModelConfig::Preset("traqpoint-s");
+  c.descriptor_dim = 100;
+  try {
+    c.Check();
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("descriptor_dim"), std::string::npos) << e.what();
+  }
+  c = ModelConfig::Preset("traqpoint-s");
+  c.encoder.num_heads = 3;
+  EXPECT_THROW(c.Check(), Error);
+  c = ModelConfig::Preset("traqpoint-s");
+  c.backbone.type = "vit";
+  EXPECT_THROW(c.Check(), Error);
+  try {
+    ModelConfig::Preset("traqpoint-xl");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("traqpoint-s"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ModelConfig, FromJsonStartsFromTheNamedPreset) {
+  const ModelConfig c = ModelConfig::FromJson({{"name", "traqpoint-t"}});
+  EXPECT_EQ(c.ToJson(), ModelConfig::Preset("traqpoint-t").ToJson());
+  EXPECT_THROW(ModelConfig::FromJson({{"encoder", {{"d_model", "x"}}}}), Error);
+}
+
+// Gradient of GeluErf on a permuted (non-contiguous) tensor against central differences.
+TEST(Gelu, GradientMatchesFiniteDifferencesOnNonContiguousInput) {
+  torch::manual_seed(3);
+  auto base = torch::randn({2, 5, 4, 3}, torch::kFloat64);
+  auto x = base.permute({0, 2, 3, 1}).detach().requires_grad_(true);  // non-contiguous
+  ASSERT_FALSE(x.is_contiguous());
+  auto w = torch::randn({2, 4, 3, 5}, torch::kFloat64).permute({0, 1, 2, 3});
+  auto y = (GeluErf(x) * w).sum();
+  y.backward();
+  const double eps = 1e-6;
+  auto xp = x.detach() + eps, xm = x.detach() - eps;
+  auto fd = (GeluErf(xp) - GeluErf(xm)) / (2 * eps) * w;
+  EXPECT_LT((x.grad() - fd).abs().max().item<double>(), 1e-6);
+  // And in float32 through a permuted grad, the case that breaks libtorch 1.13's GELU.
+  auto xf = torch::randn({2, 6, 5, 4}).requires_grad_(true);
+  auto yf = GeluErf(xf.permute({0, 2, 3, 1}));
+  auto g = torch::randn({2, 4, 6, 5}).permute({0, 3, 1, 2});  // grad w.r.t. yf, non-contiguous
+  yf.backward(g);
+  auto xd = xf.detach().permute({0, 2, 3, 1});
+  auto expect = (0.5 * (1 + torch::erf(xd / std::sqrt(2.0))) +
+                 xd * torch::exp(-0.5 * xd * xd) / std::sqrt(2 * M_PI)) *
+                g;
+  EXPECT_LT((xf.grad().permute({0, 2, 3, 1}) - expect).abs().max().item<float>(), 1e-5);
+  // The value equals the exact GELU.
+  auto v = torch::linspace(-4, 4, 101);
+  EXPECT_LT((GeluErf(v) - torch::gelu(v)).abs().max().item<float>(), 1e-6);
+}
+
+TEST(PositionEncoding, MatchesDeformableDetrSine) {
+  auto pos = SinePositionEncoding(5, 7, 256, torch::kFloat32);
+  ASSERT_EQ(pos.sizes(), (std::vector<int64_t>{1, 256, 5, 7}));
+  // y channel 0 at row 0: sin((1-0.5)/5 * 2pi); channel 1: cos of the same.
+  EXPECT_NEAR(pos[0][0][0][0].item<float>(), std::sin(0.5 / 5 * 2 * M_PI), 1e-5);
+  EXPECT_NEAR(pos[0][1][0][0].item<float>(), std::cos(0.5 / 5 * 2 * M_PI), 1e-5);
+  // Channel 2: frequency 10000^(2/128).
+  EXPECT_NEAR(pos[0][2][0][0].item<float>(),
+              std::sin(0.5 / 5 * 2 * M_PI / std::pow(10000.0, 2.0 / 128)), 1e-5);
+  // x half starts at channel 128: column 3 of 7 sits at the centre -> sin(pi) = 0.
+  EXPECT_NEAR(pos[0][128][2][3].item<float>(), 0.0, 1e-5);
+  EXPECT_NEAR(pos[0][129][2][3].item<float>(), -1.0, 1e-5);
+}
+
+TEST(DeformableAttention, SamplesAtPixelCentresAndOffsets) {
+  torch::NoGradGuard no_grad;
+  // One level, one head, one point: with zero offsets each query samples its own pixel.
+  const int d = 8, h = 3, w = 4;
+  MSDeformAttn attn(d, 1, 1, 1);
+  attn->sampling_offsets->weight.zero_();
+  attn->sampling_offsets->bias.zero_();
+  auto value = torch::randn({1, h * w, d});
+  std::vector<std::pair<int64_t, int64_t>> shapes{{h, w}};
+  auto ref = EncoderReferencePoints(shapes, torch::kFloat32);
+  auto out = attn(torch::randn({1, h * w, d}), ref, value, shapes);
+  auto expect = attn->output_proj(attn->value_proj(value));
+  EXPECT_LT((out - expect).abs().max().item<float>(), 1e-5);
+  // An offset of +1 (in pixels) in x samples the right neighbour, zeros past the border.
+  attn->sampling_offsets->bias.copy_(torch::tensor({1.f, 0.f}));
+  out = attn(torch::randn({1, h * w, d}), ref, value, shapes);
+  auto v = attn->value_proj(value).view({h, w, d});
+  auto shifted = torch::zeros_like(v);
+  shifted.narrow(1, 0, w - 1).copy_(v.narrow(1, 1, w - 1));
+  expect = attn->output_proj(shifted.view({1, h * w, d}));
+  EXPECT_LT((out - expect).abs().max().item<float>(), 1e-5);
+}
+
+TEST(Detector, GlobalLogSoftmaxNormalisesOverAllPixels) {
+  auto logits = torch::randn({2, 1, 8, 6});
+  auto lp = GlobalLogSoftmax(logits);
+  auto sums = lp.exp().flatten(1).sum(1);
+  EXPECT_LT((sums - 1).abs().max().item<float>(), 1e-5);
+}
+
+// The detector folds BatchNorm in eval mode and applies the policy head before upsampling;
+// both are exact rewrites of the reference formulation computed here step by step.
+TEST(Detector, FastPathEqualsReferenceFormulation) {
+  torch::manual_seed(11);
+  Detector det(DetectorConfig{});
+  {
+    torch::NoGradGuard ng;
+    for (auto& b : det->buffers())
+      if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
+    for (auto& p : det->parameters()) p.normal_(0.0, 0.3);
+  }
+  auto naive = [&](const torch::Tensor& x) {
+    namespace F = torch::nn::functional;
+    auto b1 = det->block1;
+    auto x1 = torch::relu(b1->bn2(b1->conv2(torch::relu(b1->bn1(b1->conv1(x))))));
+    auto res = [](ResBlock& b, const torch::Tensor& in) {
+      auto y = torch::relu(b->bn1(b->conv1(in)));
+      return torch::relu(b->bn2(b->conv2(y)) + b->downsample(in));
+    };
+    auto x2 = res(det->block2, torch::max_pool2d(x1, 2, 2));
+    auto x3 = res(det->block3, torch::max_pool2d(x2, 4, 4));
+    auto x4 = res(det->block4, torch::max_pool2d(x3, 4, 4));
+    auto up = [&](const torch::Tensor& t) {
+      return F::interpolate(t, F::InterpolateFuncOptions()
+                                   .size(std::vector<int64_t>{x.size(2), x.size(3)})
+                                   .mode(torch::kBilinear)
+                                   .align_corners(true));
+    };
+    return det->policy_head(torch::cat({torch::relu(det->conv1(x1)), up(torch::relu(det->conv2(x2))),
+                                        up(torch::relu(det->conv3(x3))),
+                                        up(torch::relu(det->conv4(x4)))},
+                                       1));
+  };
+  auto img = torch::rand({2, 3, 64, 96});
+  for (bool train : {false, true}) {
+    det->train(train);
+    torch::NoGradGuard ng;
+    auto a = det->forward(img), b = naive(img);
+    EXPECT_LT((a - b).abs().max().item<float>(), 1e-4 * (1 + b.abs().max().item<float>()))
+        << "train=" << train;
+  }
+}
+
+void ExpectShapes(const std::string& preset, int64_t h, int64_t w) {
+  torch::NoGradGuard no_grad;
+  const ModelConfig cfg = ModelConfig::Preset(preset);
+  TraqPoint model(cfg);
+  model->eval();
+  auto img = torch::rand({2, 3, h, w});
+  auto dbg = model->DescribeDebug(img);
+  const auto& dims = cfg.backbone.dims;
+  ASSERT_EQ(dbg.backbone_levels.size(), dims.size());
+  for (size_t l = 0; l < dims.size(); ++l) {
+    const int64_t s = int64_t(4) << l;
+    EXPECT_EQ(dbg.backbone_levels[l].sizes(), (std::vector<int64_t>{2, dims[l], h / s, w / s}))
+        << preset << " level " << l;
+  }
+  const int d = cfg.encoder.d_model;
+  ASSERT_EQ(int(dbg.srcs.size()), cfg.encoder.num_levels);
+  int64_t total = 0;
+  for (int l = 0; l < cfg.encoder.num_levels; ++l) {
+    const int64_t s = int64_t(4) << l;
+    const int64_t hl = (h + s - 1) / s, wl = (w + s - 1) / s;
+    EXPECT_EQ(dbg.srcs[l].sizes(), (std::vector<int64_t>{2, d, hl, wl})) << preset << " " << l;
+    EXPECT_EQ(dbg.pos[l].sizes(), (std::vector<int64_t>{1, d, hl, wl}));
+    EXPECT_EQ(dbg.level_start_index[l], total);
+    total += hl * wl;
+  }
+  EXPECT_EQ(dbg.encoder_out.sizes(), (std::vector<int64_t>{2, total, d}));
+  EXPECT_EQ(dbg.dense.descriptors.sizes(),
+            (std::vector<int64_t>{2, cfg.descriptor_dim, h / 4, w / 4}));
+  EXPECT_EQ(dbg.dense.matchability.sizes(), (std::vector<int64_t>{2, 1, h / 4, w / 4}));
+  EXPECT_GE(dbg.dense.matchability.min().item<float>(), 0.f);
+  EXPECT_LE(dbg.dense.matchability.max().item<float>(), 1.f);
+  EXPECT_TRUE(torch::isfinite(dbg.dense.descriptors).all().item<bool>());
+  // Eval mode: dropout is off, so the output is deterministic.
+  auto again = model->Describe(img);
+  EXPECT_TRUE(torch::equal(again.descriptors, dbg.dense.descriptors));
+  auto logits = model->DetectorLogits(img);
+  EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{2, 1, h, w}));
+  EXPECT_THROW(model->DetectorLogits(torch::rand({1, 3, h + 8, w})), Error);
+}
+
+TEST(TraqPoint, ShapesSmallPresets) {
+  ExpectShapes("traqpoint-s", 64, 96);
+  ExpectShapes("traqpoint-t", 64, 96);
+}
+
+TEST(TraqPoint, ShapesResNet50Preset) { ExpectShapes("traqpoint-b-resnet50", 64, 64); }
+
+TEST(TraqPoint, ShapesBasePresetTinyInput) { ExpectShapes("traqpoint-b", 32, 64); }
+
+TEST(TraqPoint, DetectorTrainsWithFrozenDescriptor) {
+  TraqPoint model(ModelConfig::Preset("traqpoint-t"));
+  model->train();
+  model->FreezeDescriptor();
+  auto img = torch::rand({2, 3, 64, 64});
+  auto lp = GlobalLogSoftmax(model->DetectorLogits(img));
+  lp.index({torch::indexing::Slice(), 0, 10, 10}).sum().backward();
+  for (const auto& p : model->detector()->parameters()) {
+    ASSERT_TRUE(p.grad().defined());
+  }
+  for (const auto& p : model->descriptor()->parameters()) EXPECT_FALSE(p.requires_grad());
+}
+
+fs::path SharedParityDir() {
+  if (const char* env = std::getenv("TRAQPOINT_SHARED")) return fs::path(env) / "parity";
+  return fs::path(TRAQPOINT_SOURCE_DIR) / ".." / "shared" / "parity";
+}
+
+TEST(TraqPoint, BaseKeysAndShapesEqualTheReferenceStateDict) {
+  const fs::path keys = SharedParityDir() / "official_base_keys.json";
+  if (!fs::exists(keys)) GTEST_SKIP() << "no " << keys;
+  const Json ref = ReadJsonFile(keys);
+  TraqPoint model(ModelConfig::Preset("traqpoint-b"));
+  const auto named = NamedStateTensors(*model);
+  std::map<std::string, std::vector<int64_t>> ours;
+  for (const auto& [k, t] : named) ours[k] = t.sizes().vec();
+  const auto& entries = ref.at("entries");
+  ASSERT_EQ(named.size(), entries.size());
+  size_t i = 0;
+  for (const auto& e : entries) {
+    const std::string key = e.at("key");
+    ASSERT_TRUE(ours.count(key)) << "missing " << key;
+    EXPECT_EQ(ours[key], e.at("shape").get<std::vector<int64_t>>()) << key;
+    EXPECT_EQ(named[i].first, key) << "order differs at " << i;
+    ++i;
+  }
+  EXPECT_EQ(CountParameters(*model), ref.at("counts").at("parameters_unique_numel").get<int64_t>());
+  // dino.norm and dino.norms.3 are one tensor under two keys.
+  std::map<std::string, torch::Tensor> by_name(named.begin(), named.end());
+  EXPECT_EQ(by_name["descriptor.backbone.0.dino.norm.weight"].data_ptr(),
+            by_name["descriptor.backbone.0.dino.norms.3.weight"].data_ptr());
+}
+
+}  // namespace
+}  // namespace traqpoint
