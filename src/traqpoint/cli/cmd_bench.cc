@@ -1,0 +1,50 @@
+// `traqpoint bench extract` / `bench match`: extraction and matching speed, all methods
+// measured in the same run.
+#include <cstdio>
+#include <memory>
+
+#include "traqpoint/cli/command.h"
+#include "traqpoint/features/bench.h"
+
+namespace traqpoint::cli {
+namespace {
+
+struct BenchExtractArgs {
+  BenchExtractOptions options;
+  bool include_base = false;
+};
+
+TRAQPOINT_COMMAND(
+    "bench extract", "Median extraction time per image: TraqPoint presets vs SIFT and ORB",
+    [](CLI::App& app) {
+      auto a = std::make_shared<BenchExtractArgs>();
+      app.add_flag("--include-base", a->include_base, "Also time traqpoint-b (slow)");
+      app.add_option("--width", a->options.width, "Image width")->capture_default_str();
+      app.add_option("--height", a->options.height, "Image height")->capture_default_str();
+      app.add_option("--max-keypoints", a->options.max_keypoints, "Keypoints per image")
+          ->capture_default_str();
+      app.add_option("--repeats", a->options.repeats, "Timed runs per method")
+          ->capture_default_str();
+      return [a]() {
+        if (a->include_base)
+          a->options.methods.insert(a->options.methods.begin() + 2, "traqpoint-b");
+        std::fputs(FormatBenchExtract(BenchExtract(a->options)).c_str(), stdout);
+        return 0;
+      };
+    });
+
+TRAQPOINT_COMMAND(
+    "bench match", "Dual-softmax matching speed vs a plain matrix multiply", [](CLI::App& app) {
+      auto o = std::make_shared<BenchMatchOptions>();
+      app.add_option("--num", o->num0, "Descriptors per image")->capture_default_str();
+      app.add_option("--dim", o->dim, "Descriptor dimension")->capture_default_str();
+      app.add_option("--repeats", o->repeats, "Timed runs")->capture_default_str();
+      return [o]() {
+        o->num1 = o->num0;
+        std::fputs(FormatBenchMatch(*o, BenchMatch(*o)).c_str(), stdout);
+        return 0;
+      };
+    });
+
+}  // namespace
+}  // namespace traqpoint::cli

@@ -1,0 +1,154 @@
+// End-to-end tests of `traqpoint extract` / `match` / `bench`: images written by the test,
+// good runs produce hloc files, bad inputs fail with a clear message and leave no output.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+
+#include "cli_runner.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using traqpoint::testing::FreshTempDir;
+using traqpoint::testing::RunCli;
+
+cv::Mat Textured(int w, int h, int seed) {
+  cv::Mat img(h, w, CV_8UC3, cv::Scalar(90, 120, 150));
+  cv::RNG rng(seed);
+  for (int i = 0; i < 120; ++i) {
+    const cv::Point p(rng.uniform(0, w), rng.uniform(0, h));
+    const cv::Scalar c(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256));
+    if (i % 2)
+      cv::circle(img, p, rng.uniform(3, 15), c, -1);
+    else
+      cv::rectangle(img, p, p + cv::Point(rng.uniform(4, 25), rng.uniform(4, 25)), c, -1);
+  }
+  return img;
+}
+
+// Writes a small image folder: a/one.png, a/b/two.jpg.
+fs::path MakeImages(const std::string& name) {
+  const fs::path dir = FreshTempDir(name);
+  fs::create_directories(dir / "imgs" / "b");
+  cv::imwrite((dir / "imgs" / "one.png").string(), Textured(160, 128, 1));
+  cv::imwrite((dir / "imgs" / "b" / "two.jpg").string(), Textured(160, 128, 2));
+  return dir;
+}
+
+bool Contains(const std::string& s, const std::string& what) {
+  return s.find(what) != std::string::npos;
+}
+
+TEST(ExtractMatch, FolderToFeaturesThenPairsToMatches) {
+  const fs::path dir = MakeImages("folder");
+  const fs::path feats = dir / "features.h5";
+  auto r = RunCli("extract " + (dir / "imgs").string() + " --model sift --max-keypoints 100 " +
+                  "--output " + feats.string() + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  ASSERT_TRUE(fs::exists(feats));
+  std::ofstream(dir / "pairs.txt") << "# pairs\none.png b/two.jpg\none.png one.png\n";
+  const fs::path matches = dir / "matches.h5";
+  r = RunCli("match --pairs " + (dir / "pairs.txt").string() + " --features " + feats.string() +
+             " --matcher mnn --output " + matches.string() + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(matches));
+  EXPECT_TRUE(Contains(r.output, "2 pair(s)")) << r.output;
+}
+
+TEST(ExtractMatch, ListFileAndTwoImageMatchPng) {
+  const fs::path dir = MakeImages("list");
+  std::ofstream(dir / "list.txt") << "imgs/one.png\nimgs/b/two.jpg\n";
+  auto r = RunCli("extract " + (dir / "list.txt").string() + " --model orb --output " +
+                  (dir / "f.h5").string() + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(dir / "f.h5"));
+  const fs::path png = dir / "m.png";
+  r = RunCli("match " + (dir / "imgs/one.png").string() + " " + (dir / "imgs/one.png").string() +
+             " --model sift --output " + png.string() + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const cv::Mat drawn = cv::imread(png.string());
+  ASSERT_FALSE(drawn.empty());
+  EXPECT_EQ(drawn.cols, 320);  // side by side
+  EXPECT_TRUE(Contains(r.output, "matches")) << r.output;
+}
+
+TEST(ExtractMatch, MissingFileFailsNamingItAndWritesNothing) {
+  const fs::path dir = FreshTempDir("missing");
+  const fs::path out = dir / "f.h5";
+  const auto r = RunCli("extract " + (dir / "nope.png").string() + " --model sift --output " +
+                        out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "nope.png")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(ExtractMatch, CorruptAndEmptyImagesFailWithoutPartialOutput) {
+  const fs::path dir = MakeImages("corrupt");
+  std::ofstream(dir / "imgs" / "zcorrupt.png") << "this is not a png";
+  const fs::path out = dir / "f.h5";
+  auto r = RunCli("extract " + (dir / "imgs").string() + " --model sift --output " +
+                  out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "zcorrupt.png")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  std::ofstream(dir / "empty.jpg").close();
+  r = RunCli("extract " + (dir / "empty.jpg").string() + " --model sift --output " +
+             out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "empty.jpg")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  for (const auto& e : fs::directory_iterator(dir))  // no temporary leftovers either
+    EXPECT_FALSE(Contains(e.path().filename().string(), ".tmp")) << e.path();
+}
+
+TEST(ExtractMatch, ZeroMaxKeypointsIsAFlagError) {
+  const fs::path dir = MakeImages("zero");
+  const fs::path out = dir / "f.h5";
+  const auto r = RunCli("extract " + (dir / "imgs/one.png").string() +
+                        " --model sift --max-keypoints 0 --output " + out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "--max-keypoints")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(ExtractMatch, UnknownModelAndOtherPresetCheckpointFail) {
+  const fs::path dir = MakeImages("model");
+  const fs::path out = dir / "f.h5";
+  auto r = RunCli("extract " + (dir / "imgs/one.png").string() + " --model nosuchmodel " +
+                  "--output " + out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "nosuchmodel")) << r.output;
+  // A junk "checkpoint" for a preset: the error names the file.
+  std::ofstream(dir / "junk.pth") << "not a checkpoint";
+  r = RunCli("extract " + (dir / "imgs/one.png").string() + " --model traqpoint-t:" +
+             (dir / "junk.pth").string() + " --output " + out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "junk.pth")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(ExtractMatch, MatchPairsErrors) {
+  const fs::path dir = MakeImages("pairs_err");
+  const fs::path feats = dir / "features.h5";
+  ASSERT_EQ(RunCli("extract " + (dir / "imgs").string() + " --model sift --output " +
+                   feats.string() + " --quiet").code, 0);
+  std::ofstream(dir / "pairs.txt") << "one.png missing.png\n";
+  const fs::path out = dir / "m.h5";
+  const auto r = RunCli("match --pairs " + (dir / "pairs.txt").string() + " --features " +
+                        feats.string() + " --output " + out.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "missing.png")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(Bench, MatchPrintsGflops) {
+  const auto r = RunCli("bench match --num 256 --dim 64 --repeats 1");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "GFLOP/s")) << r.output;
+}
+
+}  // namespace
