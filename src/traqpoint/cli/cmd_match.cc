@@ -9,6 +9,7 @@
 #include "traqpoint/features/h5io.h"
 #include "traqpoint/features/pipeline.h"
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
 
 namespace traqpoint::cli {
 namespace {
