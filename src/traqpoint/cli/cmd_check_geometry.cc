@@ -64,11 +64,17 @@ TRAQPOINT_COMMAND(
         if (!rgbd->dir.empty()) {
           const RgbdCheckResult r = CheckRgbdReprojection(*rgbd);
           std::printf("RGB-D depth reprojection with the given poses vs SIFT matches:\n");
-          std::printf("  %-6s %-6s %7s %7s %10s %8s\n", "frame0", "frame1", "matches", "depth",
-                      "median_px", "<5px");
+          // inv_px: same with the poses read as world-to-camera (the wrong convention);
+          // pnp_*: relative pose re-estimated by PnP-RANSAC from the matches.
+          std::printf("  %-6s %-6s %7s %7s %10s %6s %9s %8s %8s %8s\n", "frame0", "frame1",
+                      "matches", "depth", "median_px", "<5px", "inv_px", "pnp_px", "pnp_dR",
+                      "pnp_dt_m");
           for (const auto& p : r.pairs)
-            std::printf("  %-6s %-6s %7d %7d %10.2f %8.2f\n", p.frame0.c_str(), p.frame1.c_str(),
-                        p.matches, p.with_depth, p.median_error_px, p.fraction_below_inlier_px);
+            std::printf("  %-6s %-6s %7d %7d %10.2f %6.2f %9.2f %8.2f %8.2f %8.3f\n",
+                        p.frame0.c_str(), p.frame1.c_str(), p.matches, p.with_depth,
+                        p.median_error_px, p.fraction_below_inlier_px,
+                        p.median_error_px_inverted_poses, p.median_error_px_pnp,
+                        p.pnp_rotation_diff_deg, p.pnp_translation_diff_m);
           std::printf("  median reprojection error over all matches with depth: %.2f px\n",
                       r.median_error_px);
           j["rgbd"] = r.ToJson();
