@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "traqpoint/data/npy.h"
+#include "traqpoint/data/readers.h"
 #include "traqpoint/geometry/projection.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
@@ -134,6 +135,65 @@ TEST(Sequences, DepthlessDatasetUsesConsecutiveFrames) {
   ASSERT_EQ(i3.sequences.size(), 4u);
   EXPECT_EQ(i3.sequences[1].frames, (std::vector<int>{1, 3, 5}));
   EXPECT_EQ(i3.sequences[1].bin, "unknown");
+}
+
+TEST(Sequences, MegaDepthUsesPairInfoOverlaps) {
+  const fs::path root = fs::temp_directory_path() / "traqpoint_seq_test_md";
+  fs::remove_all(root);
+  fs::create_directories(root / "scene_info");
+  std::vector<std::string> names;
+  std::vector<double> Ks, poses;
+  for (int i = 0; i < 5; ++i) {
+    names.push_back("img/" + std::to_string(i) + ".jpg");
+    for (double v : {500., 0., 320., 0., 500., 240., 0., 0., 1.}) Ks.push_back(v);
+    for (int k = 0; k < 16; ++k) poses.push_back(k % 5 == 0 ? 1.0 : 0.0);
+  }
+  std::map<std::string, NpyArray> npz;
+  npz["image_paths"] = NpyArray::FromStrings(names);
+  npz["depth_paths"] = NpyArray::FromStrings(std::vector<std::string>(5, ""));
+  npz["intrinsics"] = NpyArray::FromDoubles(Ks, {5, 3, 3});
+  npz["poses"] = NpyArray::FromDoubles(poses, {5, 4, 4});
+  // Reference 0 overlaps 1..4 by 0.2..0.5; 1-2 by 0.9 (out of range).
+  npz["pair_infos"] = NpyArray::FromDoubles(
+      {0, 1, 0.2, 0, 2, 0.3, 0, 3, 0.4, 0, 4, 0.5, 1, 2, 0.9}, {5, 3});
+  WriteNpz(root / "scene_info" / "0001.npz", npz);
+  DatasetOptions ds;
+  ds.type = "megadepth";
+  ds.root = root;
+  const TrainingIndex index = BuildTrainingIndex(ds, SequenceOptions{});
+  ASSERT_EQ(index.sequences.size(), 1u);
+  EXPECT_EQ(index.sequences[0].frames, (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(index.sequences[0].bin, "medium");  // mean 0.35
+  EXPECT_EQ(index.pairs.size(), 4u);            // 1-2 (0.9) is out of range
+}
+
+TEST(Sequences, ScanNetSceneFolders) {
+  const fs::path root = fs::temp_directory_path() / "traqpoint_seq_test_scannet";
+  fs::remove_all(root);
+  const fs::path scene = root / "scene0000_00";
+  for (const char* sub : {"color", "depth", "pose", "intrinsic"}) fs::create_directories(scene / sub);
+  WriteTextAtomically(scene / "intrinsic" / "intrinsic_color.txt",
+                      "100 0 31.5 0\n0 100 23.5 0\n0 0 1 0\n0 0 0 1\n");
+  for (int i = 0; i < 3; ++i) {
+    const std::string id = std::to_string(i * 10);
+    cv::imwrite((scene / "color" / (id + ".jpg")).string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(9)));
+    cv::imwrite((scene / "depth" / (id + ".png")).string(), cv::Mat(24, 32, CV_16U, cv::Scalar(2000)));
+    WriteTextAtomically(scene / "pose" / (id + ".txt"),
+                        i == 2 ? "-inf -inf -inf -inf\n-inf -inf -inf -inf\n-inf -inf -inf -inf\n"
+                                 "-inf -inf -inf -inf\n"
+                               : "1 0 0 " + std::to_string(0.1 * i) + "\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
+  }
+  DatasetOptions ds;
+  ds.type = "scannet";
+  ds.root = root;
+  const auto scenes = LoadDatasetScenes(ds);
+  ASSERT_EQ(scenes.size(), 1u);
+  ASSERT_EQ(scenes[0].frames.size(), 2u);  // the -inf pose is skipped
+  EXPECT_EQ(scenes[0].frames[1].width, 64);
+  EXPECT_NEAR(scenes[0].frames[1].cam_from_world(0, 3), -0.1, 1e-12);
+  // Depth at another resolution than the image still gives an overlap.
+  const auto ov = SceneOverlaps(scenes[0], SequenceOptions{});
+  EXPECT_GT(ov[0][1], 0.8);
 }
 
 TEST(Sequences, OptionsAreChecked) {
