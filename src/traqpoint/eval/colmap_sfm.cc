@@ -49,8 +49,7 @@ class Db {
  public:
   explicit Db(const fs::path& path) : path_(path) {
     if (sqlite3_open(path.c_str(), &db_) != SQLITE_OK)
-      THROW_USER_ERROR("cannot create COLMAP database ", path.string(), ": ",
-                       sqlite3_errmsg(db_));
+      THROW_USER_ERROR("cannot create COLMAP database ", path.string(), ": ", sqlite3_errmsg(db_));
   }
   ~Db() { sqlite3_close(db_); }
   void Exec(const char* sql) {
@@ -84,11 +83,9 @@ std::string Quote(const std::string& s) { return "'" + s + "'"; }
 // Runs a shell command with its output in `log`; returns the exit status.
 int RunLogged(const std::string& cmd, const fs::path& log) {
   fs::create_directories(log.parent_path());
-  const std::string full = "QT_QPA_PLATFORM=offscreen " + cmd + " > " + Quote(log.string()) +
-                           " 2>&1";
-  {
-    std::ofstream(log.string() + ".cmd") << full << "\n";
-  }
+  const std::string full =
+      "QT_QPA_PLATFORM=offscreen " + cmd + " > " + Quote(log.string()) + " 2>&1";
+  { std::ofstream(log.string() + ".cmd") << full << "\n"; }
   const int rc = std::system(full.c_str());
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
 }
@@ -123,12 +120,12 @@ void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& imag
   sqlite3_stmt* cam = db.Prepare(
       "INSERT INTO cameras (camera_id, model, width, height, params, prior_focal_length) "
       "VALUES (?, ?, ?, ?, ?, ?);");
-  sqlite3_stmt* img = db.Prepare(
-      "INSERT INTO images (image_id, name, camera_id) VALUES (?, ?, ?);");
-  sqlite3_stmt* kp = db.Prepare(
-      "INSERT INTO keypoints (image_id, rows, cols, data) VALUES (?, ?, ?, ?);");
-  sqlite3_stmt* desc = db.Prepare(
-      "INSERT INTO descriptors (image_id, rows, cols, data) VALUES (?, 0, 128, x'');");
+  sqlite3_stmt* img =
+      db.Prepare("INSERT INTO images (image_id, name, camera_id) VALUES (?, ?, ?);");
+  sqlite3_stmt* kp =
+      db.Prepare("INSERT INTO keypoints (image_id, rows, cols, data) VALUES (?, ?, ?, ?);");
+  sqlite3_stmt* desc =
+      db.Prepare("INSERT INTO descriptors (image_id, rows, cols, data) VALUES (?, 0, 128, x'');");
   const bool shared = camera.fx > 0;
   for (size_t i = 0; i < images.size(); ++i) {
     const SfmImage& im = images[i];
@@ -172,8 +169,8 @@ void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& imag
     sqlite3_bind_int64(desc, 1, image_id);
     db.Step(desc);
   }
-  sqlite3_stmt* mt = db.Prepare(
-      "INSERT INTO matches (pair_id, rows, cols, data) VALUES (?, ?, 2, ?);");
+  sqlite3_stmt* mt =
+      db.Prepare("INSERT INTO matches (pair_id, rows, cols, data) VALUES (?, ?, 2, ?);");
   for (const auto& p : pairs) {
     THROW_CHECK(p.image0 != p.image1 && p.image0 >= 0 && p.image1 >= 0 &&
                     p.image0 < int(images.size()) && p.image1 < int(images.size()),
@@ -228,8 +225,7 @@ bool ColmapAvailable(const std::string& executable) {
 }
 
 SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
-                      const std::vector<SfmImage>& images,
-                      const std::vector<SfmPairMatches>& pairs,
+                      const std::vector<SfmImage>& images, const std::vector<SfmPairMatches>& pairs,
                       const ColmapCameraOptions& camera, const ColmapRunOptions& options) {
   options.Check();
   const std::string exe = Quote(options.executable);
@@ -250,8 +246,8 @@ SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
     const fs::path log = logs / (step + ".log");
     const int rc = RunLogged(exe + " " + step + " " + args, log);
     if (rc != 0)
-      THROW_USER_ERROR("colmap ", step, " failed (exit ", rc, "); log kept in ", log.string(),
-                       ":", LastLines(log, 8));
+      THROW_USER_ERROR("colmap ", step, " failed (exit ", rc, "); log kept in ", log.string(), ":",
+                       LastLines(log, 8));
     return log;
   };
   run("matches_importer",
@@ -269,16 +265,15 @@ SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
     ++num_models;
     const fs::path log = run("model_analyzer", "--path " + Quote(e.path()));
     fs::rename(log, logs / ("model_analyzer_" + e.path().filename().string() + ".log"));
-    SfmStats s = ParseModelAnalyzer(ReadFile(logs / ("model_analyzer_" +
-                                                     e.path().filename().string() + ".log")));
+    SfmStats s = ParseModelAnalyzer(
+        ReadFile(logs / ("model_analyzer_" + e.path().filename().string() + ".log")));
     if (s.registered_images > best.registered_images ||
         (s.registered_images == best.registered_images && s.num_points > best.num_points))
       best = s;
   }
   best.num_images = int(images.size());
   best.num_models = num_models;
-  if (num_models == 0)
-    LogWarn("colmap mapper produced no model; see " + mapper_log.string());
+  if (num_models == 0) LogWarn("colmap mapper produced no model; see " + mapper_log.string());
   return best;
 }
 

@@ -17,7 +17,7 @@ struct SfmImage {
 };
 
 struct SfmPairMatches {
-  int image0 = 0, image1 = 0;               // indices into the image list
+  int image0 = 0, image1 = 0;                // indices into the image list
   std::vector<std::pair<int, int>> matches;  // keypoint indices (in image0, in image1)
 };
 
@@ -42,16 +42,16 @@ void WriteColmapDatabase(const std::filesystem::path& path, const std::vector<Sf
 
 struct ColmapRunOptions {
   std::string executable = "colmap";
-  int max_num_trials = 20000;     // geometric verification RANSAC (hloc's values)
+  int max_num_trials = 20000;  // geometric verification RANSAC (hloc's values)
   double min_inlier_ratio = 0.1;
-  int num_threads = -1;           // -1 = all cores
+  int num_threads = -1;  // -1 = all cores
   bool Check() const;
 };
 
 struct SfmStats {
-  int num_images = 0;          // images in the database
-  int registered_images = 0;   // of the largest model
-  int num_points = 0;          // 3D points of the largest model
+  int num_images = 0;         // images in the database
+  int registered_images = 0;  // of the largest model
+  int num_points = 0;         // 3D points of the largest model
   int num_observations = 0;
   double mean_track_length = 0;
   double mean_reprojection_error = 0;  // px
@@ -70,11 +70,8 @@ bool ColmapAvailable(const std::string& executable = "colmap");
 // imported matches, --SiftMatching.use_gpu 0), `mapper` and `model_analyzer` on the model with
 // most registered images. Throws a user error naming the step and its kept log when colmap is
 // missing or fails.
-SfmStats RunColmapSfm(const std::filesystem::path& work_dir,
-                      const std::filesystem::path& image_dir,
-                      const std::vector<SfmImage>& images,
-                      const std::vector<SfmPairMatches>& pairs,
-                      const ColmapCameraOptions& camera = {},
-                      const ColmapRunOptions& options = {});
+SfmStats RunColmapSfm(const std::filesystem::path& work_dir, const std::filesystem::path& image_dir,
+                      const std::vector<SfmImage>& images, const std::vector<SfmPairMatches>& pairs,
+                      const ColmapCameraOptions& camera = {}, const ColmapRunOptions& options = {});
 
 }  // namespace traqpoint

@@ -26,8 +26,8 @@ HomographyEstimate EstimateHomography(const std::vector<cv::Point2d>& pts0,
   HomographyEstimate out;
   if (pts0.size() < 4) return out;
   cv::Mat mask;
-  const cv::Mat H = cv::findHomography(pts0, pts1, cv::RANSAC, options.ransac_threshold_px,
-                                       mask, options.max_iterations, options.confidence);
+  const cv::Mat H = cv::findHomography(pts0, pts1, cv::RANSAC, options.ransac_threshold_px, mask,
+                                       options.max_iterations, options.confidence);
   if (H.empty()) return out;
   out.success = true;
   out.H = cv::Matx33d(H);
@@ -52,8 +52,7 @@ double MeanCornerError(const HomographyEstimate& est, const cv::Matx33d& H_gt,
 }
 
 std::vector<double> MatchingAccuracy(const std::vector<cv::Point2d>& pts0,
-                                     const std::vector<cv::Point2d>& pts1,
-                                     const cv::Matx33d& H_gt,
+                                     const std::vector<cv::Point2d>& pts1, const cv::Matx33d& H_gt,
                                      const std::vector<double>& thresholds) {
   THROW_CHECK_EQ(pts0.size(), pts1.size());
   std::vector<double> acc(thresholds.size(), 0.0);

@@ -14,7 +14,7 @@ struct HomographyOptions {
 };
 
 struct HomographyEstimate {
-  bool success = false;  // false with < 4 matches or when RANSAC fails
+  bool success = false;                // false with < 4 matches or when RANSAC fails
   cv::Matx33d H = cv::Matx33d::eye();  // maps image-0 pixels to image-1 pixels
   int num_inliers = 0;
 };
@@ -35,8 +35,7 @@ double MeanCornerError(const HomographyEstimate& est, const cv::Matx33d& H_gt,
 // match in image 1, for each t in thresholds (D2-Net's "mean matching accuracy" per pair).
 // No matches gives 0 for every threshold.
 std::vector<double> MatchingAccuracy(const std::vector<cv::Point2d>& pts0,
-                                     const std::vector<cv::Point2d>& pts1,
-                                     const cv::Matx33d& H_gt,
+                                     const std::vector<cv::Point2d>& pts1, const cv::Matx33d& H_gt,
                                      const std::vector<double>& thresholds);
 
 }  // namespace traqpoint

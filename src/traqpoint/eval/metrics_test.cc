@@ -46,7 +46,7 @@ TEST(PoseAuc, HandComputedCurves) {
   const auto a = PoseAuc({3, 1, kInf, 2}, {4, 2, 1, 10});
   EXPECT_NEAR(a[0], (0.125 + 0.375 + 0.625 + 0.75) / 4, 1e-12);
   EXPECT_NEAR(a[1], (0.125 + 0.25) / 2, 1e-12);  // e=2 is not < 2: held at .25
-  EXPECT_NEAR(a[2], 0.0, 1e-12);  // (0,0) -> (1, 0)
+  EXPECT_NEAR(a[2], 0.0, 1e-12);                 // (0,0) -> (1, 0)
   EXPECT_NEAR(a[3], (0.125 + 0.375 + 0.625 + 0.75 * 7) / 10, 1e-12);
   EXPECT_EQ(PoseAuc({}, {5})[0], 0.0);
   EXPECT_NEAR(PoseAuc({0, 0}, {5})[0], 1.0, 1e-12);
@@ -83,8 +83,8 @@ TEST(PoseMetrics, FailureIsInfiniteAndErrorsFold) {
   EXPECT_EQ(RelativePoseErrorDeg(est, cv::Matx33d::eye(), {1, 0, 0}), kInf);
   EXPECT_NEAR(TranslationErrorDeg({-1, 0, 0}, {1, 0, 0}), 0.0, 1e-9);  // sign ambiguity
   EXPECT_NEAR(TranslationErrorDeg({0, 1, 0}, {1, 0, 0}), 90.0, 1e-9);
-  EXPECT_NEAR(RotationErrorDeg(RotationFromAxisAngle({0, 0, M_PI / 6}), cv::Matx33d::eye()),
-              30.0, 1e-9);
+  EXPECT_NEAR(RotationErrorDeg(RotationFromAxisAngle({0, 0, M_PI / 6}), cv::Matx33d::eye()), 30.0,
+              1e-9);
   EXPECT_THROW(RelativePoseOptions({0.0, 0.99}).Check(), std::exception);
 }
 

@@ -50,8 +50,8 @@ RelativePoseEstimate EstimateRelativePose(const std::vector<cv::Point2d>& pts0,
   int best = 0;
   for (int k = 0; k + 3 <= E.rows; k += 3) {
     cv::Mat R, t, m = mask.clone();
-    const int n = cv::recoverPose(E.rowRange(k, k + 3), n0, n1, cv::Mat::eye(3, 3, CV_64F), R,
-                                  t, 1e9, m);
+    const int n =
+        cv::recoverPose(E.rowRange(k, k + 3), n0, n1, cv::Mat::eye(3, 3, CV_64F), R, t, 1e9, m);
     if (n > best) {
       best = n;
       out.success = true;

@@ -13,7 +13,7 @@ struct RelativePoseOptions {
 };
 
 struct RelativePoseEstimate {
-  bool success = false;     // false when < 5 matches or no essential matrix was found
+  bool success = false;                // false when < 5 matches or no essential matrix was found
   cv::Matx33d R = cv::Matx33d::eye();  // x1 = R x0 + t (camera 0 -> camera 1)
   cv::Vec3d t{0, 0, 0};                // unit direction
   std::vector<uchar> inliers;          // per input match (RANSAC and cheirality)

@@ -21,7 +21,7 @@ struct TrackObservation {
 };
 
 struct Track {
-  std::vector<TrackObservation> observations;  // in frame order
+  std::vector<TrackObservation> observations;              // in frame order
   int length() const { return int(observations.size()); }  // frames observed
 };
 

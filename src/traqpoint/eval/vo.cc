@@ -14,10 +14,9 @@ bool VoOptions::Check() const {
   return true;
 }
 
-VoResult RunMonoVo(const std::vector<std::pair<std::vector<cv::Point2d>,
-                                               std::vector<cv::Point2d>>>& matches,
-                   const cv::Matx33d& K, const std::vector<CameraToWorld>& gt,
-                   const VoOptions& options) {
+VoResult RunMonoVo(
+    const std::vector<std::pair<std::vector<cv::Point2d>, std::vector<cv::Point2d>>>& matches,
+    const cv::Matx33d& K, const std::vector<CameraToWorld>& gt, const VoOptions& options) {
   options.Check();
   THROW_CHECK_EQ(matches.size() + 1, gt.size(), "one match set per consecutive frame pair");
   VoResult out;

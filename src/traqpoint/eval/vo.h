@@ -30,18 +30,17 @@ struct VoResult {
 // k-1, pixels in frame k), the rotation and translation direction from recoverPose, and the
 // length of the step from the GT (|c_gt[k] - c_gt[k-1]|, the classic monocular-VO protocol),
 // starting from gt[0]. Failed steps repeat the previous relative motion (scaled by the GT).
-VoResult RunMonoVo(const std::vector<std::pair<std::vector<cv::Point2d>,
-                                               std::vector<cv::Point2d>>>& matches,
-                   const cv::Matx33d& K, const std::vector<CameraToWorld>& gt,
-                   const VoOptions& options = {});
+VoResult RunMonoVo(
+    const std::vector<std::pair<std::vector<cv::Point2d>, std::vector<cv::Point2d>>>& matches,
+    const cv::Matx33d& K, const std::vector<CameraToWorld>& gt, const VoOptions& options = {});
 
 struct TrajectoryErrors {
-  double ate = 0;  // mean over frames of |(x, z)_est - (x, z)_gt| (metres)
-  double mte = 0;  // max over frames of the same distance
-  double rotation_error_deg = 0;      // mean over frames of angle(R_est^T R_gt)
-  double rel_rotation_error_deg = 0;  // mean over steps of the relative-rotation error
-  std::vector<double> position_errors;       // per frame, x-z plane
-  std::vector<double> rotation_errors_deg;   // per frame, absolute
+  double ate = 0;                           // mean over frames of |(x, z)_est - (x, z)_gt| (metres)
+  double mte = 0;                           // max over frames of the same distance
+  double rotation_error_deg = 0;            // mean over frames of angle(R_est^T R_gt)
+  double rel_rotation_error_deg = 0;        // mean over steps of the relative-rotation error
+  std::vector<double> position_errors;      // per frame, x-z plane
+  std::vector<double> rotation_errors_deg;  // per frame, absolute
 };
 
 // est and gt must have the same length (>= 1).

@@ -103,8 +103,8 @@ void DrawLegend(cv::Mat& img, const Frame& f, const std::vector<std::string>& na
 
 // Draws the white canvas, title, labels, grid and ticks; returns the mapping.
 Frame DrawAxes(cv::Mat& img, const std::string& title, const std::string& xlabel,
-               const std::string& ylabel, double x0, double x1, double y0, double y1,
-               bool log_y, bool equal_aspect, const std::vector<std::string>* x_categories) {
+               const std::string& ylabel, double x0, double x1, double y0, double y1, bool log_y,
+               bool equal_aspect, const std::vector<std::string>* x_categories) {
   Frame f{80, 40, img.cols - 25, img.rows - 60, x0, x1, y0, y1, log_y};
   if (equal_aspect) {
     // Grow the smaller range so one data unit has the same length on both axes.
@@ -130,8 +130,8 @@ Frame DrawAxes(cv::Mat& img, const std::string& title, const std::string& xlabel
     const cv::Point p = f.ToPixel(f.x0, y);
     cv::line(img, {f.left, p.y}, {f.right, p.y}, kGrid, 1);
     cv::line(img, {f.left - 4, p.y}, {f.left, p.y}, kBlack, 1);
-    PutText(img, log_y ? FormatTick(y, y / 10) : FormatTick(t, ystep), {f.left - 7, p.y}, 0.4,
-            2, 1);
+    PutText(img, log_y ? FormatTick(y, y / 10) : FormatTick(t, ystep), {f.left - 7, p.y}, 0.4, 2,
+            1);
   }
   if (x_categories) {
     const int n = int(x_categories->size());
@@ -171,7 +171,7 @@ bool PlotOptions::Check() const {
 cv::Scalar PlotColor(int i) {
   // Tableau-10 in BGR.
   static const cv::Scalar kPalette[] = {
-      {180, 119, 31}, {14, 127, 255}, {44, 160, 44},   {40, 39, 214},   {189, 103, 148},
+      {180, 119, 31}, {14, 127, 255},  {44, 160, 44},   {40, 39, 214},  {189, 103, 148},
       {75, 86, 140},  {194, 119, 227}, {127, 127, 127}, {34, 189, 188}, {207, 190, 23}};
   return kPalette[((i % 10) + 10) % 10];
 }
@@ -196,9 +196,8 @@ std::vector<double> NiceTicks(double lo, double hi, int target) {
   return ticks;
 }
 
-cv::Mat RenderLines(const std::string& title, const std::string& xlabel,
-                    const std::string& ylabel, const std::vector<PlotSeries>& series,
-                    const PlotOptions& options) {
+cv::Mat RenderLines(const std::string& title, const std::string& xlabel, const std::string& ylabel,
+                    const std::vector<PlotSeries>& series, const PlotOptions& options) {
   options.Check();
   double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
   auto valid = [&](double x, double y) {
@@ -260,8 +259,8 @@ void PlotLines(const std::filesystem::path& path, const std::string& title,
 }
 
 cv::Mat RenderBars(const std::string& title, const std::string& ylabel,
-                   const std::vector<std::string>& categories,
-                   const std::vector<BarSeries>& series, const PlotOptions& options) {
+                   const std::vector<std::string>& categories, const std::vector<BarSeries>& series,
+                   const PlotOptions& options) {
   options.Check();
   double y0 = 0, y1 = 0;
   for (const auto& s : series) {

@@ -16,7 +16,7 @@ struct PlotSeries {
 };
 
 struct PlotOptions {
-  int width = 900;            // image size in pixels
+  int width = 900;  // image size in pixels
   int height = 560;
   bool equal_aspect = false;  // same scale on both axes (trajectories)
   bool markers = false;       // draw a dot at every point
@@ -25,9 +25,8 @@ struct PlotOptions {
 };
 
 // Renders the chart into a BGR image (exposed for tests and for composing figures).
-cv::Mat RenderLines(const std::string& title, const std::string& xlabel,
-                    const std::string& ylabel, const std::vector<PlotSeries>& series,
-                    const PlotOptions& options = {});
+cv::Mat RenderLines(const std::string& title, const std::string& xlabel, const std::string& ylabel,
+                    const std::vector<PlotSeries>& series, const PlotOptions& options = {});
 
 // Writes a line chart to `path` (PNG, atomically). Empty series are allowed (axes only).
 void PlotLines(const std::filesystem::path& path, const std::string& title,
@@ -41,8 +40,8 @@ struct BarSeries {
 };
 
 cv::Mat RenderBars(const std::string& title, const std::string& ylabel,
-                   const std::vector<std::string>& categories,
-                   const std::vector<BarSeries>& series, const PlotOptions& options = {});
+                   const std::vector<std::string>& categories, const std::vector<BarSeries>& series,
+                   const PlotOptions& options = {});
 
 void PlotBars(const std::filesystem::path& path, const std::string& title,
               const std::string& ylabel, const std::vector<std::string>& categories,

@@ -58,7 +58,8 @@ TEST(Plot, NonFiniteAndEmptyAndWritesPng) {
 }
 
 TEST(Plot, Bars) {
-  const cv::Mat img = RenderBars("t", "y", {"sift", "orb"}, {{"auc@5", {10, 5}}, {"auc@10", {20, 8}}});
+  const cv::Mat img =
+      RenderBars("t", "y", {"sift", "orb"}, {{"auc@5", {10, 5}}, {"auc@10", {20, 8}}});
   EXPECT_GT(CountColor(img, PlotColor(0)), 500);
   EXPECT_GT(CountColor(img, PlotColor(1)), 500);
   EXPECT_THROW(RenderBars("t", "y", {"a"}, {{"s", {1, 2}}}), std::exception);

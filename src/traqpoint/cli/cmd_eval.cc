@@ -1,0 +1,183 @@
+// `traqpoint eval pose|homography|vo|sfm|localize`: benchmark commands (options only; the work is
+// in eval/).
+#include <cstdio>
+
+#include "traqpoint/cli/command.h"
+#include "traqpoint/eval/homography_benchmark.h"
+#include "traqpoint/eval/localize_benchmark.h"
+#include "traqpoint/eval/pose_benchmark.h"
+#include "traqpoint/eval/sfm_benchmark.h"
+#include "traqpoint/eval/vo_benchmark.h"
+#include "traqpoint/util/files.h"
+#include "traqpoint/util/runtime.h"
+
+namespace traqpoint::cli {
+namespace {
+
+// Prints the Markdown table the command just wrote.
+int PrintSummary(const std::filesystem::path& out) {
+  std::printf("%s", ReadFile(out / "summary.md").c_str());
+  std::printf("\nwrote %s/{summary.json,summary.md,config.json}\n", out.string().c_str());
+  return 0;
+}
+
+std::function<int()> SetupPose(CLI::App& app) {
+  auto o = std::make_shared<PoseBenchmarkOptions>();
+  auto methods = std::make_shared<std::string>("sift");
+  app.add_option("--pairs", o->pairs,
+                 "Pairs: text file (name0 name1 rot0 rot1 K0 K1 T_0to1), ScanNet-1500 test.npz "
+                 "or a MegaDepth-1500 scene_info .npz / folder")
+      ->required();
+  app.add_option("--images", o->images, "Image folder (dataset root for npz layouts)")->required();
+  app.add_option("--layout", o->layout, "text | scannet1500 | megadepth1500")
+      ->capture_default_str();
+  app.add_option("--intrinsics", o->intrinsics, "ScanNet-1500 intrinsics.npz");
+  app.add_option("--dataset", o->dataset,
+                 "scannet (640x480, threshold 0) | megadepth (long side 1600, threshold 0.2)")
+      ->capture_default_str();
+  app.add_option("--resize", o->resize, "WxH, long side, or none (default: per dataset)");
+  app.add_option("--score-threshold", o->score_threshold,
+                 "TraqPoint score threshold (default: per dataset)");
+  app.add_option("--methods", *methods, "Comma-separated: sift,rootsift,orb,akaze,presets,files")
+      ->capture_default_str();
+  app.add_option("--matcher", o->matcher, "Override every method's matcher");
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--max-pairs", o->max_pairs, "Only the first N pairs (0 = all)");
+  app.add_option("--ransac-px", o->pose.ransac_threshold_px)->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, methods]() {
+    o->methods = SplitMethods(*methods);
+    RunPoseBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+std::function<int()> SetupHomography(CLI::App& app) {
+  auto o = std::make_shared<HomographyBenchmarkOptions>();
+  auto methods = std::make_shared<std::string>("sift");
+  app.add_option("--hpatches", o->hpatches, "HPatches root or one sequence folder");
+  app.add_option("--image0", o->image0, "Single pair: first image");
+  app.add_option("--image1", o->image1, "Single pair: second image");
+  app.add_option("--homography", o->homography,
+                 "Single pair: H mapping image0 to image1 (OpenCV .xml/.yml or 9 numbers)");
+  app.add_option("--methods", *methods)->capture_default_str();
+  app.add_option("--matcher", o->matcher, "Override every method's matcher");
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--resize", o->resize, "Long side in pixels (0 = keep)")->capture_default_str();
+  app.add_option("--ransac-px", o->homography_options.ransac_threshold_px)->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, methods]() {
+    o->methods = SplitMethods(*methods);
+    RunHomographyBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+std::function<int()> SetupVo(CLI::App& app) {
+  auto o = std::make_shared<VoBenchmarkOptions>();
+  auto methods = std::make_shared<std::string>("sift");
+  app.add_option("--layout", o->layout, "kitti | tum | frames")->capture_default_str();
+  app.add_option("--images", o->images, "KITTI: folder of <index>.png frames");
+  app.add_option("--poses", o->poses, "KITTI: poses file (3x4 camera-to-world per line)");
+  app.add_option("--calib", o->calib, "KITTI: calib.txt (P0 line)");
+  app.add_option("--kitti-root", o->kitti_root, "KITTI odometry root (with --seq)");
+  app.add_option("--seq", o->seq, "KITTI sequence")->capture_default_str();
+  app.add_option("--tum-root", o->tum_root, "TUM RGB-D sequence folder");
+  app.add_option("--frames", o->frames, "Generated sequence folder (frames.json)");
+  app.add_option("--fx", o->fx);
+  app.add_option("--fy", o->fy);
+  app.add_option("--cx", o->cx);
+  app.add_option("--cy", o->cy);
+  app.add_option("--max-frames", o->max_frames, "Only the first N frames (0 = all)");
+  app.add_option("--methods", *methods)->capture_default_str();
+  app.add_option("--matcher", o->matcher, "Override every method's matcher (VO matches)");
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--score-threshold", o->score_threshold, "TraqPoint score threshold")
+      ->capture_default_str();
+  app.add_option("--track-radius", o->tracker.max_displacement_px)->capture_default_str();
+  app.add_option("--track-cosine", o->tracker.min_cosine)->capture_default_str();
+  app.add_option("--track-missing", o->tracker.max_missing_frames)->capture_default_str();
+  app.add_option("--ransac-px", o->vo.pose.ransac_threshold_px)->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, methods]() {
+    o->methods = SplitMethods(*methods);
+    RunVoBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+std::function<int()> SetupSfm(CLI::App& app) {
+  auto o = std::make_shared<SfmBenchmarkOptions>();
+  auto methods = std::make_shared<std::string>("sift");
+  app.add_option("--images", o->images, "Folder of images")->required();
+  app.add_option("--pairs", o->pairs, "Pairs list 'name0 name1' per line (default: all pairs)");
+  app.add_option("--max-images", o->max_images, "Only the first N images (0 = all)");
+  app.add_option("--methods", *methods)->capture_default_str();
+  app.add_option("--matcher", o->matcher, "Override every method's matcher");
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--score-threshold", o->score_threshold, "TraqPoint score threshold")
+      ->capture_default_str();
+  app.add_option("--resize", o->resize, "Extract at this long side (0 = full size)");
+  app.add_option("--min-matches", o->min_matches, "Pairs with fewer matches are dropped")
+      ->capture_default_str();
+  app.add_option("--fx", o->camera.fx, "Known shared intrinsics (PINHOLE); default: unknown");
+  app.add_option("--fy", o->camera.fy);
+  app.add_option("--cx", o->camera.cx);
+  app.add_option("--cy", o->camera.cy);
+  app.add_option("--colmap", o->colmap.executable, "colmap executable")->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, methods]() {
+    o->methods = SplitMethods(*methods);
+    if (o->camera.fx > 0 && o->camera.fy <= 0) o->camera.fy = o->camera.fx;
+    o->colmap.num_threads = NumThreads();
+    RunSfmBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+std::function<int()> SetupLocalize(CLI::App& app) {
+  auto o = std::make_shared<LocalizeBenchmarkOptions>();
+  auto methods = std::make_shared<std::string>("sift");
+  app.add_option("--layout", o->layout, "kitti | tum | frames (sequence with GT poses)")
+      ->capture_default_str();
+  app.add_option("--images", o->images, "KITTI: folder of <index>.png frames");
+  app.add_option("--poses", o->poses, "KITTI: poses file");
+  app.add_option("--calib", o->calib, "KITTI: calib.txt (P0 line)");
+  app.add_option("--tum-root", o->tum_root, "TUM RGB-D sequence folder");
+  app.add_option("--frames", o->frames, "Generated sequence folder (frames.json)");
+  app.add_option("--fx", o->fx);
+  app.add_option("--fy", o->fy);
+  app.add_option("--cx", o->cx);
+  app.add_option("--cy", o->cy);
+  app.add_option("--query-every", o->query_every,
+                 "Frames i with i % N == 1 are queries, the others the database")
+      ->capture_default_str();
+  app.add_option("--max-frames", o->max_frames, "Only the first N frames (0 = all)");
+  app.add_option("--db-window", o->db_window, "Match database images at most N apart (0 = all)");
+  app.add_option("--methods", *methods)->capture_default_str();
+  app.add_option("--matcher", o->matcher, "Override every method's matcher");
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--pnp-px", o->pnp_threshold_px)->capture_default_str();
+  app.add_option("--colmap", o->colmap.executable, "colmap executable")->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, methods]() {
+    o->methods = SplitMethods(*methods);
+    o->colmap.num_threads = NumThreads();
+    RunLocalizeBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+TRAQPOINT_COMMAND("eval pose", "Relative-pose benchmark (AUC@5/10/20) for several methods",
+                  SetupPose);
+TRAQPOINT_COMMAND("eval homography", "Homography benchmark (HPatches layout or one pair + H file)",
+                  SetupHomography);
+TRAQPOINT_COMMAND("eval vo", "Monocular VO + tracking (ATE, MTE, AKTL) on KITTI/TUM/frames",
+                  SetupVo);
+TRAQPOINT_COMMAND("eval sfm", "COLMAP reconstruction (registered images, points, track length)",
+                  SetupSfm);
+TRAQPOINT_COMMAND("eval localize", "PnP localisation of queries against a COLMAP model",
+                  SetupLocalize);
+
+}  // namespace
+}  // namespace traqpoint::cli

@@ -1,0 +1,157 @@
+// SfM benchmark: extract, match pairs, COLMAP verification + mapper, model statistics.
+#include "traqpoint/eval/sfm_benchmark.h"
+
+#include <algorithm>
+#include <fstream>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/log.h"
+#include "traqpoint/util/progress.h"
+
+namespace traqpoint {
+namespace fs = std::filesystem;
+
+std::vector<std::string> ListImages(const fs::path& dir) {
+  if (!fs::is_directory(dir)) THROW_USER_ERROR("--images must be a folder: '", dir.string(), "'");
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    if (e.is_regular_file() &&
+        (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".ppm" || ext == ".bmp"))
+      names.push_back(e.path().filename().string());
+  }
+  std::sort(names.begin(), names.end());
+  if (names.empty()) THROW_USER_ERROR("--images ", dir.string(), ": no images");
+  return names;
+}
+
+bool SfmBenchmarkOptions::Check() const {
+  if (images.empty()) THROW_USER_ERROR("--images is required");
+  if (!pairs.empty() && !fs::exists(pairs)) THROW_USER_ERROR("--pairs not found: ", pairs.string());
+  if (methods.empty()) THROW_USER_ERROR("--methods is empty");
+  if (max_keypoints <= 0) THROW_USER_ERROR("--max-keypoints must be > 0");
+  if (max_images < 0 || max_images == 1) THROW_USER_ERROR("--max-images must be 0 or >= 2");
+  if (min_matches < 0) THROW_USER_ERROR("--min-matches must be >= 0");
+  if (out.empty()) THROW_USER_ERROR("--out is required");
+  colmap.Check();
+  return true;
+}
+
+Json SfmBenchmarkOptions::ToJson() const {
+  return Json{{"benchmark", "sfm"},
+              {"images", fs::absolute(images).string()},
+              {"pairs", pairs.empty() ? "" : fs::absolute(pairs).string()},
+              {"max_images", max_images},
+              {"matcher", matcher},
+              {"max_keypoints", max_keypoints},
+              {"score_threshold", score_threshold},
+              {"resize", resize},
+              {"min_matches", min_matches},
+              {"camera", {camera.fx, camera.fy, camera.cx, camera.cy}},
+              {"colmap_max_num_trials", colmap.max_num_trials},
+              {"colmap_min_inlier_ratio", colmap.min_inlier_ratio}};
+}
+
+Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
+  options.Check();
+  const Json config = options.ToJson();
+  PrepareRunDir(options.out, config);
+  std::vector<std::string> names = ListImages(options.images);
+  if (options.max_images > 0 && int(names.size()) > options.max_images)
+    names.resize(options.max_images);
+  std::map<std::string, int> index;
+  for (size_t i = 0; i < names.size(); ++i) index[names[i]] = int(i);
+  std::vector<std::pair<int, int>> pair_list;
+  if (options.pairs.empty()) {
+    for (int i = 0; i < int(names.size()); ++i)
+      for (int j = i + 1; j < int(names.size()); ++j) pair_list.emplace_back(i, j);
+  } else {
+    std::ifstream in(options.pairs);
+    std::string line;
+    int ln = 0;
+    while (std::getline(in, line)) {
+      ++ln;
+      std::istringstream ss(line);
+      std::string a, b;
+      if (!(ss >> a)) continue;
+      if (!(ss >> b) || !index.count(a) || !index.count(b))
+        THROW_USER_ERROR(options.pairs.string(), ":", ln, ": expected two image names of ",
+                         options.images.string());
+      if (a != b) pair_list.emplace_back(index[a], index[b]);
+    }
+  }
+  std::map<std::string, MetricRow> rows;
+  for (const auto& spec : options.methods) {
+    const std::string name = MethodName(spec);
+    Json method_config = config;
+    method_config["method"] = spec;
+    Json res;
+    if (!LoadCachedResults(options.out, name, method_config, &res)) {
+      ExtractorOptions eo;
+      eo.max_keypoints = options.max_keypoints;
+      eo.score_threshold = options.score_threshold;
+      eo.resize = options.resize;
+      Method method = CreateMethod(spec, eo, options.matcher);
+      std::vector<Features> feats;
+      std::vector<SfmImage> images;
+      double kpts = 0;
+      {
+        ProgressBar bar("sfm extract " + name, int64_t(names.size()), "images");
+        for (const auto& n : names) {
+          const cv::Mat img = cv::imread((options.images / n).string(), cv::IMREAD_COLOR);
+          if (img.empty()) THROW_USER_ERROR("cannot read image ", (options.images / n).string());
+          feats.push_back(method.extractor->Extract(img));
+          images.push_back({n, img.size(), feats.back().keypoints});
+          kpts += feats.back().size();
+          bar.Tick();
+        }
+      }
+      std::vector<SfmPairMatches> pairs;
+      double nmatch = 0;
+      {
+        ProgressBar bar("sfm match " + name, int64_t(pair_list.size()), "pairs");
+        for (const auto& [i, j] : pair_list) {
+          const Matches m =
+              MatchDescriptors(feats[i].descriptors, feats[j].descriptors, method.matcher);
+          SfmPairMatches pm{i, j, {}};
+          for (size_t k = 0; k < m.matches0.size(); ++k)
+            if (m.matches0[k] >= 0) pm.matches.emplace_back(int(k), m.matches0[k]);
+          if (int(pm.matches.size()) >= options.min_matches) {
+            nmatch += pm.matches.size();
+            pairs.push_back(std::move(pm));
+          }
+          bar.Tick();
+        }
+      }
+      LogInfo("sfm " + name + ": running colmap on " + std::to_string(pairs.size()) + " pairs");
+      const SfmStats s = RunColmapSfm(options.out / name, options.images, images, pairs,
+                                      options.camera, options.colmap);
+      res = {{"registered_images", s.registered_images},
+             {"num_images", s.num_images},
+             {"num_points", s.num_points},
+             {"mean_track_length", s.mean_track_length},
+             {"mean_reproj_error", s.mean_reprojection_error},
+             {"num_observations", s.num_observations},
+             {"num_models", s.num_models},
+             {"num_keypoints", kpts / names.size()},
+             {"num_matches", pairs.empty() ? 0.0 : nmatch / pairs.size()},
+             {"num_pairs", int(pairs.size())}};
+      SaveCachedResults(options.out, name, method_config, res);
+    } else {
+      LogInfo("sfm " + name + ": reusing cached results");
+    }
+    MetricRow row;
+    for (auto it = res.begin(); it != res.end(); ++it) row[it.key()] = it.value().get<double>();
+    rows[name] = row;
+  }
+  return WriteSummary(
+      options.out, "SfM (COLMAP, " + std::to_string(names.size()) + " images)", rows,
+      {"registered_images", "num_images", "num_points", "mean_track_length", "mean_reproj_error",
+       "num_observations", "num_keypoints", "num_matches", "num_pairs"});
+}
+
+}  // namespace traqpoint
