@@ -9,6 +9,7 @@
 #include <set>
 #include <sstream>
 
+#include "traqpoint/model/name_map.h"  // .pth by content (parity engineer)
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 #include "traqpoint/util/log.h"
@@ -259,6 +260,10 @@ void LoadWeights(TraqPoint& model, const fs::path& path) {
                       "model file " + path.string());
     return;
   }
+  if (IsPytorchCheckpoint(path)) {  // torch.save zip, whatever the extension
+    LoadReferenceWeights(model, path);
+    return;
+  }
   if (const StateDictReader* reader = FindReader(path)) {
     LoadStateDictInto(*model, (*reader)(path), /*strict=*/true, "weights file " + path.string());
     return;
@@ -270,6 +275,11 @@ void LoadWeights(TraqPoint& model, const fs::path& path) {
 
 TraqPoint LoadModel(const fs::path& path) {
   CheckFileExists(path, "model file");
+  if (!IsModelFile(path) && IsPytorchCheckpoint(path)) {  // architecture from the shapes
+    TraqPoint model = LoadReferenceCheckpoint(path);
+    model->eval();
+    return model;
+  }
   if (!IsModelFile(path) && FindReader(path)) {
     // A bare reference state_dict carries no config: it is the default architecture.
     TraqPoint model(ModelConfig::Preset("traqpoint-b"));

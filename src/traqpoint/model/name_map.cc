@@ -264,11 +264,19 @@ ModelConfig InferConfigFromStateDict(const std::map<std::string, torch::Tensor>&
       static_cast<int>(Need(t, det + "block3.conv1.weight", source).size(0)),
       static_cast<int>(Need(t, det + "block4.conv1.weight", source).size(0))};
   c.detector.head_dim = static_cast<int>(Need(t, det + "conv1.weight", source).size(0));
-  for (const auto& name : ModelConfig::PresetNames()) {
-    const ModelConfig p = ModelConfig::Preset(name);
-    if (SameArchitecture(p, c)) return p;
+  // Only heads * points is visible: a preset matches when its own head count fits too.
+  std::vector<ModelConfig> known;
+  for (const auto& name : ModelConfig::PresetNames()) known.push_back(ModelConfig::Preset(name));
+  known.push_back(ReferenceReducedConfig());
+  const int heads_times_points = e.num_heads * e.num_points;
+  for (const ModelConfig& p : known) {
+    ModelConfig q = c;
+    q.encoder.num_heads = p.encoder.num_heads;
+    q.encoder.num_points = heads_times_points / std::max(1, p.encoder.num_heads);
+    if (q.encoder.num_heads * q.encoder.num_points == heads_times_points &&
+        SameArchitecture(p, q))
+      return p;
   }
-  if (SameArchitecture(ReferenceReducedConfig(), c)) return ReferenceReducedConfig();
   c.Check();
   return c;
 }
@@ -282,12 +290,40 @@ std::map<std::string, torch::Tensor> ReadReferenceStateDict(const std::filesyste
   return MapReferenceStateDict(CheckpointToTorch(ckpt), &r);
 }
 
+namespace {
+
+void LoadMapped(TraqPoint& model, const std::map<std::string, torch::Tensor>& tensors,
+                const NameMapReport& r, const std::string& source) {
+  const bool strict = !r.bare_dinov3_backbone;
+  CheckStateDictShapes(*model, tensors, strict, source);
+  // Only keys the model holds are copied: the model keeps its own num_batches_tracked when the
+  // file has none (older torch versions).
+  std::map<std::string, torch::Tensor> present;
+  for (const auto& [name, t] : NamedStateTensors(*model)) {
+    const auto it = tensors.find(name);
+    if (it != tensors.end()) present[name] = it->second;
+  }
+  LoadStateDictInto(*model, present, /*strict=*/false, source);
+  if (r.bare_dinov3_backbone)
+    LogWarn(source + ": only the backbone was loaded; the encoder, heads and detector are random");
+}
+
+}  // namespace
+
+void LoadReferenceWeights(TraqPoint& model, const std::filesystem::path& path,
+                          NameMapReport* report) {
+  NameMapReport local;
+  NameMapReport& r = report ? *report : local;
+  const auto tensors = ReadReferenceStateDict(path, &r);
+  LoadMapped(model, tensors, r, path.string());
+}
+
 TraqPoint LoadReferenceCheckpoint(const std::filesystem::path& path,
                                   const std::optional<ModelConfig>& config,
                                   NameMapReport* report) {
   NameMapReport local;
   NameMapReport& r = report ? *report : local;
-  std::map<std::string, torch::Tensor> tensors = ReadReferenceStateDict(path, &r);
+  const std::map<std::string, torch::Tensor> tensors = ReadReferenceStateDict(path, &r);
   const std::string source = path.string();
   ModelConfig cfg;
   if (config) {
@@ -299,18 +335,7 @@ TraqPoint LoadReferenceCheckpoint(const std::filesystem::path& path,
     cfg = InferConfigFromStateDict(tensors, source);
   }
   TraqPoint model(cfg);
-  const bool strict = !r.bare_dinov3_backbone;
-  CheckStateDictShapes(*model, tensors, strict, source);
-  // Tensors the model does not hold (e.g. num_batches_tracked of a module without BN stats)
-  // were reported above in strict mode; the model's own num_batches_tracked stay when absent.
-  std::map<std::string, torch::Tensor> present;
-  for (const auto& [name, t] : NamedStateTensors(*model)) {
-    const auto it = tensors.find(name);
-    if (it != tensors.end()) present[name] = it->second;
-  }
-  LoadStateDictInto(*model, present, /*strict=*/false, source);
-  if (r.bare_dinov3_backbone)
-    LogWarn(source + ": only the backbone was loaded; the encoder, heads and detector are random");
+  LoadMapped(model, tensors, r, source);
   return model;
 }
 

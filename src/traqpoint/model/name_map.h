@@ -64,6 +64,12 @@ ModelConfig ReferenceReducedConfig();
 std::map<std::string, torch::Tensor> ReadReferenceStateDict(const std::filesystem::path& path,
                                                             NameMapReport* report = nullptr);
 
+// Loads a reference checkpoint into an existing model: name mapping, then strict shape checks
+// (first mismatch reported with both shapes), then the by-name copy. A bare DINOv3 backbone
+// file loads only the backbone (non-strict, with a warning).
+void LoadReferenceWeights(TraqPoint& model, const std::filesystem::path& path,
+                          NameMapReport* report = nullptr);
+
 // Builds the model for a reference checkpoint and loads it (strict, shape-checked). The
 // architecture is `config` when given, else inferred from the shapes. A bare DINOv3 backbone
 // file loads only the backbone (the rest stays randomly initialised, with a warning).

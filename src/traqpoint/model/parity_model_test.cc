@@ -141,6 +141,28 @@ TEST(ParityCheckpoint, ReducedConfigIsInferredAndLoadsStrictly) {
     EXPECT_TRUE(torch::equal(t, tensors.at(name).to(t.scalar_type()))) << name;
 }
 
+TEST(ParityCheckpoint, ModelIoDetectsPthByContent) {
+  REQUIRE_PARITY_FIXTURES();
+  // --model / LoadModel: a torch.save file under any name, architecture from the shapes.
+  const fs::path copy = fs::temp_directory_path() / "traqpoint_parity_reduced.weights";
+  fs::copy_file(ParityDir() / "reduced_model_state_dict.pth", copy,
+                fs::copy_options::overwrite_existing);
+  TraqPoint m = LoadModel(copy);
+  EXPECT_EQ(m->config().name, "reference-reduced");
+  TraqPoint r = ResolveModel(copy.string());
+  EXPECT_EQ(r->config().name, "reference-reduced");
+  // The wrong architecture fails on the first mismatching tensor, naming both shapes.
+  TraqPoint t(ModelConfig::Preset("traqpoint-t"));
+  try {
+    LoadWeights(t, copy);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("shape mismatch"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("the model expects"), std::string::npos) << e.what();
+  }
+  fs::remove(copy);
+}
+
 TEST(ParityCheckpoint, OfficialLayoutMapsToTraqPointB) {
   REQUIRE_PARITY_FIXTURES();
   // The released files cannot be downloaded here; their layout is official_base_keys.json.
