@@ -1,0 +1,145 @@
+// Stage-1 losses and ground-truth coarse correspondences.
+#include "traqpoint/train/descriptor_loss.h"
+
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+
+namespace F = torch::nn::functional;
+
+bool CorrespondenceOptions::Check() const {
+  THROW_CHECK_GT(stride, 0, "stride");
+  THROW_CHECK_GT(max_error, 0.0, "max_error");
+  THROW_CHECK_GT(max_matches, 0, "max_matches");
+  return true;
+}
+
+bool DescriptorLossOptions::Check() const {
+  THROW_CHECK_GT(temperature, 0.0, "temperature");
+  THROW_CHECK(focal_alpha >= 0 && focal_alpha <= 1, "focal_alpha ", focal_alpha);
+  THROW_CHECK_GE(focal_gamma, 0.0, "focal_gamma");
+  THROW_CHECK_GE(focal_weight, 0.0, "focal_weight");
+  THROW_CHECK_GE(matchability_weight, 0.0, "matchability_weight");
+  return true;
+}
+
+namespace {
+
+// Projects every coarse cell of image a into image b; returns coarse coordinates [h,w,2] in b
+// and a validity mask [h,w] (depth present, in front of the camera).
+std::pair<torch::Tensor, torch::Tensor> ProjectCells(const torch::Tensor& depth_a,
+                                                     const torch::Tensor& K_a,
+                                                     const torch::Tensor& K_b,
+                                                     const torch::Tensor& T_ba, int stride) {
+  const int64_t H = depth_a.size(0), W = depth_a.size(1);
+  const int64_t h = H / stride, w = W / stride;
+  const double off = (stride - 1) / 2.0;
+  const auto cy = torch::arange(h, torch::kFloat).view({h, 1}).expand({h, w});
+  const auto cx = torch::arange(w, torch::kFloat).view({1, w}).expand({h, w});
+  const auto px = cx * stride + off, py = cy * stride + off;
+  const auto ix = px.round().clamp(0, W - 1).to(torch::kLong);
+  const auto iy = py.round().clamp(0, H - 1).to(torch::kLong);
+  const auto d = depth_a.to(torch::kFloat).reshape({-1}).index({iy * W + ix});  // [h,w]
+  const auto Kinv = torch::inverse(K_a.to(torch::kFloat));
+  const auto hom = torch::stack({px, py, torch::ones_like(px)}, 2);  // [h,w,3]
+  const auto pts = torch::matmul(hom, Kinv.t()) * d.unsqueeze(2);
+  const auto T = T_ba.to(torch::kFloat);
+  const auto pb = torch::matmul(pts, T.slice(0, 0, 3).slice(1, 0, 3).t()) +
+                  T.slice(0, 0, 3).select(1, 3);
+  const auto z = pb.select(2, 2);
+  const auto proj = torch::matmul(pb / z.clamp_min(1e-6).unsqueeze(2), K_b.to(torch::kFloat).t());
+  const auto coarse = (proj.slice(2, 0, 2) - off) / stride;
+  return {coarse, (d > 0) & (z > 1e-6)};
+}
+
+}  // namespace
+
+Correspondences CoarseCorrespondences(const torch::Tensor& depth0, const torch::Tensor& depth1,
+                                      const torch::Tensor& K0, const torch::Tensor& K1,
+                                      const torch::Tensor& T_1from0,
+                                      const CorrespondenceOptions& o,
+                                      c10::optional<at::Generator> gen) {
+  o.Check();
+  torch::NoGradGuard no_grad;
+  THROW_CHECK_EQ(depth0.dim(), 2, "depth must be [H,W]");
+  const auto T10 = T_1from0.to(torch::kFloat);
+  const auto T01 = torch::inverse(T10);
+  auto [c01, v0] = ProjectCells(depth0, K0, K1, T10, o.stride);
+  auto [c10, v1] = ProjectCells(depth1, K1, K0, T01, o.stride);
+  const int64_t h0 = c01.size(0), w0 = c01.size(1), h1 = c10.size(0), w1 = c10.size(1);
+  const auto j = c01.round().to(torch::kLong);  // nearest cell in image 1
+  const auto jx = j.select(2, 0), jy = j.select(2, 1);
+  const auto inb = (jx >= 0) & (jx < w1) & (jy >= 0) & (jy < h1);
+  const auto jxc = jx.clamp(0, w1 - 1), jyc = jy.clamp(0, h1 - 1);
+  const auto flat_j = jyc * w1 + jxc;
+  const auto back = c10.reshape({-1, 2}).index({flat_j.reshape({-1})}).view({h0, w0, 2});
+  const auto v1j = v1.reshape({-1}).index({flat_j.reshape({-1})}).view({h0, w0});
+  const auto cy = torch::arange(h0, torch::kFloat).view({h0, 1}).expand({h0, w0});
+  const auto cx = torch::arange(w0, torch::kFloat).view({1, w0}).expand({h0, w0});
+  const auto start = torch::stack({cx, cy}, 2);
+  const auto err_back = (back - start).norm(2, 2);
+  const auto err_fwd = (c01 - torch::stack({jxc, jyc}, 2).to(torch::kFloat)).norm(2, 2);
+  const auto ok = v0 & inb & v1j & (err_back < o.max_error) & (err_fwd < o.max_error);
+  auto idx = torch::nonzero(ok.reshape({-1})).view({-1});
+  if (idx.numel() > o.max_matches) {
+    idx = idx.index({torch::randperm(idx.numel(), gen, torch::kLong).slice(0, 0, o.max_matches)});
+    idx = std::get<0>(idx.sort());
+  }
+  Correspondences c;
+  c.cells0 = torch::stack({torch::remainder(idx, w0), torch::div(idx, w0, "floor")}, 1);
+  const auto fj = flat_j.reshape({-1}).index({idx});
+  c.cells1 = torch::stack({torch::remainder(fj, w1), torch::div(fj, w1, "floor")}, 1);
+  return c;
+}
+
+torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, double temperature) {
+  const auto s = temperature * torch::matmul(d0, d1.t());
+  return torch::softmax(s, 0) * torch::softmax(s, 1);
+}
+
+torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma) {
+  const auto pc = p.clamp(1e-6, 1.0);
+  return (-alpha * torch::pow(1 - pc, gamma) * torch::log(pc)).mean();
+}
+
+torch::Tensor FocalBce(const torch::Tensor& prob, const torch::Tensor& target, double alpha,
+                       double gamma) {
+  const auto p = prob.clamp(1e-6, 1 - 1e-6);
+  const auto pos = -alpha * target * torch::pow(1 - p, gamma) * torch::log(p);
+  const auto neg = -(1 - alpha) * (1 - target) * torch::pow(p, gamma) * torch::log(1 - p);
+  return (pos + neg).mean();
+}
+
+DescriptorLossParts DescriptorPairLoss(const torch::Tensor& desc0, const torch::Tensor& desc1,
+                                       const torch::Tensor& match0, const torch::Tensor& match1,
+                                       const Correspondences& corr,
+                                       const DescriptorLossOptions& o) {
+  o.Check();
+  THROW_CHECK_EQ(desc0.dim(), 3, "descriptor maps must be [D,h,w]");
+  THROW_CHECK_GT(corr.cells0.size(0), 0, "a pair without correspondences");
+  auto gather = [](const torch::Tensor& desc, const torch::Tensor& cells) {
+    const int64_t w = desc.size(2);
+    const auto flat = cells.select(1, 1) * w + cells.select(1, 0);
+    const auto d = desc.reshape({desc.size(0), -1}).index_select(1, flat).t();  // [M,D]
+    return F::normalize(d, F::NormalizeFuncOptions().dim(1));
+  };
+  const auto d0 = gather(desc0, corr.cells0), d1 = gather(desc1, corr.cells1);
+  const auto P = DualSoftmax(d0, d1, o.temperature);
+  const auto pos = P.diagonal();
+  DescriptorLossParts parts;
+  parts.dual_softmax = FocalPositiveLoss(pos, o.focal_alpha, o.focal_gamma);
+  auto target = [](const torch::Tensor& match, const torch::Tensor& cells) {
+    auto t = torch::zeros({match.size(-2) * match.size(-1)}, match.options());
+    t.index_fill_(0, cells.select(1, 1) * match.size(-1) + cells.select(1, 0), 1.0);
+    return t.view({match.size(-2), match.size(-1)});
+  };
+  const auto m0 = match0.reshape({match0.size(-2), match0.size(-1)});
+  const auto m1 = match1.reshape({match1.size(-2), match1.size(-1)});
+  parts.matchability = 0.5 * (FocalBce(m0, target(m0, corr.cells0), o.focal_alpha, o.focal_gamma) +
+                              FocalBce(m1, target(m1, corr.cells1), o.focal_alpha, o.focal_gamma));
+  parts.total = o.focal_weight * parts.dual_softmax + o.matchability_weight * parts.matchability;
+  parts.mean_positive_prob = pos.detach().mean().item<double>();
+  return parts;
+}
+
+}  // namespace traqpoint

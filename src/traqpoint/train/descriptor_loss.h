@@ -1,0 +1,70 @@
+// Stage-1 descriptor pre-training: ground-truth coarse correspondences from depth + pose, the
+// dual-softmax loss with a focal term on the positives and the matchability focal BCE
+// (DESIGN.md §3, paper §3.1).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+
+namespace traqpoint {
+
+struct CorrespondenceOptions {
+  int stride = 4;              // descriptor-map stride in px
+  double max_error = 1.5;      // mutual reprojection error bound, in coarse pixels
+  int max_matches = 10000;     // random subset above this
+  bool Check() const;
+};
+
+// Coarse ground-truth correspondences of one pair. Cells are the descriptor-map pixels; a
+// cell's centre in image pixels is stride*c + (stride-1)/2. A cell of image 0 with valid depth
+// projects into image 1; the nearest cell there must have valid depth and project back within
+// max_error of the start cell, and the forward projection must land within max_error of that
+// cell. depth [H,W] (<= 0 missing), K [3,3], T_1from0 [4,4]. Returns int64 [M,2] (x,y) cell
+// indices for each image (row i of both is one match).
+struct Correspondences {
+  torch::Tensor cells0;  // [M,2]
+  torch::Tensor cells1;  // [M,2]
+};
+Correspondences CoarseCorrespondences(const torch::Tensor& depth0, const torch::Tensor& depth1,
+                                      const torch::Tensor& K0, const torch::Tensor& K1,
+                                      const torch::Tensor& T_1from0,
+                                      const CorrespondenceOptions& options,
+                                      c10::optional<at::Generator> gen = c10::nullopt);
+
+struct DescriptorLossOptions {
+  double temperature = 20.0;        // dual-softmax scale on the cosine similarities
+  double focal_alpha = 0.25;        // focal weighting (positives and matchability)
+  double focal_gamma = 2.0;
+  double focal_weight = 5.0;        // weight of the dual-softmax focal term (reference)
+  double matchability_weight = 1.0; // weight of the matchability focal BCE
+  bool Check() const;
+};
+
+// Dual-softmax matrix P = softmax_rows(S) * softmax_cols(S), S = T * d0 d1^T on
+// L2-normalised descriptors d0 [M,D], d1 [K,D]. Returns [M,K].
+torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, double temperature);
+
+// mean_i -alpha (1 - p_i)^gamma log p_i over the positive probabilities p [M].
+torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma);
+
+// Focal BCE of probabilities prob (in (0,1)) against binary targets, mean over elements:
+// -alpha y (1-p)^g log p - (1-alpha)(1-y) p^g log(1-p).
+torch::Tensor FocalBce(const torch::Tensor& prob, const torch::Tensor& target, double alpha,
+                       double gamma);
+
+struct DescriptorLossParts {
+  torch::Tensor total;          // scalar, focal_weight * dual + matchability_weight * match
+  torch::Tensor dual_softmax;   // scalar focal term
+  torch::Tensor matchability;   // scalar focal BCE
+  double mean_positive_prob = 0;
+};
+
+// Loss of one pair: desc [D,h,w] dense maps, match [1,h,w] matchability maps, the pair's
+// correspondences. The matchability target is 1 at cells with a correspondence, 0 elsewhere.
+DescriptorLossParts DescriptorPairLoss(const torch::Tensor& desc0, const torch::Tensor& desc1,
+                                       const torch::Tensor& match0, const torch::Tensor& match1,
+                                       const Correspondences& corr,
+                                       const DescriptorLossOptions& options);
+
+}  // namespace traqpoint

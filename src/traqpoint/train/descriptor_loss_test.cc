@@ -1,0 +1,77 @@
+// Tests of the stage-1 losses and correspondences against hand-computed values.
+#include "traqpoint/train/descriptor_loss.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace traqpoint {
+namespace {
+
+TEST(DescriptorLoss, DualSoftmaxByHand) {
+  const auto d = torch::eye(2);
+  const auto P = DualSoftmax(d, d, 20.0);
+  const double s = std::exp(20.0) / (std::exp(20.0) + 1.0);
+  EXPECT_NEAR(P[0][0].item<double>(), s * s, 1e-6);
+  EXPECT_NEAR(P[0][1].item<double>(), std::pow(1.0 / (std::exp(20.0) + 1.0), 2), 1e-12);
+}
+
+TEST(DescriptorLoss, FocalTermsByHand) {
+  const double l = -std::log(0.5);
+  EXPECT_NEAR(FocalPositiveLoss(torch::tensor({0.5f}), 0.25, 2).item<double>(), 0.25 * 0.25 * l,
+              1e-7);
+  const auto prob = torch::tensor({0.5f, 0.5f});
+  const auto target = torch::tensor({1.f, 0.f});
+  EXPECT_NEAR(FocalBce(prob, target, 0.25, 2).item<double>(),
+              (0.25 * 0.25 * l + 0.75 * 0.25 * l) / 2, 1e-7);
+}
+
+TEST(DescriptorLoss, CorrespondencesOfAShiftedCamera) {
+  const auto depth = torch::full({16, 16}, 2.f);
+  const auto K = torch::tensor({10.f, 0.f, 8.f, 0.f, 10.f, 8.f, 0.f, 0.f, 1.f}).view({3, 3});
+  CorrespondenceOptions o;
+  auto c = CoarseCorrespondences(depth, depth, K, K, torch::eye(4), o);
+  ASSERT_EQ(c.cells0.size(0), 16);
+  EXPECT_TRUE(torch::equal(c.cells0, c.cells1));
+  // t_x = 0.8 at depth 2 moves every point by 10 * 0.8 / 2 = 4 px = one cell to the right.
+  auto T = torch::eye(4);
+  T[0][3] = 0.8f;
+  c = CoarseCorrespondences(depth, depth, K, K, T, o);
+  ASSERT_EQ(c.cells0.size(0), 12);  // the last column leaves the image
+  EXPECT_TRUE(torch::equal(c.cells1.select(1, 0), c.cells0.select(1, 0) + 1));
+  EXPECT_TRUE(torch::equal(c.cells1.select(1, 1), c.cells0.select(1, 1)));
+  // A hole in the second depth map removes the matches into it.
+  auto depth1 = depth.clone();
+  depth1.slice(0, 0, 4).slice(1, 4, 8).fill_(0.f);  // cell (1,0) of image 1
+  c = CoarseCorrespondences(depth, depth1, K, K, T, o);
+  EXPECT_EQ(c.cells0.size(0), 11);
+  o.max_matches = 5;
+  auto gen = at::detail::createCPUGenerator(1);
+  EXPECT_EQ(CoarseCorrespondences(depth, depth1, K, K, T, o, gen).cells0.size(0), 5);
+}
+
+TEST(DescriptorLoss, PairLossPartsAndGradient) {
+  torch::manual_seed(0);
+  auto desc0 = torch::randn({8, 4, 4}).set_requires_grad(true);
+  auto desc1 = torch::randn({8, 4, 4});
+  const auto match0 = torch::full({1, 4, 4}, 0.5f), match1 = torch::full({1, 4, 4}, 0.5f);
+  Correspondences corr;
+  corr.cells0 = torch::tensor({0L, 0L, 1L, 2L, 3L, 3L}).view({3, 2});
+  corr.cells1 = corr.cells0.clone();
+  DescriptorLossOptions o;
+  const auto parts = DescriptorPairLoss(desc0, desc1, match0, match1, corr, o);
+  EXPECT_NEAR(parts.total.item<double>(),
+              5 * parts.dual_softmax.item<double>() + parts.matchability.item<double>(), 1e-6);
+  // Matchability 0.5 everywhere: 3 positives and 13 negatives per map.
+  const double l = -std::log(0.5);
+  EXPECT_NEAR(parts.matchability.item<double>(),
+              (3 * 0.25 * 0.25 * l + 13 * 0.75 * 0.25 * l) / 16, 1e-6);
+  parts.total.backward();
+  EXPECT_GT(desc0.grad().abs().sum().item<double>(), 0.0);
+  // Identical descriptors at the matches give a much smaller dual-softmax term.
+  const auto same = DescriptorPairLoss(desc1, desc1, match0, match1, corr, o);
+  EXPECT_LT(same.dual_softmax.item<double>(), parts.dual_softmax.item<double>());
+}
+
+}  // namespace
+}  // namespace traqpoint

@@ -1,0 +1,78 @@
+// Stage-2 policy pieces as free functions on tensors: hybrid sampler, REINFORCE loss, spatial
+// entropy, FAST warm-up target and the loss-weight schedules (DESIGN.md §4, paper §3.3-3.5).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+
+namespace traqpoint {
+
+// Global log-softmax over all H*W pixels of each image (named apart from the model layer's
+// GlobalLogSoftmax so train links on its own): [B,1,H,W] -> [B,1,H,W]. This is the
+// policy pi_theta; every sample's log-probability is read from it.
+torch::Tensor LogPolicy(const torch::Tensor& logits);
+
+struct HybridSamplerOptions {
+  int grid_cell = 40;         // px side of a grid cell (reference: 40 at 480 px, 16 at 192 px)
+  int num_global = 112;       // extra samples drawn with replacement from the global softmax
+  bool Check() const;         // throws naming the bad field
+};
+
+struct PolicySample {
+  torch::Tensor coords;     // [B,N,2] float (x,y), integer-valued pixel positions
+  torch::Tensor log_probs;  // [B,N] log pi(x) from the GLOBAL log-softmax; carries the gradient
+  int64_t num_grid = 0;     // the first num_grid points are one per cell, row-major cell order
+};
+
+// One categorical sample per grid cell from the softmax of that cell's logits, then
+// `num_global` samples from the global softmax. Cells tile the top-left
+// floor(H/G)*G x floor(W/G)*G region (the remainder strip only gets global samples).
+// `gen` makes the draw reproducible (one generator per step in the training loop).
+PolicySample HybridSample(const torch::Tensor& logits, const HybridSamplerOptions& options,
+                          c10::optional<at::Generator> gen = c10::nullopt);
+
+// Reads log_policy [B,1,H,W] at integer coords [B,N,2] (x,y) -> [B,N].
+torch::Tensor GatherAtPixels(const torch::Tensor& map, const torch::Tensor& coords);
+
+// Spatial entropy of the policy pooled on a grid x grid layout of cells: each cell's
+// probabilities are renormalised (sum + 1e-8), H_cell = -sum p log(p + 1e-8), result = mean over
+// cells and batch (a scalar). Rewards spreading mass inside every region rather than
+// collapsing onto a few pixels. H and W must be multiples of `grid`.
+torch::Tensor SpatialEntropy(const torch::Tensor& policy, int grid = 16);
+
+// REINFORCE without baseline: -mean_b(R_b * sum_i log p_bi). reward [B] (no gradient),
+// log_probs [B,N].
+torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& log_probs);
+
+// Warm-up target: cv::FAST (threshold 20, non-max suppression) corners of the RGB [0,1]
+// images [B,3,H,W] rendered as ones, GaussianBlur 13x13 sigma 2, divided by the max.
+// Returns [B,1,H,W] float.
+torch::Tensor FastWarmupTarget(const torch::Tensor& rgb01, int fast_threshold = 20,
+                               double sigma = 2.0);
+
+// Warm-up loss between sigmoid(logits) and the target: MSE by default (reference), BCE on the
+// logits when `bce` (the paper's wording).
+torch::Tensor WarmupLoss(const torch::Tensor& logits, const torch::Tensor& target, bool bce);
+
+// Loss-term weights at step t of a run of total_steps (reference schedule).
+struct Stage2Weights {
+  double rl = 1.0;        // 0.1 -> 1 linearly over the warm-up, then 1
+  double warmup = 0.0;    // 10 -> 0 linearly over the warm-up, then 0
+  double entropy = 0.0;   // lambda: 0.015 -> 0.005 linearly over the whole run
+};
+
+struct Stage2ScheduleOptions {
+  double warmup_fraction = 0.1;   // share of steps with the FAST warm-up
+  double warmup_weight0 = 10.0;   // warm-up weight at step 0
+  double rl_weight0 = 0.1;        // RL weight at step 0
+  double lambda0 = 0.015;         // entropy weight at step 0
+  double lambda1 = 0.005;         // entropy weight at the last step
+  bool Check() const;
+};
+
+// warmup cutoff = floor(total_steps * warmup_fraction) (55000 -> 5500 as in the reference).
+Stage2Weights Stage2WeightsAt(int64_t step, int64_t total_steps,
+                              const Stage2ScheduleOptions& options = {});
+
+}  // namespace traqpoint

@@ -1,0 +1,164 @@
+// Tests of the stage-2 policy pieces against hand-computed values.
+#include "traqpoint/train/policy.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace traqpoint {
+namespace {
+
+TEST(Policy, LogPolicyNormalisesEachImage) {
+  const auto logits = torch::randn({2, 1, 4, 6});
+  const auto lp = LogPolicy(logits);
+  const auto sums = lp.exp().sum({1, 2, 3});
+  EXPECT_NEAR(sums[0].item<double>(), 1.0, 1e-5);
+  EXPECT_NEAR(sums[1].item<double>(), 1.0, 1e-5);
+  // Differences of log-probs equal differences of logits inside one image.
+  EXPECT_NEAR((lp[0][0][1][2] - lp[0][0][3][5]).item<double>(),
+              (logits[0][0][1][2] - logits[0][0][3][5]).item<double>(), 1e-5);
+}
+
+TEST(Policy, HybridSamplerDrawsOnePointPerCellAndReadsGlobalLogProbs) {
+  const auto logits = torch::randn({2, 1, 8, 12}).set_requires_grad(true);
+  HybridSamplerOptions o;
+  o.grid_cell = 4;
+  o.num_global = 5;
+  auto gen = at::detail::createCPUGenerator(7);
+  const auto s = HybridSample(logits, o, gen);
+  ASSERT_EQ(s.num_grid, 6);
+  ASSERT_EQ(s.coords.size(1), 11);
+  const auto c = s.coords.to(torch::kLong);
+  for (int b = 0; b < 2; ++b) {
+    for (int k = 0; k < 6; ++k) {
+      const int64_t x = c[b][k][0].item<int64_t>(), y = c[b][k][1].item<int64_t>();
+      EXPECT_EQ((y / 4) * 3 + x / 4, k) << "grid sample " << k << " outside its cell";
+    }
+  }
+  const auto lp = LogPolicy(logits.detach());
+  for (int b = 0; b < 2; ++b) {
+    for (int k = 0; k < 11; ++k) {
+      EXPECT_FLOAT_EQ(s.log_probs[b][k].item<float>(),
+                      lp[b][0][c[b][k][1].item<int64_t>()][c[b][k][0].item<int64_t>()]
+                          .item<float>());
+    }
+  }
+  EXPECT_TRUE(s.log_probs.requires_grad());
+}
+
+TEST(Policy, HybridSamplerPicksThePeakOfEachCell) {
+  auto logits = torch::zeros({1, 1, 4, 4});
+  logits[0][0][1][0] = 60;  // cell 0
+  logits[0][0][0][3] = 60;  // cell 1
+  logits[0][0][3][1] = 60;  // cell 2
+  logits[0][0][2][2] = 60;  // cell 3
+  HybridSamplerOptions o;
+  o.grid_cell = 2;
+  o.num_global = 0;
+  const auto s = HybridSample(logits, o);
+  const auto expected = torch::tensor({0.f, 1.f, 3.f, 0.f, 1.f, 3.f, 2.f, 2.f}).view({1, 4, 2});
+  EXPECT_TRUE(torch::equal(s.coords, expected)) << s.coords;
+}
+
+TEST(Policy, GlobalSamplesFollowTheSoftmax) {
+  // Fixed map of 8 pixels; 20000 draws; chi-square with 7 degrees of freedom.
+  const auto logits = torch::tensor({0.f, 1.f, 2.f, -1.f, 0.5f, 1.5f, -0.5f, 0.f}).view({1, 1, 2, 4});
+  HybridSamplerOptions o;
+  o.grid_cell = 8;  // larger than the image: no grid samples
+  o.num_global = 20000;
+  auto gen = at::detail::createCPUGenerator(123);
+  const auto s = HybridSample(logits, o, gen);
+  ASSERT_EQ(s.num_grid, 0);
+  const auto c = s.coords.to(torch::kLong);
+  const auto flat = (c.select(2, 1) * 4 + c.select(2, 0)).view({-1});
+  const auto counts = torch::bincount(flat, {}, 8).to(torch::kDouble);
+  const auto expected = torch::softmax(logits.view({-1}).to(torch::kDouble), 0) * 20000.0;
+  const double chi2 = ((counts - expected).pow(2) / expected).sum().item<double>();
+  EXPECT_LT(chi2, 24.32) << "chi-square " << chi2 << " (p < 0.001 at 7 dof)";
+}
+
+TEST(Policy, SpatialEntropyByHand) {
+  // 4x4 map on a 2x2 grid of 2x2 cells (unnormalised on purpose: cells are renormalised).
+  const auto p = torch::tensor({1.f, 1.f, 3.f, 0.f,  //
+                                1.f, 1.f, 0.f, 0.f,  //
+                                2.f, 2.f, 2.f, 1.f,  //
+                                0.f, 0.f, 1.f, 0.f})
+                     .view({1, 1, 4, 4});
+  // cells: uniform over 4 -> log 4; one-hot -> 0; two equal -> log 2; (.5,.25,.25,0) -> 1.5 log 2
+  const double expected = (2 + 0 + 1 + 1.5) / 4.0 * std::log(2.0);
+  EXPECT_NEAR(SpatialEntropy(p, 2).item<double>(), expected, 1e-6);
+}
+
+TEST(Policy, ReinforceLossByHand) {
+  const auto reward = torch::tensor({0.5f, 1.f});
+  const auto lp = torch::tensor({-1.f, -2.f, -3.f, -1.f}).view({2, 2});
+  EXPECT_NEAR(ReinforceLoss(reward, lp).item<double>(), 2.75, 1e-6);
+}
+
+TEST(Policy, PolicyGradientMatchesFiniteDifferences) {
+  torch::manual_seed(3);
+  auto logits = torch::randn({2, 1, 4, 4}, torch::kDouble);
+  const auto coords = torch::tensor({0., 0., 3., 1., 2., 2., 1., 3., 0., 3., 3., 3.},
+                                    torch::kDouble)
+                          .view({2, 3, 2});
+  const auto reward = torch::tensor({0.3, 0.8}, torch::kDouble);
+  auto loss_fn = [&](const torch::Tensor& l) {
+    const auto lp = GatherAtPixels(LogPolicy(l), coords);
+    const auto policy = LogPolicy(l).exp();
+    return ReinforceLoss(reward, lp) - 0.01 * SpatialEntropy(policy, 2) +
+           2.0 * WarmupLoss(l, torch::full_like(l, 0.3), false);
+  };
+  auto x = logits.clone().set_requires_grad(true);
+  loss_fn(x).backward();
+  const auto g = x.grad();
+  const double eps = 1e-6;
+  auto flat = logits.view({-1});
+  for (int64_t i = 0; i < flat.numel(); ++i) {
+    auto plus = logits.clone(), minus = logits.clone();
+    plus.view({-1})[i] += eps;
+    minus.view({-1})[i] -= eps;
+    const double fd =
+        (loss_fn(plus).item<double>() - loss_fn(minus).item<double>()) / (2 * eps);
+    EXPECT_NEAR(g.view({-1})[i].item<double>(), fd, 1e-6) << "element " << i;
+  }
+}
+
+TEST(Policy, FastWarmupTargetOfASinglePixel) {
+  // One bright pixel on black: FAST fires there only; the target is the 13x13 sigma-2 Gaussian.
+  auto img = torch::zeros({1, 3, 40, 40});
+  img.select(2, 20).select(2, 17).fill_(1.0);  // (x=17, y=20)
+  const auto t = FastWarmupTarget(img);
+  ASSERT_EQ(t.sizes(), (std::vector<int64_t>{1, 1, 40, 40}));
+  EXPECT_NEAR(t[0][0][20][17].item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(t[0][0][20][19].item<double>(), std::exp(-4.0 / 8.0), 1e-5);
+  EXPECT_NEAR(t[0][0][21][18].item<double>(), std::exp(-2.0 / 8.0), 1e-5);
+  EXPECT_EQ(t[0][0][20][24].item<double>(), 0.0);  // outside the 13x13 window
+  EXPECT_EQ(t.max().item<double>(), 1.0);
+  // A flat image has no corner: all zeros (no division by zero).
+  EXPECT_EQ(FastWarmupTarget(torch::full({1, 3, 16, 16}, 0.5)).abs().sum().item<double>(), 0.0);
+}
+
+TEST(Policy, WarmupLossByHand) {
+  const auto logits = torch::zeros({1, 1, 2, 2});
+  EXPECT_NEAR(WarmupLoss(logits, torch::zeros({1, 1, 2, 2}), false).item<double>(), 0.25, 1e-7);
+  EXPECT_NEAR(WarmupLoss(logits, torch::ones({1, 1, 2, 2}), true).item<double>(), std::log(2.0),
+              1e-6);
+}
+
+TEST(Policy, ScheduleByHand) {
+  auto w = Stage2WeightsAt(0, 100);
+  EXPECT_DOUBLE_EQ(w.rl, 0.1);
+  EXPECT_DOUBLE_EQ(w.warmup, 10.0);
+  EXPECT_DOUBLE_EQ(w.entropy, 0.015);
+  w = Stage2WeightsAt(5, 100);
+  EXPECT_NEAR(w.rl, 0.55, 1e-12);
+  EXPECT_NEAR(w.warmup, 5.0, 1e-12);
+  w = Stage2WeightsAt(10, 100);
+  EXPECT_DOUBLE_EQ(w.rl, 1.0);
+  EXPECT_DOUBLE_EQ(w.warmup, 0.0);
+  EXPECT_NEAR(Stage2WeightsAt(50, 100).entropy, 0.010, 1e-12);
+  EXPECT_NEAR(Stage2WeightsAt(100, 100).entropy, 0.005, 1e-12);
+}
+
+}  // namespace
+}  // namespace traqpoint

@@ -1,0 +1,118 @@
+// Stage-2 rewards as free functions on tensors: visibility from depth + pose + descriptor
+// cosine, the rank reward, the ratio-test distinctiveness reward and their per-track
+// aggregation (DESIGN.md §4, paper §3.2-3.4). All functions run without gradient.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <string>
+
+namespace traqpoint {
+
+struct RewardOptions {
+  double depth_rel_thresh = 0.2;  // |z_proj - z_t| / z_t below this passes (missing depth passes)
+  double desc_cos_thresh = 0.5;   // cosine of the frozen descriptors above this passes
+  // Rank patch side in px; 0 = the reference's 60 px at 480 px scaled with the image height.
+  int rank_patch = 0;
+  double rank_floor = 0.2;        // R_rank = clamp((rank - floor) / (1 - floor), 0, 1)
+  double ratio_max = 0.85;        // R_dist = clamp((max - ratio) / max, 0, 1)
+  bool use_rank = true;           // ablation --no-rank-reward
+  bool use_dist = true;           // ablation --no-dist-reward
+  bool average_parts = false;     // paper: per-frame reward = mean of the parts; reference: sum
+  // Reference: R(A) = mean of R_i over points visible in at least one frame. false = mean over
+  // all N points (DESIGN.md wording).
+  bool mean_over_covisible = true;
+  double w_track = 1.0;           // scales R(A)
+  // Reference quirks (parity mode only): points without reference depth are kept (they
+  // project from the camera centre); out-of-image points stay ratio-test distractors; depth is
+  // read at trunc(u), trunc(v); the rank cell index is not clamped (wraps / throws); R_i divides
+  // by the number of frames where the point projects inside the image, not where it is visible.
+  bool parity = false;
+
+  bool Check() const;  // throws naming the bad field
+  int RankPatch(int64_t image_height) const;
+};
+
+// Bilinear sample (align_corners=True, grid 2p/(S-1)-1 in IMAGE pixels) of map [B,C,h,w] at
+// uv [B,N,2] of an image of size image_h x image_w. Returns [B,N,C]; zeros outside.
+torch::Tensor SampleBilinear(const torch::Tensor& map, const torch::Tensor& uv, int64_t image_h,
+                             int64_t image_w);
+
+// Value of map [B,H,W] at the pixel of uv [B,N,2]: nearest (round) or trunc (reference);
+// indices clamped into the image. Returns [B,N].
+torch::Tensor SamplePixel(const torch::Tensor& map, const torch::Tensor& uv, bool truncate);
+
+// Back-projects pixels uv [B,N,2] with depth [B,N] through K [B,3,3] -> camera points [B,N,3].
+torch::Tensor Unproject(const torch::Tensor& uv, const torch::Tensor& depth, const torch::Tensor& K);
+
+// Projects camera points [B,N,3] by T [B,4,4] (target_from_ref) and K [B,3,3].
+// uv [B,N,2]; z [B,N] unclamped (the division uses max(z, 1e-6)).
+struct Projection {
+  torch::Tensor uv;
+  torch::Tensor z;
+};
+Projection ProjectPoints(const torch::Tensor& points, const torch::Tensor& T, const torch::Tensor& K);
+
+// Rank of the target logit at each projection inside its patch of the target logit map.
+struct RankResult {
+  torch::Tensor proj_logit;  // [B,N] bilinear logit at uv
+  torch::Tensor cell;        // [B,N] int64 row-major patch index
+  torch::Tensor count;       // [B,N] int64 patch values strictly below proj_logit
+  torch::Tensor rank;        // [B,N] count / patch^2
+  torch::Tensor score;       // [B,N] clamp((rank - floor) / (1 - floor), 0, 1)
+};
+// Patch = the cell floor(u/P), floor(v/P) of a P-px grid; by default the cell's top-left is
+// clamped so the patch stays inside the image; parity mode reproduces the reference's
+// unclamped row-major index. logits [B,1,H,W].
+RankResult RankReward(const torch::Tensor& logits, const torch::Tensor& uv, int patch,
+                      double rank_floor = 0.2, bool parity = false);
+
+// Ratio test among the N projected target descriptors: ratio_i = d(ref_i, tgt_i) /
+// (min_{m != i, distractor_m} d(ref_i, tgt_m) + 1e-8), Euclidean on L2-normalised descriptors
+// [B,N,D]. distractor [B,N] bool selects which targets may be distractors (undefined = all).
+// exact = false uses torch's matmul-based distances (parity mode).
+torch::Tensor DistinctivenessRatio(const torch::Tensor& ref_desc, const torch::Tensor& tgt_desc,
+                                   const torch::Tensor& distractor = {}, bool exact = true);
+// clamp((ratio_max - ratio) / ratio_max, 0, 1)
+torch::Tensor DistinctivenessScore(const torch::Tensor& ratio, double ratio_max = 0.85);
+// clamp((rank - floor) / (1 - floor), 0, 1)
+torch::Tensor RankScore(const torch::Tensor& rank, double rank_floor = 0.2);
+
+struct TrackRewardInputs {
+  torch::Tensor coords;           // [B,N,2] sampled reference pixels (x,y)
+  torch::Tensor depths;           // [B,F,H,W] metres, <= 0 = missing; frame 0 = reference
+  torch::Tensor intrinsics;       // [B,F,3,3] pixel intrinsics per frame
+  torch::Tensor target_from_ref;  // [B,F-1,4,4] reference-camera -> target-camera coordinates
+  torch::Tensor desc_maps;        // [B,F,D,h,w] frozen dense descriptors (any stride)
+  torch::Tensor logits;           // [B,F,1,H,W] detector logits (used as constants)
+};
+
+// Everything the reward computes; per-target tensors are [B,T,N] with T = F-1.
+struct TrackRewardResult {
+  torch::Tensor ref_points;       // [B,N,3]
+  torch::Tensor ref_depth;        // [B,N]
+  torch::Tensor ref_depth_valid;  // [B,N] bool
+  torch::Tensor ref_desc;         // [B,N,D] bilinear, not normalised
+  torch::Tensor uv;               // [B,T,N,2]
+  torch::Tensor z;                // [B,T,N] projected depth, clamped at 1e-6
+  torch::Tensor in_bounds, target_depth, depth_ok, similarity, desc_ok, visible;
+  torch::Tensor proj_logit, cell, rank_count, rank, rank_score, ratio, ratio_score;
+  torch::Tensor frame_reward;     // [B,T,N]
+  torch::Tensor count;            // [B,N] frames in which the point is visible (parity: in bounds)
+  torch::Tensor accumulated;      // [B,N] sum of frame rewards
+  torch::Tensor per_point;        // [B,N] R_i (0 if never visible)
+  torch::Tensor total;            // [B] R(A) * w_track
+  torch::Tensor mean_rank_part;   // [B] mean rank score over visible (point, frame)
+  torch::Tensor mean_dist_part;   // [B] mean distinctiveness score over visible (point, frame)
+  double visible_fraction = 0;    // visible (point, frame) pairs / all pairs
+};
+
+// The track-aware reward of the sampled reference points over the F-1 target frames.
+TrackRewardResult ComputeTrackReward(const TrackRewardInputs& in, const RewardOptions& options);
+
+// Plain pairwise match reward (ablation --reward match): only the first target frame; a point
+// earns 1 when it is visible there and its own projection is the nearest target descriptor.
+TrackRewardResult ComputeMatchReward(const TrackRewardInputs& in, const RewardOptions& options);
+
+}  // namespace traqpoint

@@ -1,0 +1,168 @@
+// Tests of the stage-2 rewards against hand-computed values on tiny maps.
+#include "traqpoint/train/rewards.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace traqpoint {
+namespace {
+
+torch::Tensor Uv(std::vector<float> xy) {
+  const int64_t n = static_cast<int64_t>(xy.size()) / 2;
+  return torch::tensor(xy).view({1, n, 2});
+}
+
+TEST(Rewards, RankRewardByHand) {
+  const auto logits = torch::arange(16, torch::kFloat).view({1, 1, 4, 4});  // value = 4y + x
+  const auto r = RankReward(logits, Uv({1, 1, 2.5f, 0, 3, 3}), 2);
+  // (1,1): logit 5 in cell {0,1,4,5}: 3 below -> rank 0.75 -> (0.75-0.2)/0.8
+  // (2.5,0): logit 2.5 in cell {2,3,6,7}: 1 below -> 0.25 -> 0.0625
+  // (3,3): logit 15 in cell {10,11,14,15}: 3 below
+  EXPECT_TRUE(torch::equal(r.count, torch::tensor({3L, 1L, 3L}).view({1, 3})));
+  EXPECT_NEAR(r.score[0][0].item<double>(), 0.6875, 1e-6);
+  EXPECT_NEAR(r.score[0][1].item<double>(), 0.0625, 1e-6);
+  EXPECT_NEAR(r.proj_logit[0][1].item<double>(), 2.5, 1e-6);
+  EXPECT_TRUE(torch::equal(r.cell, torch::tensor({0L, 1L, 3L}).view({1, 3})));
+}
+
+TEST(Rewards, RankCellClampedByDefaultAndWrapsInParityMode) {
+  const auto logits = torch::arange(25, torch::kFloat).view({1, 1, 5, 5});  // value = 5y + x
+  // (4,4) on a 5x5 image with 2-px patches: the last patch is clamped to rows/cols 3..4.
+  const auto r = RankReward(logits, Uv({4, 4}), 2);
+  EXPECT_EQ(r.count.item<int64_t>(), 3);  // {18,19,23,24} below 24
+  // Parity: cell (2,0) of a 2-column grid wraps to row 1, column 0 (values {10,11,15,16}).
+  const auto p = RankReward(logits, Uv({4, 0}), 2, 0.2, true);
+  EXPECT_EQ(p.cell.item<int64_t>(), 2);
+  EXPECT_EQ(p.count.item<int64_t>(), 0);  // logit 4 is below all of them
+  // ... and (4,4) runs past the end of the grid.
+  EXPECT_THROW(RankReward(logits, Uv({4, 4}), 2, 0.2, true), std::exception);
+}
+
+TEST(Rewards, DistinctivenessRatioByHand) {
+  const auto ref = torch::tensor({1.f, 0.f, 0.f, 1.f, 0.8f, 0.6f}).view({1, 3, 2});
+  const auto tgt = torch::tensor({1.f, 0.f, 0.f, 1.f, 0.6f, 0.8f}).view({1, 3, 2});
+  const auto ratio = DistinctivenessRatio(ref, tgt);
+  EXPECT_NEAR(ratio[0][0].item<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(ratio[0][1].item<double>(), 0.0, 1e-6);
+  // d(ref2, tgt2) = sqrt(0.08); nearest other = tgt0 at sqrt(0.4)
+  EXPECT_NEAR(ratio[0][2].item<double>(), std::sqrt(0.08 / 0.4), 1e-6);
+  EXPECT_NEAR(DistinctivenessScore(ratio)[0][2].item<double>(),
+              (0.85 - std::sqrt(0.2)) / 0.85, 1e-6);
+  // Without tgt0 as a distractor, the nearest other is tgt1 at sqrt(0.8).
+  const auto distractor = torch::tensor({false, true, true}).view({1, 3});
+  EXPECT_NEAR(DistinctivenessRatio(ref, tgt, distractor)[0][2].item<double>(),
+              std::sqrt(0.08 / 0.8), 1e-6);
+  EXPECT_EQ(DistinctivenessScore(torch::tensor({0.9f})).item<float>(), 0.f);
+  EXPECT_NEAR(RankScore(torch::tensor({0.6f})).item<double>(), 0.5, 1e-6);
+}
+
+// A 5x5 toy sequence: reference + 2 targets. K = f 10, c (2,2); reference depth 2 except a
+// hole at (0,0); target depth 2.1 except 3 at (2,1) and (1,1). Target 1 is shifted by
+// t = (0.2, 0, 0), target 2 is the identity. All descriptors (1,0); target logits = column x.
+TrackRewardInputs ToyInputs() {
+  TrackRewardInputs in;
+  in.coords = Uv({2, 2, 1, 1, 4, 4, 0, 0});
+  auto depths = torch::full({1, 3, 5, 5}, 2.1f);
+  depths[0][0].fill_(2.f);
+  depths[0][0][0][0] = 0.f;
+  for (int t = 1; t < 3; ++t) depths[0][t][1][2] = 3.f, depths[0][t][1][1] = 3.f;
+  in.depths = depths;
+  auto K = torch::tensor({10.f, 0.f, 2.f, 0.f, 10.f, 2.f, 0.f, 0.f, 1.f}).view({1, 1, 3, 3});
+  in.intrinsics = K.expand({1, 3, 3, 3}).contiguous();
+  auto T = torch::eye(4).view({1, 1, 4, 4}).repeat({1, 2, 1, 1});
+  T[0][0][0][3] = 0.2f;
+  in.target_from_ref = T;
+  auto desc = torch::zeros({1, 3, 2, 5, 5});
+  desc.select(2, 0).fill_(1.f);
+  in.desc_maps = desc;
+  in.logits = torch::arange(5, torch::kFloat).view({1, 1, 1, 1, 5}).expand({1, 3, 1, 5, 5})
+                  .contiguous();
+  return in;
+}
+
+TEST(Rewards, VisibilityByHand) {
+  RewardOptions o;
+  o.rank_patch = 2;
+  const auto r = ComputeTrackReward(ToyInputs(), o);
+  // Target 1: (2,2)->(3,2) depth ok; (1,1)->(2,1) depth 3 vs 2 fails; (4,4)->(5,4) outside.
+  EXPECT_NEAR(r.uv[0][0][0][0].item<double>(), 3.0, 1e-5);
+  EXPECT_NEAR(r.uv[0][0][0][1].item<double>(), 2.0, 1e-5);
+  EXPECT_NEAR(r.uv[0][0][2][0].item<double>(), 5.0, 1e-5);
+  EXPECT_NEAR(r.z[0][0][0].item<double>(), 2.0, 1e-6);
+  const auto vis = r.visible.to(torch::kLong);
+  EXPECT_TRUE(torch::equal(vis[0][0], torch::tensor({1L, 0L, 0L, 0L})));
+  EXPECT_TRUE(torch::equal(vis[0][1], torch::tensor({1L, 0L, 1L, 0L})));
+  EXPECT_FALSE(r.ref_depth_valid[0][3].item<bool>());
+  EXPECT_FALSE(r.depth_ok[0][0][1].item<bool>());
+  EXPECT_FALSE(r.in_bounds[0][0][2].item<bool>());
+  // Out of the image the descriptor samples to zero: cosine 0 fails the check.
+  EXPECT_FALSE(r.desc_ok[0][0][2].item<bool>());
+  EXPECT_TRUE(r.desc_ok[0][1][2].item<bool>());
+  EXPECT_NEAR(r.visible_fraction, 3.0 / 8.0, 1e-9);
+}
+
+TEST(Rewards, TrackAggregationByHand) {
+  RewardOptions o;
+  o.rank_patch = 2;
+  auto r = ComputeTrackReward(ToyInputs(), o);
+  // Point 0: target 1 rank 2/4 -> 0.375, ratio 0 -> 1; target 2 rank 0 -> 0, ratio -> 1.
+  // Point 2: target 2 only, clamped patch cols 3..4, logit 4 -> rank 0.5 -> 0.375 + 1.
+  EXPECT_NEAR(r.frame_reward[0][0][0].item<double>(), 1.375, 1e-6);
+  EXPECT_NEAR(r.frame_reward[0][1][0].item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(r.per_point[0][0].item<double>(), 1.1875, 1e-6);
+  EXPECT_NEAR(r.per_point[0][2].item<double>(), 1.375, 1e-6);
+  EXPECT_EQ(r.per_point[0][1].item<double>(), 0.0);
+  EXPECT_NEAR(r.total.item<double>(), (1.1875 + 1.375) / 2, 1e-6);
+  o.mean_over_covisible = false;
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), 2.5625 / 4, 1e-6);
+  o.mean_over_covisible = true;
+  o.use_rank = false;
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), 1.0, 1e-6);
+  o.use_rank = true;
+  o.use_dist = false;
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), (0.1875 + 0.375) / 2,
+              1e-6);
+  o.use_dist = true;
+  o.average_parts = true;
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), (1.1875 + 1.375) / 4,
+              1e-6);
+}
+
+TEST(Rewards, ParityModeKeepsPointsWithoutReferenceDepth) {
+  RewardOptions o;
+  o.rank_patch = 5;  // parity mode needs the image to be a multiple of the patch
+  o.parity = true;
+  auto in = ToyInputs();
+  // The hole point (0,0) unprojects to the camera centre; under the identity pose of target 2
+  // K*0 = 0 divided by the clamped z = 1e-6 puts it at pixel (0,0): in bounds; it passes the
+  // depth check by default and counts as visible. The default mode drops it.
+  const auto r = ComputeTrackReward(in, o);
+  EXPECT_FALSE(r.ref_depth_valid[0][3].item<bool>());
+  EXPECT_NEAR(r.z[0][1][3].item<double>(), 1e-6, 1e-9);
+  EXPECT_NEAR(r.uv[0][1][3][0].item<double>(), 0.0, 1e-5);
+  EXPECT_TRUE(r.depth_ok[0][1][3].item<bool>());
+  EXPECT_TRUE(r.visible[0][1][3].item<bool>());
+  o.parity = false;
+  EXPECT_FALSE(ComputeTrackReward(in, o).visible[0][1][3].item<bool>());
+}
+
+TEST(Rewards, MatchRewardUsesTheFirstTargetOnly) {
+  RewardOptions o;
+  o.rank_patch = 2;
+  const auto r = ComputeMatchReward(ToyInputs(), o);
+  ASSERT_EQ(r.frame_reward.size(1), 1);
+  EXPECT_NEAR(r.per_point[0][0].item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(r.total.item<double>(), 1.0, 1e-6);
+}
+
+TEST(Rewards, RankPatchScalesWithResolution) {
+  RewardOptions o;
+  EXPECT_EQ(o.RankPatch(480), 60);
+  EXPECT_EQ(o.RankPatch(240), 30);
+  o.rank_patch = 64;
+  EXPECT_EQ(o.RankPatch(192), 64);
+}
+
+}  // namespace
+}  // namespace traqpoint
