@@ -1,7 +1,12 @@
 // Matchers: dual-softmax, mutual NN and ratio test in libtorch; Hamming for binary descriptors.
 #include "traqpoint/features/matcher.h"
 
+#include <ATen/Parallel.h>
 #include <torch/torch.h>
+
+#include <cmath>
+#include <mutex>
+#include <vector>
 
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
@@ -52,14 +57,107 @@ torch::Tensor DualSoftmaxProbabilities(const torch::Tensor& d0, const torch::Ten
   return torch::softmax(s, 0) * torch::softmax(s, 1);
 }
 
+namespace {
+
+// Dual-softmax when every similarity lies within [-bound, bound] with 2*bound small enough
+// that exp(S - bound) cannot underflow in float (always true for unit descriptors and
+// temperature 20): E = exp(S - bound) once, in place, with row and column sums in the same
+// pass; P[i,j] = E^2 / (rowsum_i * colsum_j), so the row arg-max of P is the arg-max of
+// E * colsum^-1/2 and the column arg-max that of E * rowsum^-1/2 (one more read pass).
+// Two passes over S besides the product, instead of the ~8 of the generic version.
+DenseMatches DualSoftmaxBounded(torch::Tensor s, float bound, float min_prob) {
+  const int64_t n = s.size(0), m = s.size(1);
+  float* data = s.data_ptr<float>();
+  std::vector<float> row_sum(n);
+  std::vector<double> col_sum(m, 0.0);
+  std::mutex mu;
+  const int64_t grain = std::max<int64_t>(1, 32768 / std::max<int64_t>(m, 1));
+  at::parallel_for(0, n, grain, [&](int64_t a, int64_t b) {
+    // Vectorised exp from ATen (nested ops run single-threaded inside parallel_for).
+    s.slice(0, a, b).sub_(bound).exp_();
+    std::vector<float> cs(m, 0.0f);
+    for (int64_t i = a; i < b; ++i) {
+      const float* row = data + i * m;
+      float r = 0.0f;
+      for (int64_t j = 0; j < m; ++j) {
+        r += row[j];
+        cs[j] += row[j];
+      }
+      row_sum[i] = r;
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    for (int64_t j = 0; j < m; ++j) col_sum[j] += cs[j];
+  });
+  std::vector<float> isr(n), isc(m);
+  for (int64_t i = 0; i < n; ++i) isr[i] = 1.0f / std::sqrt(std::max(row_sum[i], 1e-37f));
+  for (int64_t j = 0; j < m; ++j)
+    isc[j] = float(1.0 / std::sqrt(std::max(col_sum[j], 1e-37)));
+
+  std::vector<int64_t> best1(n);
+  std::vector<float> best_col_v(m, -1.0f);
+  std::vector<int64_t> best0(m, 0);
+  at::parallel_for(0, n, grain, [&](int64_t a, int64_t b) {
+    std::vector<float> cv(m, -1.0f);
+    std::vector<int64_t> ci(m, 0);
+    for (int64_t i = a; i < b; ++i) {
+      const float* row = data + i * m;
+      float bv = -1.0f;
+      int64_t bj = 0;
+      for (int64_t j = 0; j < m; ++j) {
+        const float v = row[j] * isc[j];
+        if (v > bv) {
+          bv = v;
+          bj = j;
+        }
+        const float w = row[j] * isr[i];
+        if (w > cv[j]) {
+          cv[j] = w;
+          ci[j] = i;
+        }
+      }
+      best1[i] = bj;
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    // Blocks arrive in any order: on equal values keep the lowest row, as a serial scan.
+    for (int64_t j = 0; j < m; ++j)
+      if (cv[j] > best_col_v[j] || (cv[j] == best_col_v[j] && ci[j] < best0[j])) {
+        best_col_v[j] = cv[j];
+        best0[j] = ci[j];
+      }
+  });
+  DenseMatches out{torch::full({n}, -1, torch::kLong), torch::zeros({n}, torch::kFloat)};
+  auto mo = out.matches0.accessor<int64_t, 1>();
+  auto so = out.scores0.accessor<float, 1>();
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t j = best1[i];
+    if (best0[j] != i) continue;
+    const double q = double(data[i * m + j]) * isr[i] * isc[j];
+    const double p = q * q;
+    if (p >= min_prob) {
+      mo[i] = j;
+      so[i] = float(p);
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 DenseMatches DualSoftmaxMatch(const torch::Tensor& d0, const torch::Tensor& d1,
                               float temperature, float min_prob) {
   CheckPair(d0, d1);
   const int64_t n = d0.size(0), m = d1.size(0);
   if (n == 0 || m == 0) return Empty(n);
   torch::NoGradGuard no_grad;
+  const torch::Tensor a = d0.to(torch::kFloat).contiguous();
+  const torch::Tensor b = d1.to(torch::kFloat).contiguous();
   // Scaling d0 (N*D values) is cheaper than scaling S (N*M values).
-  torch::Tensor s = torch::mm(d0.to(torch::kFloat) * temperature, d1.to(torch::kFloat).t());
+  torch::Tensor s = torch::mm(a * temperature, b.t()).contiguous();
+  // |S_ij| <= temperature * |d0_i| * |d1_j| (Cauchy-Schwarz).
+  const float bound = temperature * a.norm(2, 1).max().item<float>() *
+                      b.norm(2, 1).max().item<float>();
+  if (2.0f * bound <= 80.0f) return DualSoftmaxBounded(s, bound, min_prob);
+  // Generic log-domain version for large similarities.
   const torch::Tensor lse_rows = torch::logsumexp(s, 1, true);  // [N,1]
   const torch::Tensor lse_cols = torch::logsumexp(s, 0, true);  // [1,M]
   // log P = (S - lse_rows) + (S - lse_cols), in place to avoid another N*M buffer.

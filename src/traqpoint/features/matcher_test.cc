@@ -100,6 +100,17 @@ TEST(DualSoftmax, ThresholdZeroKeepsEveryMutualNeighbourAndProbabilitiesMatch) {
       EXPECT_NEAR(p[i][got.matches0[i]].item<float>(), got.scores0[i], 1e-5);
 }
 
+TEST(DualSoftmax, GenericPathForLargeSimilaritiesMatchesBruteForce) {
+  // Descriptors of norm 2 make |S| up to 80, beyond the bounded fast path.
+  cv::Mat a, b;
+  MakePair(50, 40, 16, &a, &b);
+  a *= 2.0;
+  b *= 2.0;
+  MatcherOptions o;
+  o.min_probability = 0.0f;
+  EXPECT_EQ(MatchDescriptors(a, b, o).matches0, BruteDualSoftmax(a, b, 20.0, 0.0).matches0);
+}
+
 TEST(MutualNearest, MatchesBruteForce) {
   cv::Mat a, b;
   MakePair(60, 70, 24, &a, &b);
