@@ -1,0 +1,66 @@
+// One stage-2 training step (see stage2.h).
+#include "traqpoint/train/stage2.h"
+
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/timer.h"
+
+namespace traqpoint {
+
+bool Stage2Options::Check() const {
+  sampler.Check();
+  reward.Check();
+  schedule.Check();
+  THROW_CHECK(reward_type == "track" || reward_type == "match",
+              "--reward must be track or match, not ", reward_type);
+  THROW_CHECK_GT(entropy_grid, 0, "entropy_grid");
+  return true;
+}
+
+Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch, int64_t step,
+                            int64_t total_steps, const Stage2Options& o,
+                            c10::optional<at::Generator> gen) {
+  o.Check();
+  THROW_CHECK_EQ(batch.images.dim(), 5, "images must be [B,F,3,H,W]");
+  const int64_t b = batch.images.size(0), f = batch.images.size(1);
+  const int64_t h = batch.images.size(3), w = batch.images.size(4);
+  Stage2StepResult res;
+  Timer timer;
+  const auto logits_all = logits_fn(batch.images.reshape({b * f, 3, h, w})).view({b, f, 1, h, w});
+  const auto ref_logits = logits_all.select(1, 0);  // [B,1,H,W], carries the gradient
+  res.seconds_forward = timer.Seconds();
+  timer.Reset();
+  res.weights = Stage2WeightsAt(step, total_steps, o.schedule);
+  const auto target = FastWarmupTarget(batch.images.select(1, 0));
+  const auto warm = WarmupLoss(ref_logits, target, o.warmup_bce);
+  res.warmup_loss = warm.item<double>();
+  if (o.supervised_only) {
+    // Baseline without RL: the detector regresses the FAST map for the whole run.
+    res.loss = o.schedule.warmup_weight0 * warm;
+    res.seconds_reward = timer.Seconds();
+    return res;
+  }
+  const auto sample = HybridSample(ref_logits, o.sampler, gen);
+  TrackRewardInputs in;
+  in.coords = sample.coords;
+  in.depths = batch.depths;
+  in.intrinsics = batch.intrinsics;
+  in.target_from_ref = batch.target_from_ref;
+  in.desc_maps = batch.desc_maps;
+  in.logits = logits_all.detach();
+  const auto reward = o.reward_type == "match" ? ComputeMatchReward(in, o.reward)
+                                               : ComputeTrackReward(in, o.reward);
+  res.seconds_reward = timer.Seconds();
+  const auto policy = LogPolicy(ref_logits).exp();
+  const auto ent = SpatialEntropy(policy, o.entropy_grid);
+  const auto rl = ReinforceLoss(reward.total, sample.log_probs);
+  res.loss = res.weights.rl * (rl - res.weights.entropy * ent) + res.weights.warmup * warm;
+  res.rl_loss = rl.item<double>();
+  res.entropy = ent.item<double>();
+  res.mean_reward = reward.total.mean().item<double>();
+  res.rank_part = reward.mean_rank_part.mean().item<double>();
+  res.dist_part = reward.mean_dist_part.mean().item<double>();
+  res.visible_fraction = reward.visible_fraction;
+  return res;
+}
+
+}  // namespace traqpoint

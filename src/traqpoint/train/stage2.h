@@ -1,0 +1,57 @@
+// One stage-2 training step as a function of a detector: sample, reward, REINFORCE + entropy
+// + FAST warm-up, with the reference schedules. Model- and data-agnostic so the CLI loop, the
+// benchmark and the tests share it.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <functional>
+#include <string>
+
+#include "traqpoint/train/policy.h"
+#include "traqpoint/train/rewards.h"
+
+namespace traqpoint {
+
+struct Stage2Options {
+  HybridSamplerOptions sampler;    // grid cell 40 px at 480 px + 112 global samples
+  RewardOptions reward;
+  Stage2ScheduleOptions schedule;
+  std::string reward_type = "track";  // "track" (paper) | "match" (plain pairwise ablation)
+  bool supervised_only = false;    // ablation: warm-up loss only, no RL (weight kept at its max)
+  bool warmup_bce = false;         // BCE warm-up (paper) instead of MSE (reference)
+  int entropy_grid = 16;           // spatial entropy pooling grid
+  bool Check() const;
+};
+
+// One batch of sequences; frame 0 is the reference.
+struct Stage2Batch {
+  torch::Tensor images;           // [B,F,3,H,W] RGB in [0,1]
+  torch::Tensor depths;           // [B,F,H,W] metres, 0 = missing
+  torch::Tensor intrinsics;       // [B,F,3,3]
+  torch::Tensor target_from_ref;  // [B,F-1,4,4]
+  torch::Tensor desc_maps;        // [B,F,D,h,w] frozen descriptors (computed once, cached)
+};
+
+struct Stage2StepResult {
+  torch::Tensor loss;         // scalar with gradient to the detector
+  double rl_loss = 0;         // -mean(R sum log p)
+  double entropy = 0;         // H(P)
+  double warmup_loss = 0;     // MSE/BCE to the FAST map
+  double mean_reward = 0;     // mean over the batch of R(A)
+  double rank_part = 0;       // mean rank reward over visible (point, frame)
+  double dist_part = 0;       // mean distinctiveness reward over visible (point, frame)
+  double visible_fraction = 0;
+  Stage2Weights weights;
+  double seconds_forward = 0, seconds_reward = 0;
+};
+
+// logits_fn maps images [B*F,3,H,W] to logits [B*F,1,H,W] (all frames in one batch, so
+// training-mode BatchNorm sees them together, as in the reference).
+using LogitsFn = std::function<torch::Tensor(const torch::Tensor&)>;
+
+Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch, int64_t step,
+                            int64_t total_steps, const Stage2Options& options,
+                            c10::optional<at::Generator> gen = c10::nullopt);
+
+}  // namespace traqpoint

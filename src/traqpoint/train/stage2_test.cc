@@ -1,0 +1,129 @@
+// Tests of the stage-2 step on a toy sequence with a tiny detector: loss composition, the
+// reward rising over 20 steps, and resume-from-checkpoint reproducing an uninterrupted run.
+#include "traqpoint/train/stage2.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "traqpoint/train/checkpoint.h"
+
+namespace traqpoint {
+namespace {
+
+// A two-layer conv stand-in for the policy network.
+struct TinyDetectorImpl : torch::nn::Module {
+  TinyDetectorImpl() {
+    c1 = register_module("c1", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 8, 3).padding(1)));
+    c2 = register_module("c2", torch::nn::Conv2d(8, 1, 1));
+  }
+  torch::Tensor forward(const torch::Tensor& x) { return c2(torch::relu(c1(x))); }
+  torch::nn::Conv2d c1{nullptr}, c2{nullptr};
+};
+TORCH_MODULE(TinyDetector);
+
+// 2 sequences x 3 frames of 32x32 random texture; targets see the same image under the
+// identity pose, so visibility holds and the reward depends only on the detector.
+Stage2Batch ToyBatch() {
+  torch::manual_seed(5);
+  Stage2Batch b;
+  const auto img = torch::rand({2, 1, 3, 32, 32});
+  b.images = img.expand({2, 3, 3, 32, 32}).contiguous();
+  b.depths = torch::full({2, 3, 32, 32}, 2.f);
+  const auto K = torch::tensor({30.f, 0.f, 16.f, 0.f, 30.f, 16.f, 0.f, 0.f, 1.f}).view({1, 1, 3, 3});
+  b.intrinsics = K.expand({2, 3, 3, 3}).contiguous();
+  b.target_from_ref = torch::eye(4).view({1, 1, 4, 4}).expand({2, 2, 4, 4}).contiguous();
+  const auto desc = torch::randn({2, 1, 8, 8, 8});
+  b.desc_maps = desc.expand({2, 3, 8, 8, 8}).contiguous();
+  return b;
+}
+
+Stage2Options ToyOptions() {
+  Stage2Options o;
+  o.sampler.grid_cell = 8;
+  o.sampler.num_global = 16;
+  o.reward.rank_patch = 8;
+  o.entropy_grid = 16;
+  return o;
+}
+
+TEST(Stage2, LossCombinesTheTermsWithTheSchedule) {
+  TinyDetector det;
+  const auto batch = ToyBatch();
+  const auto o = ToyOptions();
+  auto fn = [&](const torch::Tensor& x) { return det->forward(x); };
+  const auto r = Stage2Loss(fn, batch, 1, 20, o, StepGenerator(1, 1));
+  // step 1 of 20: warm-up cutoff 2 -> rl 0.55, warm-up 5, lambda 0.015 - 0.01 / 20.
+  EXPECT_NEAR(r.weights.rl, 0.55, 1e-12);
+  EXPECT_NEAR(r.weights.warmup, 5.0, 1e-12);
+  const double expected =
+      0.55 * (r.rl_loss - r.weights.entropy * r.entropy) + 5.0 * r.warmup_loss;
+  EXPECT_NEAR(r.loss.item<double>(), expected, 1e-4 * std::abs(expected));
+  EXPECT_GT(r.visible_fraction, 0.9);
+  r.loss.backward();
+  EXPECT_GT(det->c1->weight.grad().abs().sum().item<double>(), 0.0);
+  // Supervised baseline: only the warm-up term.
+  auto sup = o;
+  sup.supervised_only = true;
+  const auto s = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  EXPECT_NEAR(s.loss.item<double>(), 10.0 * s.warmup_loss, 1e-6);
+}
+
+std::vector<double> Train(TinyDetector det, torch::optim::Optimizer& opt, int64_t from,
+                          int64_t to, int64_t total, const Stage2Options& o) {
+  const auto batch = ToyBatch();
+  std::vector<double> rewards;
+  auto fn = [&](const torch::Tensor& x) { return det->forward(x); };
+  for (int64_t step = from; step < to; ++step) {
+    opt.zero_grad();
+    const auto r = Stage2Loss(fn, batch, step, total, o, StepGenerator(42, step));
+    r.loss.backward();
+    torch::nn::utils::clip_grad_norm_(det->parameters(), 1.0);
+    opt.step();
+    rewards.push_back(r.mean_reward);
+  }
+  return rewards;
+}
+
+TEST(Stage2, TwentyStepsRaiseTheMeanReward) {
+  torch::manual_seed(0);
+  TinyDetector det;
+  torch::optim::AdamW opt(det->parameters(), torch::optim::AdamWOptions(1e-2).weight_decay(1e-4));
+  auto o = ToyOptions();
+  o.schedule.warmup_fraction = 0;  // pure RL: the warm-up would pull towards FAST corners
+  const auto r = Train(det, opt, 0, 20, 20, o);
+  const double first = (r[0] + r[1] + r[2] + r[3]) / 4;
+  const double last = (r[16] + r[17] + r[18] + r[19]) / 4;
+  EXPECT_GT(last, first) << "mean reward did not rise: " << first << " -> " << last;
+}
+
+TEST(Stage2, ResumeFromCheckpointReproducesTheUninterruptedRun) {
+  const auto o = ToyOptions();
+  const auto dir = std::filesystem::temp_directory_path() / "traqpoint_stage2_resume_test";
+  std::filesystem::remove_all(dir);
+  torch::manual_seed(0);
+  TinyDetector a;
+  torch::manual_seed(0);
+  TinyDetector b;
+  torch::optim::AdamW opt_a(a->parameters(), torch::optim::AdamWOptions(1e-2));
+  Train(a, opt_a, 0, 6, 6, o);
+  // Interrupted run: 3 steps, checkpoint, then a fresh process state continues.
+  {
+    torch::optim::AdamW opt_b(b->parameters(), torch::optim::AdamWOptions(1e-2));
+    Train(b, opt_b, 0, 3, 6, o);
+    SaveCheckpoint(dir, *b, opt_b, CheckpointState{3, 42, {}});
+  }
+  torch::manual_seed(123);
+  TinyDetector c;  // different init, overwritten by the checkpoint
+  torch::optim::AdamW opt_c(c->parameters(), torch::optim::AdamWOptions(1e-2));
+  const auto state = LoadCheckpoint(dir, *c, opt_c);
+  ASSERT_TRUE(state.has_value());
+  EXPECT_EQ(state->step, 3);
+  Train(c, opt_c, state->step, 6, 6, o);
+  const auto pa = a->parameters(), pc = c->parameters();
+  for (size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::equal(pa[i], pc[i])) << "param " << i;
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace traqpoint
