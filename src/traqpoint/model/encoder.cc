@@ -45,6 +45,82 @@ torch::Tensor EncoderReferencePoints(const Shapes& shapes, const torch::TensorOp
   return ref.expand({1, ref.size(1), int64_t(shapes.size()), 2}).to(opts);
 }
 
+torch::Tensor MSDeformAttnCoreGridSample(const torch::Tensor& value, const Shapes& shapes,
+                                         const torch::Tensor& loc, const torch::Tensor& weights) {
+  using torch::indexing::Slice;
+  const int64_t B = value.size(0), Lin = value.size(1), M = value.size(2), D = value.size(3);
+  const int64_t Lq = loc.size(1), L = loc.size(3), P = loc.size(4);
+  auto grids = 2.0 * loc - 1.0;  // [B,Lq,M,L,P,2]
+  std::vector<torch::Tensor> sampled;
+  int64_t start = 0;
+  for (int64_t l = 0; l < L; ++l) {
+    const auto [h, w] = shapes[l];
+    auto v = value.index({Slice(), Slice(start, start + h * w)})  // [B,HW,M,D]
+                 .permute({0, 2, 3, 1})
+                 .reshape({B * M, D, h, w});
+    auto g = grids.index({Slice(), Slice(), Slice(), l})  // [B,Lq,M,P,2]
+                 .transpose(1, 2)
+                 .reshape({B * M, Lq, P, 2});
+    sampled.push_back(torch::grid_sampler(v, g, /*bilinear*/ 0, /*zeros*/ 0,
+                                          /*align_corners=*/false));  // [B*M,D,Lq,P]
+    start += h * w;
+  }
+  THROW_CHECK_EQ(start, Lin);
+  auto w = weights.transpose(1, 2).reshape({B * M, 1, Lq, L * P});
+  auto out = (torch::stack(sampled, -2).flatten(-2) * w).sum(-1).view({B, M * D, Lq});
+  return out.transpose(1, 2);
+}
+
+torch::Tensor MSDeformAttnCore(const torch::Tensor& value, const Shapes& shapes,
+                               const torch::Tensor& loc, const torch::Tensor& weights) {
+  using torch::indexing::Slice;
+  // The same bilinear sampling (align_corners=False, zero padding) as grid_sample, written
+  // as weighted sums of value rows: one embedding_bag per level whose bags are the
+  // (batch, query, head) triples and whose entries are the 4 corners of every point, weighted
+  // by attention x bilinear weight. CPU grid_sample gathers one channel at a time and is ~10x
+  // slower here; rows of D contiguous channels are read at once instead.
+  const int64_t B = value.size(0), Lin = value.size(1), M = value.size(2), D = value.size(3);
+  const int64_t Lq = loc.size(1), L = loc.size(3), P = loc.size(4);
+  auto opts_i = loc.options().dtype(torch::kInt64);
+  auto table = value.reshape({B * Lin * M, D});
+  // Row of (b, position, m) in the table: (b*Lin + position)*M + m.
+  auto base_b = (torch::arange(B, opts_i) * Lin).view({B, 1, 1, 1});
+  auto head = torch::arange(M, opts_i).view({1, 1, M, 1});
+  torch::Tensor out;
+  int64_t start = 0;
+  for (int64_t l = 0; l < L; ++l) {
+    const auto [h, w] = shapes[l];
+    auto lx = loc.index({Slice(), Slice(), Slice(), l, Slice(), 0});  // [B,Lq,M,P]
+    auto ly = loc.index({Slice(), Slice(), Slice(), l, Slice(), 1});
+    auto x = lx * double(w) - 0.5, y = ly * double(h) - 0.5;
+    auto x0f = torch::floor(x).detach(), y0f = torch::floor(y).detach();
+    auto fx = x - x0f, fy = y - y0f;  // gradients flow through these
+    auto x0 = x0f.to(torch::kInt64), y0 = y0f.to(torch::kInt64);
+    auto a = weights.select(3, l);  // [B,Lq,M,P]
+    std::vector<torch::Tensor> idx, wts;
+    for (int dy = 0; dy < 2; ++dy) {
+      for (int dx = 0; dx < 2; ++dx) {
+        auto xi = x0 + dx, yi = y0 + dy;
+        auto valid = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h);
+        auto pos = start + yi.clamp(0, h - 1) * w + xi.clamp(0, w - 1);
+        idx.push_back((base_b + pos) * M + head);
+        auto bw = (dx ? fx : 1.0 - fx) * (dy ? fy : 1.0 - fy);
+        wts.push_back(a * bw * valid.to(a.scalar_type()));
+      }
+    }
+    const int64_t K = P * 4;
+    auto indices = torch::stack(idx, -1).reshape({-1});  // bag (b,q,m): P*4 entries
+    auto psw = torch::stack(wts, -1).reshape({-1});
+    auto offsets = torch::arange(0, B * Lq * M * K, K, opts_i);
+    auto res = std::get<0>(torch::embedding_bag(table, indices, offsets, false, /*sum*/ 0,
+                                                false, psw));  // [B*Lq*M, D]
+    out = out.defined() ? out + res : res;
+    start += h * w;
+  }
+  THROW_CHECK_EQ(start, Lin);
+  return out.view({B, Lq, M * D});
+}
+
 MSDeformAttnImpl::MSDeformAttnImpl(int d_model, int n_levels, int n_heads, int n_points)
     : d_model_(d_model), n_levels_(n_levels), n_heads_(n_heads), n_points_(n_points) {
   sampling_offsets = register_module(
@@ -91,25 +167,9 @@ torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
   auto normalizer = torch::tensor(norm_v, query.options()).view({1, 1, 1, L, 1, 2});
   auto loc = reference_points.view({reference_points.size(0), Lq, 1, L, 1, 2}) +
              offsets / normalizer;
-  auto grids = 2.0 * loc - 1.0;  // [B,Lq,M,L,P,2]
-  std::vector<torch::Tensor> sampled;
-  int64_t start = 0;
-  for (int64_t l = 0; l < L; ++l) {
-    const auto [h, w] = shapes[l];
-    auto v = value.index({Slice(), Slice(start, start + h * w)})  // [B,HW,M,D]
-                 .permute({0, 2, 3, 1})
-                 .reshape({B * M, D, h, w});
-    auto g = grids.index({Slice(), Slice(), Slice(), l})  // [B,Lq,M,P,2]
-                 .transpose(1, 2)
-                 .reshape({B * M, Lq, P, 2});
-    sampled.push_back(torch::grid_sampler(v, g, /*bilinear*/ 0, /*zeros*/ 0,
-                                          /*align_corners=*/false));  // [B*M,D,Lq,P]
-    start += h * w;
-  }
-  THROW_CHECK_EQ(start, Lin);
-  auto w = weights.transpose(1, 2).reshape({B * M, 1, Lq, L * P});
-  auto out = (torch::stack(sampled, -2).flatten(-2) * w).sum(-1).view({B, M * D, Lq});
-  return output_proj(out.transpose(1, 2));
+  const auto out = use_grid_sample_ ? MSDeformAttnCoreGridSample(value, shapes, loc, weights)
+                                    : MSDeformAttnCore(value, shapes, loc, weights);
+  return output_proj(out);
 }
 
 EncoderLayerImpl::EncoderLayerImpl(const EncoderConfig& cfg) {

@@ -138,6 +138,24 @@ TEST(DeformableAttention, SamplesAtPixelCentresAndOffsets) {
   EXPECT_LT((out - expect).abs().max().item<float>(), 1e-5);
 }
 
+// The embedding_bag formulation equals grid_sample (values and gradients), including
+// samples that fall outside the map (zero padding).
+TEST(DeformableAttention, FastCoreEqualsGridSampleCore) {
+  torch::manual_seed(4);
+  const std::vector<std::pair<int64_t, int64_t>> shapes{{6, 8}, {3, 4}, {2, 2}};
+  const int64_t B = 2, M = 2, D = 3, L = 3, P = 3, Lq = 10, Lin = 48 + 12 + 4;
+  auto value = torch::randn({B, Lin, M, D}, torch::kFloat64).requires_grad_(true);
+  auto loc = (torch::rand({B, Lq, M, L, P, 2}, torch::kFloat64) * 1.4 - 0.2).requires_grad_(true);
+  auto w = torch::rand({B, Lq, M, L, P}, torch::kFloat64).requires_grad_(true);
+  auto gout = torch::randn({B, Lq, M * D}, torch::kFloat64);
+  auto a = MSDeformAttnCore(value, shapes, loc, w);
+  auto ga = torch::autograd::grad({a}, {value, loc, w}, {gout});
+  auto b = MSDeformAttnCoreGridSample(value, shapes, loc, w);
+  auto gb = torch::autograd::grad({b}, {value, loc, w}, {gout});
+  EXPECT_LT((a - b).abs().max().item<double>(), 1e-12);
+  for (int i = 0; i < 3; ++i) EXPECT_LT((ga[i] - gb[i]).abs().max().item<double>(), 1e-10) << i;
+}
+
 TEST(Detector, GlobalLogSoftmaxNormalisesOverAllPixels) {
   auto logits = torch::randn({2, 1, 8, 6});
   auto lp = GlobalLogSoftmax(logits);

@@ -96,7 +96,19 @@ class BackboneImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Backbone);
 
-// Multi-scale deformable attention (Deformable-DETR), grid_sample formulation.
+// Core of multi-scale deformable attention: value [B,Lin,M,D] (levels concatenated),
+// sampling locations loc [B,Lq,M,L,P,2] in [0,1] (x,y), attention weights [B,Lq,M,L,P]
+// -> [B,Lq,M*D]. Bilinear, zero padding, align_corners=False.
+// The reference's grid_sample formulation (slow on CPU; kept as the test oracle):
+torch::Tensor MSDeformAttnCoreGridSample(const torch::Tensor& value,
+                                         const std::vector<std::pair<int64_t, int64_t>>& shapes,
+                                         const torch::Tensor& loc, const torch::Tensor& weights);
+// The same numbers through embedding_bag (the default):
+torch::Tensor MSDeformAttnCore(const torch::Tensor& value,
+                               const std::vector<std::pair<int64_t, int64_t>>& shapes,
+                               const torch::Tensor& loc, const torch::Tensor& weights);
+
+// Multi-scale deformable attention (Deformable-DETR).
 class MSDeformAttnImpl : public torch::nn::Module {
  public:
   MSDeformAttnImpl(int d_model, int n_levels, int n_heads, int n_points);
@@ -107,6 +119,7 @@ class MSDeformAttnImpl : public torch::nn::Module {
                         const std::vector<std::pair<int64_t, int64_t>>& shapes);
   torch::nn::Linear sampling_offsets{nullptr}, attention_weights{nullptr}, value_proj{nullptr},
       output_proj{nullptr};
+  bool use_grid_sample_ = false;  // true: reference grid_sample path (tests)
 
  private:
   int d_model_, n_levels_, n_heads_, n_points_;
