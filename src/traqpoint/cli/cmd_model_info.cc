@@ -1,0 +1,103 @@
+// `traqpoint model-info`: a model's config, parameter counts per branch and forward time.
+#include <torch/torch.h>
+
+#include <cstdio>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "traqpoint/cli/command.h"
+#include "traqpoint/model/model_io.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/runtime.h"
+#include "traqpoint/util/timer.h"
+
+namespace traqpoint::cli {
+namespace {
+
+struct ModelInfoOptions {
+  std::string model = "traqpoint-s";  // preset name, model file, or PRESET:FILE
+  std::string size = "640x480";       // WxH of the timed input (rounded down to /32)
+  int runs = 3;                       // timed runs after one warm-up (0 = no timing)
+  bool sift = false;                  // also time OpenCV SIFT on a same-size image
+};
+
+// A textured grey image so that SIFT finds a realistic number of keypoints.
+cv::Mat TexturedImage(int w, int h) {
+  cv::Mat img(h, w, CV_8UC1);
+  cv::RNG rng(7);
+  rng.fill(img, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 2.0);
+  cv::normalize(img, img, 0, 255, cv::NORM_MINMAX);
+  return img;
+}
+
+int Run(const ModelInfoOptions& o) {
+  int w = 0, h = 0;
+  if (std::sscanf(o.size.c_str(), "%dx%d", &w, &h) != 2 || w < 32 || h < 32)
+    THROW_USER_ERROR("--size must be WxH with both >= 32, got '", o.size, "'");
+  w = w / 32 * 32;
+  h = h / 32 * 32;
+  TraqPoint model = ResolveModel(o.model);
+  model->eval();
+  std::printf("config: %s\n", model->config().ToJson().dump(2).c_str());
+  auto desc = model->descriptor();
+  std::printf("parameters: total %lld\n", (long long)CountParameters(*model));
+  std::printf("  detector          %12lld\n", (long long)CountParameters(*model->detector()));
+  std::printf("  descriptor        %12lld\n", (long long)CountParameters(*desc));
+  std::printf("    backbone        %12lld\n", (long long)CountParameters(*desc->backbone));
+  std::printf("    input_proj      %12lld\n", (long long)CountParameters(*desc->input_proj));
+  std::printf("    transformer     %12lld\n", (long long)CountParameters(*desc->transformer));
+  std::printf("    matchability    %12lld\n",
+              (long long)CountParameters(*desc->matchibility_head));
+  if (o.runs <= 0) return 0;
+  torch::NoGradGuard no_grad;
+  auto img = torch::rand({1, 3, h, w});
+  std::vector<double> t_desc, t_det;
+  for (int i = 0; i <= o.runs; ++i) {
+    Timer t;
+    auto d = model->Describe(img);
+    const double a = t.Millis();
+    t.Reset();
+    auto l = model->DetectorLogits(img);
+    const double b = t.Millis();
+    if (i > 0) {  // the first run warms up allocators and kernels
+      t_desc.push_back(a);
+      t_det.push_back(b);
+    }
+  }
+  const double md = Median(t_desc), mk = Median(t_det);
+  std::printf("forward %dx%d, %d threads, median of %d: descriptor %.1f ms, detector %.1f ms, "
+              "total %.1f ms\n",
+              w, h, NumThreads(), o.runs, md, mk, md + mk);
+  if (o.sift) {
+    cv::Mat gray = TexturedImage(w, h);
+    auto sift = cv::SIFT::create();
+    std::vector<double> ts;
+    size_t n = 0;
+    for (int i = 0; i <= o.runs; ++i) {
+      std::vector<cv::KeyPoint> kps;
+      cv::Mat d;
+      Timer t;
+      sift->detectAndCompute(gray, cv::noArray(), kps, d);
+      if (i > 0) ts.push_back(t.Millis());
+      n = kps.size();
+    }
+    std::printf("opencv SIFT %dx%d: %.1f ms (%zu keypoints)\n", w, h, Median(ts), n);
+  }
+  return 0;
+}
+
+TRAQPOINT_COMMAND("model-info", "Print a model's config, parameter counts and forward time",
+                  [](CLI::App& app) {
+                    auto o = std::make_shared<ModelInfoOptions>();
+                    app.add_option("--model", o->model,
+                                   "Preset name, model file, or PRESET:FILE (default "
+                                   "traqpoint-s)");
+                    app.add_option("--size", o->size, "Timed input size WxH (default 640x480)");
+                    app.add_option("--runs", o->runs, "Timed runs, 0 = no timing (default 3)");
+                    app.add_flag("--sift", o->sift, "Also time OpenCV SIFT at the same size");
+                    return [o]() { return Run(*o); };
+                  });
+
+}  // namespace
+}  // namespace traqpoint::cli
