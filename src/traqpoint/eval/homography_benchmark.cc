@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "traqpoint/data/homography_gen.h"
 #include "traqpoint/eval/pose_metrics.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/log.h"
@@ -14,28 +15,27 @@
 namespace traqpoint {
 namespace fs = std::filesystem;
 
-cv::Matx33d ReadHomographyFile(const fs::path& path) {
+cv::Matx33d LoadHomography(const fs::path& path) {
   if (!fs::exists(path)) THROW_USER_ERROR("homography file not found: ", path.string());
   const std::string ext = path.extension().string();
+  if (ext != ".xml" && ext != ".yml" && ext != ".yaml" && ext != ".json") {
+    const Eigen::Matrix3d H = ReadHomographyFile(path);  // HPatches text (data layer)
+    cv::Matx33d out;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) out(r, c) = H(r, c);
+    return out;
+  }
   cv::Mat H;
-  if (ext == ".xml" || ext == ".yml" || ext == ".yaml" || ext == ".json") {
-    try {
-      cv::FileStorage fs(path.string(), cv::FileStorage::READ);
-      for (auto it = fs.root().begin(); it != fs.root().end(); ++it) {
-        if ((*it).isMap()) {
-          (*it) >> H;
-          if (!H.empty()) break;
-        }
+  try {
+    cv::FileStorage fs(path.string(), cv::FileStorage::READ);
+    for (auto it = fs.root().begin(); it != fs.root().end(); ++it) {
+      if ((*it).isMap()) {
+        (*it) >> H;
+        if (!H.empty()) break;
       }
-    } catch (const cv::Exception& e) {
-      THROW_USER_ERROR("cannot parse homography file ", path.string(), ": ", e.what());
     }
-  } else {
-    std::ifstream in(path);
-    std::vector<double> v;
-    double x;
-    while (in >> x) v.push_back(x);
-    if (v.size() == 9) H = cv::Mat(v, true).reshape(1, 3);
+  } catch (const cv::Exception& e) {
+    THROW_USER_ERROR("cannot parse homography file ", path.string(), ": ", e.what());
   }
   if (H.rows != 3 || H.cols != 3)
     THROW_USER_ERROR("homography file ", path.string(), ": expected a 3x3 matrix");
@@ -75,7 +75,7 @@ std::vector<HomographyPair> FindHPatchesPairs(const fs::path& root) {
       const fs::path img = FindImage(s, k), h = s / ("H_1_" + std::to_string(k));
       if (img.empty() || !fs::exists(h)) continue;
       pairs.push_back({s.filename().string() + "/1-" + std::to_string(k), FindImage(s, 1), img,
-                       ReadHomographyFile(h)});
+                       LoadHomography(h)});
     }
   }
   if (pairs.empty())
@@ -124,7 +124,7 @@ Json RunHomographyBenchmark(const HomographyBenchmarkOptions& options) {
     pairs = FindHPatchesPairs(options.hpatches);
   } else {
     pairs.push_back({options.image0.filename().string() + "-" + options.image1.filename().string(),
-                     options.image0, options.image1, ReadHomographyFile(options.homography)});
+                     options.image0, options.image1, LoadHomography(options.homography)});
   }
   const std::vector<double> mma_thr = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
   std::map<std::string, MetricRow> rows;

@@ -13,7 +13,7 @@ namespace traqpoint {
 
 // Reads a 3x3 homography: OpenCV FileStorage (.xml/.yml/.yaml/.json, the first matrix node)
 // or 9 whitespace-separated numbers (HPatches H_1_k). Throws naming the file.
-cv::Matx33d ReadHomographyFile(const std::filesystem::path& path);
+cv::Matx33d LoadHomography(const std::filesystem::path& path);
 
 struct HomographyPair {
   std::string name;  // "<sequence>/1-k" or the image names
