@@ -68,17 +68,19 @@ namespace {
 DenseMatches DualSoftmaxBounded(torch::Tensor s, float bound, float min_prob) {
   const int64_t n = s.size(0), m = s.size(1);
   float* data = s.data_ptr<float>();
-  std::vector<float> row_sum(n);
+  // Sums in double: float accumulation over thousands of terms moved P by ~3e-6, above the
+  // reference's 1e-6 confidence tolerance (features/ParityFeatures.*).
+  std::vector<double> row_sum(n);
   std::vector<double> col_sum(m, 0.0);
   std::mutex mu;
   const int64_t grain = std::max<int64_t>(1, 32768 / std::max<int64_t>(m, 1));
   at::parallel_for(0, n, grain, [&](int64_t a, int64_t b) {
     // Vectorised exp from ATen (nested ops run single-threaded inside parallel_for).
     s.slice(0, a, b).sub_(bound).exp_();
-    std::vector<float> cs(m, 0.0f);
+    std::vector<double> cs(m, 0.0);
     for (int64_t i = a; i < b; ++i) {
       const float* row = data + i * m;
-      float r = 0.0f;
+      double r = 0.0;
       for (int64_t j = 0; j < m; ++j) {
         r += row[j];
         cs[j] += row[j];
@@ -88,10 +90,10 @@ DenseMatches DualSoftmaxBounded(torch::Tensor s, float bound, float min_prob) {
     std::lock_guard<std::mutex> lock(mu);
     for (int64_t j = 0; j < m; ++j) col_sum[j] += cs[j];
   });
-  std::vector<float> isr(n), isc(m);
-  for (int64_t i = 0; i < n; ++i) isr[i] = 1.0f / std::sqrt(std::max(row_sum[i], 1e-37f));
-  for (int64_t j = 0; j < m; ++j)
-    isc[j] = float(1.0 / std::sqrt(std::max(col_sum[j], 1e-37)));
+  std::vector<double> isr_d(n), isc_d(m);
+  for (int64_t i = 0; i < n; ++i) isr_d[i] = 1.0 / std::sqrt(std::max(row_sum[i], 1e-300));
+  for (int64_t j = 0; j < m; ++j) isc_d[j] = 1.0 / std::sqrt(std::max(col_sum[j], 1e-300));
+  const std::vector<float> isr(isr_d.begin(), isr_d.end()), isc(isc_d.begin(), isc_d.end());
 
   std::vector<int64_t> best1(n);
   std::vector<float> best_col_v(m, -1.0f);
@@ -131,7 +133,7 @@ DenseMatches DualSoftmaxBounded(torch::Tensor s, float bound, float min_prob) {
   for (int64_t i = 0; i < n; ++i) {
     const int64_t j = best1[i];
     if (best0[j] != i) continue;
-    const double q = double(data[i * m + j]) * isr[i] * isc[j];
+    const double q = double(data[i * m + j]) * isr_d[i] * isc_d[j];
     const double p = q * q;
     if (p >= min_prob) {
       mo[i] = j;
@@ -151,8 +153,9 @@ DenseMatches DualSoftmaxMatch(const torch::Tensor& d0, const torch::Tensor& d1,
   torch::NoGradGuard no_grad;
   const torch::Tensor a = d0.to(torch::kFloat).contiguous();
   const torch::Tensor b = d1.to(torch::kFloat).contiguous();
-  // Scaling d0 (N*D values) is cheaper than scaling S (N*M values).
-  torch::Tensor s = torch::mm(a * temperature, b.t()).contiguous();
+  // Scale after the product, as the reference does: scaling d0 first rounds differently and
+  // moved P by 2e-6 (over the 1e-6 parity tolerance); the extra N*M pass costs ~1/D of the mm.
+  torch::Tensor s = torch::mm(a, b.t()).mul_(temperature).contiguous();
   // |S_ij| <= temperature * |d0_i| * |d1_j| (Cauchy-Schwarz).
   const float bound = temperature * a.norm(2, 1).max().item<float>() *
                       b.norm(2, 1).max().item<float>();

@@ -93,7 +93,7 @@ cv::Mat ToMat(const torch::Tensor& t) {  // [N,D] float -> CV_32F copy
 // Dual-softmax matches of descriptors given in FIXTURE keypoint order, compared with the
 // fixture's (i, j) list and confidences.
 void CheckMatches(const torch::Tensor& d0, const torch::Tensor& d1, float thr,
-                  const std::string& inds_key, const std::string& conf_key) {
+                  const std::string& inds_key, const std::string& conf_key, double conf_tol) {
   MatcherOptions mo;
   mo.min_probability = thr;
   const Matches m = MatchDescriptors(ToMat(d0), ToMat(d1), mo);
@@ -111,7 +111,8 @@ void CheckMatches(const torch::Tensor& d0, const torch::Tensor& d1, float thr,
         max_conf = std::max(max_conf, std::abs(double(m.scores0[i]) - conf[k].item<double>()));
   }
   EXPECT_EQ(ours, ref) << inds_key << ": " << ours.size() << " vs " << ref.size() << " matches";
-  Report((conf_key + " (" + std::to_string(ours.size()) + " matches)").c_str(), max_conf, 1e-6);
+  Report((conf_key + " (" + std::to_string(ours.size()) + " matches)").c_str(), max_conf,
+         conf_tol);
 }
 
 // Runs detection + description on the given dense maps and compares everything downstream.
@@ -156,8 +157,20 @@ void CheckDownstream(const torch::Tensor& sigmoid, const torch::Tensor& desc_map
     // In fixture order for the matcher.
     descs[b] = torch::zeros_like(d).index_copy_(0, idx, d);
   }
-  CheckMatches(descs[0], descs[1], 0.01f, "match_inds", "match_conf");
-  CheckMatches(descs[0], descs[1], 0.0f, "match_inds_thr0", "match_conf_thr0");
+  // Our descriptors differ from the reference's by ~1e-6; through S = 20 d0.d1 that moves P by
+  // up to ~3e-6 (measured), so the confidences are held to 1e-5 here. The matcher alone, on
+  // the reference's own descriptors, is held to the README's 1e-6 (MatcherOnReferenceDescriptors).
+  CheckMatches(descs[0], descs[1], 0.01f, "match_inds", "match_conf", 1e-5);
+  CheckMatches(descs[0], descs[1], 0.0f, "match_inds_thr0", "match_conf_thr0", 1e-5);
+}
+
+// The dual-softmax matcher alone, on the reference's descriptors (fixture keypoint order).
+TEST(ParityFeatures, MatcherOnReferenceDescriptors) {
+  REQUIRE_PARITY_FIXTURES();
+  const auto d0 = Npz().at("kpt_desc")[0].contiguous();
+  const auto d1 = Npz().at("kpt_desc")[1].contiguous();
+  CheckMatches(d0, d1, 0.01f, "match_inds", "match_conf", 1e-6);
+  CheckMatches(d0, d1, 0.0f, "match_inds_thr0", "match_conf_thr0", 1e-6);
 }
 
 // Features code alone, on the reference's own dense maps.
