@@ -1,0 +1,110 @@
+// `traqpoint train-policy` (stage 2) and `traqpoint train-descriptor` (stage 1): options only;
+// the loops live in train/trainer.h.
+#include <cstdio>
+#include <memory>
+
+#include "traqpoint/cli/command.h"
+#include "traqpoint/train/trainer.h"
+#include "traqpoint/util/check.h"
+
+namespace traqpoint::cli {
+namespace {
+
+void AddCommon(CLI::App& app, TrainCommonOptions* c) {
+  app.add_option("--data", c->data, "generated scenes root (make-scenes output)");
+  app.add_option("--index", c->index, "training index JSON (make-sequences output)");
+  app.add_option("--init", c->init, "initial model: model file, preset name or PRESET:FILE")
+      ->required();
+  app.add_option("--out", c->out, "run folder (config, metrics, curves, checkpoints, model)")
+      ->required();
+  app.add_option("--steps", c->steps, "total optimiser steps")->capture_default_str();
+  app.add_option("--batch", c->batch, "samples per step over all processes")
+      ->capture_default_str();
+  app.add_option("--height", c->height, "training height (px)")->capture_default_str();
+  app.add_option("--width", c->width, "training width (px)")->capture_default_str();
+  app.add_option("--lr", c->lr, "AdamW peak learning rate")->capture_default_str();
+  app.add_option("--lr-min", c->lr_min, "cosine schedule end")->capture_default_str();
+  app.add_option("--weight-decay", c->weight_decay, "AdamW weight decay")->capture_default_str();
+  app.add_option("--grad-clip", c->grad_clip, "max gradient norm")->capture_default_str();
+  app.add_option("--seed", c->seed, "data order, augmentation and sampling seed")
+      ->capture_default_str();
+  app.add_option("--log-every", c->log_every, "metrics row and plots every K steps")
+      ->capture_default_str();
+  app.add_option("--ckpt-every", c->ckpt_every, "checkpoint every K steps")
+      ->capture_default_str();
+  app.add_option("--max-nan-steps", c->max_nan_steps,
+                 "stop after this many non-finite steps in a row")
+      ->capture_default_str();
+  app.add_flag("--resume", c->resume, "continue the run in --out from its last checkpoint");
+  app.add_flag("!--no-augment", c->augment, "no photometric augmentation");
+  app.add_option("--workers", c->workers, "data loader threads")->capture_default_str();
+  app.add_option("--min-overlap", c->min_overlap, "--data: min overlap of the index")
+      ->capture_default_str();
+  app.add_option("--max-overlap", c->max_overlap, "--data: max overlap of the index")
+      ->capture_default_str();
+  app.add_option("--world-size", c->world_size, "data-parallel processes (env WORLD_SIZE)")
+      ->capture_default_str();
+  app.add_option("--rank", c->rank, "this process (env RANK)")->capture_default_str();
+  app.add_option("--init-method", c->init_method,
+                 "file:///shared/file or tcp://host:port (env MASTER_ADDR/MASTER_PORT)");
+  // Test hooks (hidden): make the loss of some steps NaN.
+  app.add_option("--debug-nan-at-step", c->debug_nan_at_step)->group("");
+  app.add_option("--debug-nan-repeat", c->debug_nan_repeat)->group("");
+  app.add_option("--debug-exit-at-step", c->debug_exit_at_step)->group("");
+}
+
+int Report(const TrainSummary& s, const TrainCommonOptions& c, int max_nan) {
+  if (s.stopped_on_nan) {
+    std::fprintf(stderr,
+                 "error: stopped at step %lld: %d non-finite losses in a row (--max-nan-steps "
+                 "%d); the last checkpoint in %s is from before them\n",
+                 static_cast<long long>(s.steps_done), max_nan, max_nan, c.out.c_str());
+    return 3;
+  }
+  if (c.rank == 0) {
+    std::printf("trained %lld steps in %.1f s (%lld skipped non-finite); model: %s/model.tqp\n",
+                static_cast<long long>(s.steps_done), s.seconds,
+                static_cast<long long>(s.nan_steps), c.out.c_str());
+  }
+  return 0;
+}
+
+TRAQPOINT_COMMAND(
+    "train-policy", "Stage 2: train the detector with track-aware policy gradients",
+    [](CLI::App& app) {
+      auto o = std::make_shared<TrainPolicyOptions>();
+      o->common.steps = 1000;
+      AddCommon(app, &o->common);
+      app.add_option("--seq-len", o->seq_len, "frames per sequence (2 = pairwise ablation)")
+          ->capture_default_str();
+      app.add_option("--num-samples", o->num_samples, "keypoints sampled per reference frame")
+          ->capture_default_str();
+      app.add_option("--reward", o->reward, "track | match")->capture_default_str();
+      app.add_flag("--no-rank-reward", o->no_rank_reward, "ablation: no rank reward");
+      app.add_flag("--no-dist-reward", o->no_dist_reward, "ablation: no distinctiveness reward");
+      app.add_flag("--supervised-only", o->supervised_only,
+                   "baseline: FAST-supervised detector, no RL");
+      app.add_flag("--warmup-bce", o->warmup_bce, "BCE warm-up loss instead of MSE");
+      app.add_option("--rank-patch", o->rank_patch,
+                     "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")
+          ->capture_default_str();
+      app.add_option("--desc-cache", o->desc_cache,
+                     "folder caching the frozen descriptors on disk (per model and size)");
+      return [o]() { return Report(TrainPolicy(*o), o->common, o->common.max_nan_steps); };
+    });
+
+TRAQPOINT_COMMAND(
+    "train-descriptor", "Stage 1: train the descriptor branch on pairs with depth and pose",
+    [](CLI::App& app) {
+      auto o = std::make_shared<TrainDescriptorOptions>();
+      AddCommon(app, &o->common);
+      app.add_option("--min-correspondences", o->min_correspondences,
+                     "pairs with fewer ground-truth matches are skipped")
+          ->capture_default_str();
+      app.add_option("--max-matches", o->max_matches, "correspondences kept per pair")
+          ->capture_default_str();
+      return [o]() { return Report(TrainDescriptor(*o), o->common, o->common.max_nan_steps); };
+    });
+
+}  // namespace
+}  // namespace traqpoint::cli

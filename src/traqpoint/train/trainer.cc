@@ -1,0 +1,874 @@
+// Stage-1 and stage-2 training loops and the training benchmark (see trainer.h).
+#include "traqpoint/train/trainer.h"
+
+#include <torch/torch.h>
+
+#include <Eigen/LU>
+#include <algorithm>
+#include <cstdlib>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+#include "traqpoint/data/loader.h"
+#include "traqpoint/data/sequences.h"
+#include "traqpoint/geometry/camera.h"
+#include "traqpoint/model/model_io.h"
+#include "traqpoint/train/checkpoint.h"
+#include "traqpoint/train/descriptor_loss.h"
+#include "traqpoint/train/distributed.h"
+#include "traqpoint/train/run_log.h"
+#include "traqpoint/train/stage2.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
+#include "traqpoint/util/log.h"
+#include "traqpoint/util/progress.h"
+#include "traqpoint/util/timer.h"
+
+namespace traqpoint {
+
+namespace fs = std::filesystem;
+
+bool TrainCommonOptions::Check() const {
+  if (data.empty() && index.empty()) {
+    THROW_USER_ERROR(
+        "no training data: pass --data SCENES_DIR or --index INDEX.json. Generated scenes "
+        "are made with e.g. `traqpoint make-scenes --out scenes --scenes 20 --frames 30 "
+        "--width 320 --height 240`");
+  }
+  if (!data.empty() && !index.empty()) THROW_USER_ERROR("pass --data or --index, not both");
+  if (!data.empty() && !fs::is_directory(data)) {
+    THROW_USER_ERROR("--data ", data, " is not a folder (make it with `traqpoint make-scenes`)");
+  }
+  if (!index.empty()) CheckFileExists(index, "--index");
+  if (init.empty()) THROW_USER_ERROR("--init is required (a model file or a preset name)");
+  if (out.empty()) THROW_USER_ERROR("--out is required");
+  if (steps < 1) THROW_USER_ERROR("--steps must be >= 1, got ", steps);
+  if (batch < 1) THROW_USER_ERROR("--batch must be >= 1, got ", batch);
+  if (height < 32 || width < 32 || height % 4 || width % 4) {
+    THROW_USER_ERROR("--height/--width must be >= 32 and multiples of 4, got ", height, "x",
+                     width);
+  }
+  if (!(lr > 0) || !(lr_min >= 0) || lr_min > lr) {
+    THROW_USER_ERROR("--lr must be > 0 and >= --lr-min >= 0, got ", lr, " and ", lr_min);
+  }
+  if (weight_decay < 0) THROW_USER_ERROR("--weight-decay must be >= 0");
+  if (!(grad_clip > 0)) THROW_USER_ERROR("--grad-clip must be > 0, got ", grad_clip);
+  if (log_every < 1) THROW_USER_ERROR("--log-every must be >= 1, got ", log_every);
+  if (ckpt_every < 1) THROW_USER_ERROR("--ckpt-every must be >= 1, got ", ckpt_every);
+  if (max_nan_steps < 1) THROW_USER_ERROR("--max-nan-steps must be >= 1, got ", max_nan_steps);
+  if (workers < 0) THROW_USER_ERROR("--workers must be >= 0");
+  if (world_size >= 1 && batch % world_size != 0) {
+    THROW_USER_ERROR("--batch ", batch, " must be a multiple of --world-size ", world_size);
+  }
+  return true;
+}
+
+bool TrainPolicyOptions::Check() const {
+  common.Check();
+  if (seq_len < 2) THROW_USER_ERROR("--seq-len must be >= 2, got ", seq_len);
+  if (num_samples < 1) THROW_USER_ERROR("--num-samples must be >= 1, got ", num_samples);
+  if (reward != "track" && reward != "match") {
+    THROW_USER_ERROR("--reward must be track or match, got ", reward);
+  }
+  if (rank_patch < 0) THROW_USER_ERROR("--rank-patch must be >= 0");
+  return true;
+}
+
+bool TrainDescriptorOptions::Check() const {
+  common.Check();
+  if (min_correspondences < 1) THROW_USER_ERROR("--min-correspondences must be >= 1");
+  if (max_matches < min_correspondences) {
+    THROW_USER_ERROR("--max-matches must be >= --min-correspondences");
+  }
+  return true;
+}
+
+bool BenchTrainOptions::Check() const {
+  if (height < 32 || width < 32 || height % 4 || width % 4) {
+    THROW_USER_ERROR("--height/--width must be >= 32 and multiples of 4");
+  }
+  if (seq_len < 2) THROW_USER_ERROR("--seq-len must be >= 2");
+  if (num_samples < 1) THROW_USER_ERROR("--num-samples must be >= 1");
+  if (iters < 1) THROW_USER_ERROR("--iters must be >= 1");
+  if (warmup < 0) THROW_USER_ERROR("--warmup must be >= 0");
+  return true;
+}
+
+Json BenchTrainResult::ToJson() const {
+  return {{"stage2", {{"steps_per_s", stage2_steps_per_s}, {"forward_ms", stage2_forward_ms},
+                      {"reward_ms", stage2_reward_ms}, {"backward_ms", stage2_backward_ms},
+                      {"descriptor_cache_fill_ms", stage2_descriptor_cache_ms}}},
+          {"stage1", {{"steps_per_s", stage1_steps_per_s}, {"forward_ms", stage1_forward_ms},
+                      {"loss_ms", stage1_loss_ms}, {"backward_ms", stage1_backward_ms}}}};
+}
+
+namespace {
+
+uint64_t Mix(uint64_t a, uint64_t b) {
+  uint64_t z = a + 0x9E3779B97F4A7C15ULL * (b + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+// Cosine decay from lr to lr_min over the run (value used for the update of `step`).
+double CosineLr(int64_t step, int64_t total, double lr, double lr_min) {
+  const double t = total > 1 ? static_cast<double>(step) / (total - 1) : 1.0;
+  return lr_min + 0.5 * (lr - lr_min) * (1.0 + std::cos(M_PI * t));
+}
+
+// Brings a frame to exactly width x height (the loader keeps the aspect ratio; scenes of
+// another aspect are stretched, as the reference's square resize does).
+void ExactResize(FrameData* f, int width, int height) {
+  if (f->rgb.cols == width && f->rgb.rows == height) return;
+  const int w0 = f->rgb.cols, h0 = f->rgb.rows;
+  cv::resize(f->rgb, f->rgb, cv::Size(width, height), 0, 0, cv::INTER_AREA);
+  if (!f->depth.empty()) {
+    cv::resize(f->depth, f->depth, cv::Size(width, height), 0, 0, cv::INTER_NEAREST);
+  }
+  f->K = Camera::FromK(f->K, w0, h0).Resized(width, height).K();
+}
+
+torch::Tensor ImageTensor(const cv::Mat& rgb) {  // [3,H,W] float in [0,1]
+  THROW_CHECK_EQ(rgb.type(), CV_8UC3);
+  const cv::Mat c = rgb.isContinuous() ? rgb : rgb.clone();
+  return torch::from_blob(c.data, {c.rows, c.cols, 3}, torch::kUInt8)
+      .permute({2, 0, 1})
+      .to(torch::kFloat32)
+      .div(255.0);
+}
+
+torch::Tensor DepthTensor(const cv::Mat& depth, int h, int w) {  // [H,W], 0 = missing
+  if (depth.empty()) return torch::zeros({h, w});
+  const cv::Mat c = depth.isContinuous() ? depth : depth.clone();
+  return torch::from_blob(c.data, {c.rows, c.cols}, torch::kFloat32).clone();
+}
+
+torch::Tensor Matrix3Tensor(const Eigen::Matrix3d& m) {
+  auto t = torch::empty({3, 3});
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) t[r][c] = static_cast<float>(m(r, c));
+  return t;
+}
+
+torch::Tensor Matrix4Tensor(const Eigen::Matrix4d& m) {
+  auto t = torch::empty({4, 4});
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) t[r][c] = static_cast<float>(m(r, c));
+  return t;
+}
+
+// The network needs H, W multiples of 32: pad bottom/right with zeros, crop outputs back.
+torch::Tensor PadTo32(const torch::Tensor& x) {
+  const int64_t h = x.size(-2), w = x.size(-1);
+  const int64_t ph = (32 - h % 32) % 32, pw = (32 - w % 32) % 32;
+  if (ph == 0 && pw == 0) return x;
+  return torch::constant_pad_nd(x, {0, pw, 0, ph}, 0.0);
+}
+
+torch::Tensor CropTo(const torch::Tensor& x, int64_t h, int64_t w) {
+  return x.slice(-2, 0, h).slice(-1, 0, w);
+}
+
+// Frozen dense descriptors of a batch of frames [N,3,H,W] -> [N,D,H/4,W/4].
+torch::Tensor DescribeFrames(TraqPoint& model, const torch::Tensor& images) {
+  torch::NoGradGuard no_grad;
+  const auto dense = model->Describe(PadTo32(images));
+  return CropTo(dense.descriptors, images.size(2) / 4, images.size(3) / 4).contiguous();
+}
+
+TrainingIndex LoadIndex(const TrainCommonOptions& c, int seq_len, bool is_main,
+                        Distributed& dist) {
+  if (!c.index.empty()) return ReadTrainingIndex(c.index);
+  DatasetOptions d;
+  d.type = "scenes";
+  d.root = fs::absolute(c.data);  // frame paths are resolved against the root
+  SequenceOptions s;
+  s.seq_len = seq_len;
+  s.min_overlap = s.pair_min_overlap = c.min_overlap;
+  s.max_overlap = s.pair_max_overlap = c.max_overlap;
+  s.seed = c.seed;
+  const fs::path file = fs::path(c.out) / "index.json";
+  // Rank 0 builds the index; the others wait and read it.
+  if (is_main) LoadOrBuildTrainingIndex(file, d, s);
+  dist.Barrier();
+  return LoadOrBuildTrainingIndex(file, d, s);
+}
+
+LoaderOptions MakeLoaderOptions(const TrainCommonOptions& c, LoaderOptions::Kind kind) {
+  LoaderOptions lo;
+  lo.kind = kind;
+  lo.batch_size = c.batch;  // the global batch: rank r takes its slice of every step
+  lo.seed = c.seed;
+  lo.num_workers = c.workers;
+  lo.resize.size = std::max(c.height, c.width);
+  lo.resize.multiple = 4;
+  lo.augment.enabled = c.augment;
+  return lo;
+}
+
+Json CommonJson(const TrainCommonOptions& c) {
+  return {{"data", c.data}, {"index", c.index}, {"init", c.init}, {"steps", c.steps},
+          {"batch", c.batch}, {"height", c.height}, {"width", c.width}, {"lr", c.lr},
+          {"lr_min", c.lr_min}, {"weight_decay", c.weight_decay}, {"grad_clip", c.grad_clip},
+          {"seed", c.seed}, {"log_every", c.log_every}, {"ckpt_every", c.ckpt_every},
+          {"max_nan_steps", c.max_nan_steps}, {"augment", c.augment},
+          {"min_overlap", c.min_overlap}, {"max_overlap", c.max_overlap},
+          {"world_size", c.world_size}, {"optimizer", "AdamW"}, {"schedule", "cosine"}};
+}
+
+DistributedOptions MakeDistOptions(const TrainCommonOptions& c) {
+  DistributedOptions d;
+  d.world_size = c.world_size;
+  d.rank = c.rank;
+  d.init_method = c.init_method;
+  d.FromEnvironment();
+  d.Check();
+  return d;
+}
+
+bool DebugNan(const TrainCommonOptions& c, int64_t step) {
+  return c.debug_nan_at_step >= 0 && step >= c.debug_nan_at_step &&
+         step < c.debug_nan_at_step + c.debug_nan_repeat;
+}
+
+// The parts of a step every stage shares: a fresh or resumed run, the optimiser update with
+// NaN skipping, logging and checkpoints.
+class Loop {
+ public:
+  Loop(const TrainCommonOptions& c, const Json& config, TraqPoint model,
+       std::vector<torch::Tensor> params, Distributed* dist)
+      : c_(c), model_(model), params_(std::move(params)), dist_(dist) {
+    optimizer_ = std::make_unique<torch::optim::AdamW>(
+        params_, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
+    const fs::path out(c.out);
+    if (c.resume) {
+      const auto state = LoadCheckpoint(out, *model_, *optimizer_);
+      if (!state) {
+        THROW_USER_ERROR("--resume: no checkpoint in ", out.string(),
+                         " (start the run without --resume)");
+      }
+      if (state->seed != c.seed) {
+        THROW_USER_ERROR("--resume: the checkpoint in ", out.string(), " was made with --seed ",
+                         state->seed, ", not ", c.seed);
+      }
+      start_ = state->step;
+      nan_total_ = state->extra.value("nan_steps", 0);
+      nan_in_row_ = state->extra.value("nan_in_row", 0);
+      if (dist_->is_main()) LogInfo("resuming " + out.string() + " at step " + std::to_string(start_));
+    } else if (fs::exists(out / "checkpoint.pt")) {
+      THROW_USER_ERROR(out.string(), " already holds a run: pass --resume to continue it or "
+                       "choose another --out");
+    } else {
+      dist_->Broadcast(*model_);  // all ranks start from rank 0's weights
+    }
+    log_ = std::make_unique<RunLog>(out, config, start_, dist_->is_main());
+  }
+
+  int64_t start() const { return start_; }
+  TraqPoint& model() { return model_; }
+
+  // After the local backward passes: agree on skipping, sum gradients, clip, update.
+  // Returns false when the step was skipped (a non-finite loss or gradient on any rank).
+  bool Update(int64_t step, bool local_bad) {
+    bool bad = dist_->SumScalars({local_bad ? 1.0 : 0.0})[0] > 0;
+    double norm = 0;
+    if (!bad) {
+      dist_->SumGradients(params_);
+      norm = torch::nn::utils::clip_grad_norm_(params_, c_.grad_clip);
+      bad = !std::isfinite(norm);  // same on every rank: the gradients were summed
+    }
+    lr_ = CosineLr(step, c_.steps, c_.lr, c_.lr_min);
+    if (bad) {
+      ++nan_total_;
+      ++nan_in_row_;
+      ++interval_nan_;
+      optimizer_->zero_grad();
+      if (dist_->is_main()) {
+        LogWarn("step " + std::to_string(step) + ": non-finite loss, step skipped (" +
+                std::to_string(nan_in_row_) + " in a row, " + std::to_string(nan_total_) +
+                " in total)");
+      }
+      return false;
+    }
+    for (auto& g : optimizer_->param_groups()) {
+      static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr_);
+    }
+    optimizer_->step();
+    nan_in_row_ = 0;
+    grad_norm_sum_ += norm;
+    return true;
+  }
+
+  bool TooManyNans() const { return nan_in_row_ >= c_.max_nan_steps; }
+
+  // Adds a step's metrics (already summed over ranks); writes a row / checkpoint when due.
+  void EndStep(int64_t step, const std::map<std::string, double>& metrics, bool ok,
+               double seconds) {
+    ++interval_steps_;
+    interval_seconds_ += seconds;
+    if (ok) {
+      ++interval_ok_;
+      for (const auto& [k, v] : metrics) sums_[k] += v;
+    }
+    const bool last = step + 1 == c_.steps || TooManyNans();
+    if ((step + 1) % c_.log_every == 0 || last) WriteRow(step);
+    if (((step + 1) % c_.ckpt_every == 0 || last) && !TooManyNans()) Checkpoint(step + 1);
+  }
+
+  void Checkpoint(int64_t steps_done) {
+    if (!dist_->is_main()) return;
+    CheckpointState s;
+    s.step = steps_done;
+    s.seed = c_.seed;
+    s.extra = {{"nan_steps", nan_total_}, {"nan_in_row", nan_in_row_}};
+    SaveCheckpoint(c_.out, *model_, *optimizer_, s);
+  }
+
+  TrainSummary Finish(int64_t steps_done, const Json& metadata, double seconds) {
+    TrainSummary s;
+    s.steps_done = steps_done;
+    s.nan_steps = nan_total_;
+    s.stopped_on_nan = TooManyNans();
+    s.seconds = seconds;
+    s.last_metrics = last_row_;
+    if (dist_->is_main()) {
+      log_->Plot();
+      if (!s.stopped_on_nan) {
+        Json meta = metadata;
+        meta["steps"] = steps_done;
+        SaveModel(fs::path(c_.out) / "model.tqp", model_, meta);
+      }
+      WriteJsonFile(fs::path(c_.out) / "summary.json",
+                    {{"steps_done", steps_done}, {"nan_steps", nan_total_},
+                     {"stopped_on_nan", s.stopped_on_nan}, {"seconds", seconds},
+                     {"last_metrics", last_row_}});
+    }
+    dist_->Barrier();
+    return s;
+  }
+
+ private:
+  void WriteRow(int64_t step) {
+    Json row = {{"step", step + 1}};
+    const double n = std::max<int64_t>(interval_ok_, 1);
+    for (const auto& [k, v] : sums_) row[k] = interval_ok_ ? v / n : NAN;
+    row["lr"] = lr_;
+    row["grad_norm"] = interval_ok_ ? grad_norm_sum_ / n : NAN;
+    row["step_time"] = interval_seconds_ / std::max<int64_t>(interval_steps_, 1);
+    row["nan_steps"] = nan_total_;
+    row["skipped_in_interval"] = interval_nan_;
+    last_row_ = row;
+    log_->AddRow(row);
+    sums_.clear();
+    interval_ok_ = interval_steps_ = interval_nan_ = 0;
+    interval_seconds_ = grad_norm_sum_ = 0;
+  }
+
+  const TrainCommonOptions& c_;
+  TraqPoint model_;
+  std::vector<torch::Tensor> params_;
+  Distributed* dist_;
+  std::unique_ptr<torch::optim::AdamW> optimizer_;
+  std::unique_ptr<RunLog> log_;
+  int64_t start_ = 0, nan_total_ = 0, nan_in_row_ = 0;
+  double lr_ = 0;
+  std::map<std::string, double> sums_;
+  int64_t interval_ok_ = 0, interval_steps_ = 0, interval_nan_ = 0;
+  double interval_seconds_ = 0, grad_norm_sum_ = 0;
+  Json last_row_ = Json::object();
+};
+
+// Frozen descriptors per frame name, computed once from the un-augmented frame.
+class DescriptorCache {
+ public:
+  DescriptorCache(TraqPoint model, const DataLoader* clean, std::string disk_dir, int h, int w)
+      : model_(model), clean_(clean), dir_(std::move(disk_dir)), h_(h), w_(w) {
+    if (!dir_.empty()) fs::create_directories(dir_);
+  }
+
+  // [F,D,h,w] for the frames of `sample`.
+  torch::Tensor Get(const Sample& sample) {
+    std::vector<torch::Tensor> out(sample.frames.size());
+    bool missing = false;
+    for (size_t i = 0; i < sample.frames.size(); ++i) {
+      const std::string key = sample.frames[i].name;
+      auto it = mem_.find(key);
+      if (it == mem_.end() && !dir_.empty() && fs::exists(DiskPath(key))) {
+        torch::Tensor t;
+        torch::load(t, DiskPath(key).string());
+        it = mem_.emplace(key, t).first;
+      }
+      if (it != mem_.end()) {
+        out[i] = it->second;
+      } else {
+        missing = true;
+      }
+    }
+    if (missing) {
+      Timer timer;
+      // Reload the frames without augmentation so the cache does not depend on which
+      // step saw a frame first (resume stays exact).
+      Sample s = clean_->LoadSample(sample.index, 0);
+      for (size_t i = 0; i < s.frames.size(); ++i) {
+        if (out[i].defined()) continue;
+        ExactResize(&s.frames[i], w_, h_);
+        // One frame per forward pass: the values do not depend on which frames happened to
+        // be missing together (resumed and data-parallel runs see the same numbers).
+        out[i] = DescribeFrames(model_, ImageTensor(s.frames[i].rgb).unsqueeze(0))[0].clone();
+        const std::string key = s.frames[i].name;
+        mem_[key] = out[i];
+        if (!dir_.empty()) {
+          WriteFileAtomically(DiskPath(key),
+                              [&](const fs::path& tmp) { torch::save(out[i], tmp.string()); });
+        }
+      }
+      fill_seconds_ += timer.Seconds();
+    }
+    return torch::stack(out);
+  }
+
+  double fill_seconds() const { return fill_seconds_; }
+
+ private:
+  fs::path DiskPath(const std::string& key) const {
+    std::string k = key;
+    std::replace(k.begin(), k.end(), '/', '_');
+    return fs::path(dir_) / (k + "_" + std::to_string(h_) + "x" + std::to_string(w_) + ".pt");
+  }
+
+  TraqPoint model_;
+  const DataLoader* clean_;
+  std::string dir_;
+  int h_, w_;
+  std::map<std::string, torch::Tensor> mem_;
+  double fill_seconds_ = 0;
+};
+
+// One sequence as a batch of one (B = 1).
+Stage2Batch SequenceBatch(Sample sample, int h, int w) {
+  std::vector<torch::Tensor> imgs, depths, ks, rel;
+  for (auto& f : sample.frames) {
+    ExactResize(&f, w, h);
+    imgs.push_back(ImageTensor(f.rgb));
+    depths.push_back(DepthTensor(f.depth, h, w));
+    ks.push_back(Matrix3Tensor(f.K));
+  }
+  const Eigen::Matrix4d ref_inv = sample.frames[0].cam_from_world.inverse();
+  for (size_t i = 1; i < sample.frames.size(); ++i) {
+    rel.push_back(Matrix4Tensor(sample.frames[i].cam_from_world * ref_inv));
+  }
+  Stage2Batch b;
+  b.images = torch::stack(imgs).unsqueeze(0);
+  b.depths = torch::stack(depths).unsqueeze(0);
+  b.intrinsics = torch::stack(ks).unsqueeze(0);
+  b.target_from_ref = torch::stack(rel).unsqueeze(0);
+  return b;
+}
+
+// Grid cell (scaled from 40 px at 480 px) and global samples for N points.
+HybridSamplerOptions SamplerFor(int h, int w, int num_samples) {
+  HybridSamplerOptions s;
+  int g = std::max(4, static_cast<int>(std::lround(40.0 * h / 480.0)));
+  while (static_cast<int64_t>(h / g) * (w / g) > num_samples) ++g;
+  s.grid_cell = g;
+  s.num_global = num_samples - (h / g) * (w / g);
+  return s;
+}
+
+Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
+  Stage2Options s;
+  s.sampler = SamplerFor(h, w, o.num_samples);
+  s.reward.use_rank = !o.no_rank_reward;
+  s.reward.use_dist = !o.no_dist_reward;
+  s.reward.rank_patch = o.rank_patch;
+  s.reward_type = o.reward;
+  s.supervised_only = o.supervised_only;
+  s.warmup_bce = o.warmup_bce;
+  // The entropy grid must divide the image: the largest divisor of both sides up to 16.
+  int g = 16;
+  while (g > 1 && (h % g || w % g)) --g;
+  s.entropy_grid = g;
+  s.Check();
+  return s;
+}
+
+void CheckIndexFits(const TrainingIndex& index, bool sequences, int seq_len,
+                    const std::string& source) {
+  if (sequences) {
+    if (index.sequences.empty()) {
+      THROW_USER_ERROR(source, " has no sequences of ", seq_len,
+                       " frames (more frames per scene or a wider --min/--max-overlap help)");
+    }
+    if (static_cast<int>(index.sequences[0].frames.size()) != seq_len) {
+      THROW_USER_ERROR(source, " holds sequences of ", index.sequences[0].frames.size(),
+                       " frames, not --seq-len ", seq_len);
+    }
+  } else if (index.pairs.empty()) {
+    THROW_USER_ERROR(source, " has no pairs (a wider --min/--max-overlap may help)");
+  }
+}
+
+}  // namespace
+
+TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
+  o.Check();
+  const TrainCommonOptions& c = o.common;
+  Distributed dist(MakeDistOptions(c));
+  if (c.batch % dist.world_size() != 0) {
+    THROW_USER_ERROR("--batch ", c.batch, " must be a multiple of the world size ",
+                     dist.world_size());
+  }
+  const int local = c.batch / dist.world_size();
+  fs::create_directories(c.out);
+  const TrainingIndex index = LoadIndex(c, o.seq_len, dist.is_main(), dist);
+  CheckIndexFits(index, true, o.seq_len, c.index.empty() ? c.data : c.index);
+  DataLoader loader(index, MakeLoaderOptions(c, LoaderOptions::Kind::kSequences));
+  LoaderOptions clean_opts = MakeLoaderOptions(c, LoaderOptions::Kind::kSequences);
+  clean_opts.augment.enabled = false;
+  clean_opts.num_workers = 0;
+  DataLoader clean(index, clean_opts);
+
+  // libtorch seeds its default generator at random: a preset's random init (and so the
+  // whole run) must depend on --seed only.
+  torch::manual_seed(c.seed);
+  TraqPoint model = ResolveModel(c.init);
+  model->FreezeDescriptor(true);
+  const Stage2Options s2 = MakeStage2Options(o, c.height, c.width);
+  Json config = {{"stage", "policy"},
+                 {"common", CommonJson(c)},
+                 {"seq_len", o.seq_len},
+                 {"num_samples", o.num_samples},
+                 {"grid_cell", s2.sampler.grid_cell},
+                 {"num_global", s2.sampler.num_global},
+                 {"entropy_grid", s2.entropy_grid},
+                 {"reward", o.reward},
+                 {"rank_reward", !o.no_rank_reward},
+                 {"dist_reward", !o.no_dist_reward},
+                 {"rank_patch", s2.reward.RankPatch(c.height)},
+                 {"supervised_only", o.supervised_only},
+                 {"warmup", o.warmup_bce ? "bce" : "mse"},
+                 {"model", model->config().ToJson()}};
+  Loop loop(c, config, model, model->detector()->parameters(), &dist);
+  DescriptorCache cache(model, &clean, o.desc_cache, c.height, c.width);
+  const LogitsFn logits_fn = [&](const torch::Tensor& images) {
+    return CropTo(model->DetectorLogits(PadTo32(images)), images.size(2), images.size(3));
+  };
+  loader.Seek(loop.start());
+  std::unique_ptr<ProgressBar> bar;
+  if (dist.is_main()) bar = std::make_unique<ProgressBar>("train-policy", c.steps - loop.start(), "step");
+  Timer total;
+  int64_t step = loop.start();
+  for (; step < c.steps; ++step) {
+    Timer timer;
+    const Batch batch = loader.Next();
+    model->train();
+    model->descriptor()->eval();  // frozen: no dropout, no BatchNorm statistics updates
+    // Keep the detector's BatchNorm statistics so a skipped step leaves no trace.
+    std::vector<torch::Tensor> saved;
+    for (auto& b : model->detector()->buffers()) saved.push_back(b.clone());
+    std::map<std::string, double> m;
+    bool bad = false;
+    for (int i = 0; i < local; ++i) {
+      const int g = dist.rank() * local + i;  // index in the global batch
+      Stage2Batch sb = SequenceBatch(batch.samples[g], c.height, c.width);
+      sb.desc_maps = cache.Get(batch.samples[g]).unsqueeze(0);
+      // One sequence per forward pass: BatchNorm sees the same frames whatever the number
+      // of ranks, so 1 x batch 2 equals 2 x batch 1.
+      Stage2StepResult r = Stage2Loss(logits_fn, sb, step, c.steps, s2,
+                                      StepGenerator(Mix(c.seed, g), step));
+      torch::Tensor loss = r.loss / c.batch;
+      if (DebugNan(c, step)) loss = loss * std::numeric_limits<float>::quiet_NaN();
+      const double lv = loss.item<double>();
+      if (!std::isfinite(lv)) {
+        bad = true;
+        continue;
+      }
+      loss.backward();
+      m["loss"] += lv;
+      m["rl_loss"] += r.rl_loss / c.batch;
+      m["entropy"] += r.entropy / c.batch;
+      m["warmup_loss"] += r.warmup_loss / c.batch;
+      m["mean_reward"] += r.mean_reward / c.batch;
+      m["rank_part"] += r.rank_part / c.batch;
+      m["dist_part"] += r.dist_part / c.batch;
+      m["visible_fraction"] += r.visible_fraction / c.batch;
+      m["forward_s"] += r.seconds_forward / local;
+      m["reward_s"] += r.seconds_reward / local;
+      m["w_rl"] = r.weights.rl;
+      m["w_warmup"] = r.weights.warmup;
+      m["entropy_weight"] = r.weights.entropy;
+    }
+    // Sum the metrics over ranks (the timing and weights are per rank: averaged / kept).
+    std::vector<double> vals;
+    for (const auto& [k, v] : m) vals.push_back(v);
+    const bool ok = [&] {
+      const bool updated = loop.Update(step, bad);
+      if (!updated) {
+        torch::NoGradGuard ng;
+        size_t j = 0;
+        for (auto& b : model->detector()->buffers()) b.copy_(saved[j++]);
+      } else {
+        dist.AverageBuffers(*model->detector());
+      }
+      return updated;
+    }();
+    if (ok) {
+      vals = dist.SumScalars(vals);
+      size_t j = 0;
+      for (auto& [k, v] : m) {
+        v = vals[j++];
+        if (k == "forward_s" || k == "reward_s") v /= dist.world_size();
+        if (k == "w_rl" || k == "w_warmup" || k == "entropy_weight") v /= dist.world_size();
+      }
+    }
+    loop.EndStep(step, m, ok, timer.Seconds());
+    if (c.debug_exit_at_step == step + 1) std::_Exit(137);
+    if (bar) {
+      if (ok) {
+        char buf[96];
+        std::snprintf(buf, sizeof(buf), "reward %.3f loss %.3f", m["mean_reward"], m["loss"]);
+        bar->SetPostfix(buf);
+      }
+      bar->Tick();
+    }
+    if (loop.TooManyNans()) {
+      ++step;
+      break;
+    }
+  }
+  if (bar) bar->Finish();
+  TrainSummary s = loop.Finish(step, {{"stage", "policy"}, {"init", c.init}}, total.Seconds());
+  if (dist.is_main()) {
+    LogInfo("descriptor cache filled in " + FormatDuration(cache.fill_seconds()));
+  }
+  return s;
+}
+
+TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
+  o.Check();
+  const TrainCommonOptions& c = o.common;
+  Distributed dist(MakeDistOptions(c));
+  if (c.batch % dist.world_size() != 0) {
+    THROW_USER_ERROR("--batch ", c.batch, " must be a multiple of the world size ",
+                     dist.world_size());
+  }
+  const int local = c.batch / dist.world_size();
+  fs::create_directories(c.out);
+  const TrainingIndex index = LoadIndex(c, 2, dist.is_main(), dist);
+  CheckIndexFits(index, false, 2, c.index.empty() ? c.data : c.index);
+  DataLoader loader(index, MakeLoaderOptions(c, LoaderOptions::Kind::kPairs));
+
+  // libtorch seeds its default generator at random: a preset's random init (and so the
+  // whole run) must depend on --seed only.
+  torch::manual_seed(c.seed);
+  TraqPoint model = ResolveModel(c.init);
+  DescriptorLossOptions lo;
+  CorrespondenceOptions co;
+  co.max_matches = o.max_matches;
+  Json config = {{"stage", "descriptor"},
+                 {"common", CommonJson(c)},
+                 {"min_correspondences", o.min_correspondences},
+                 {"max_matches", o.max_matches},
+                 {"temperature", lo.temperature},
+                 {"focal_alpha", lo.focal_alpha},
+                 {"focal_gamma", lo.focal_gamma},
+                 {"focal_weight", lo.focal_weight},
+                 {"model", model->config().ToJson()}};
+  Loop loop(c, config, model, model->descriptor()->parameters(), &dist);
+  loader.Seek(loop.start());
+  std::unique_ptr<ProgressBar> bar;
+  if (dist.is_main()) {
+    bar = std::make_unique<ProgressBar>("train-descriptor", c.steps - loop.start(), "step");
+  }
+  Timer total;
+  int64_t step = loop.start();
+  for (; step < c.steps; ++step) {
+    Timer timer;
+    const Batch batch = loader.Next();
+    model->train();
+    // Correspondences first: the loss is averaged over the valid pairs of ALL ranks.
+    struct Pair {
+      torch::Tensor images;
+      Correspondences corr;
+      int g;
+    };
+    std::vector<Pair> pairs;
+    double skipped = 0;
+    for (int i = 0; i < local; ++i) {
+      const int g = dist.rank() * local + i;
+      Sample s = batch.samples[g];
+      for (auto& f : s.frames) ExactResize(&f, c.width, c.height);
+      const auto& f0 = s.frames[0];
+      const auto& f1 = s.frames[1];
+      auto gen = StepGenerator(Mix(c.seed, g), step);
+      Correspondences corr = CoarseCorrespondences(
+          DepthTensor(f0.depth, c.height, c.width), DepthTensor(f1.depth, c.height, c.width),
+          Matrix3Tensor(f0.K), Matrix3Tensor(f1.K),
+          Matrix4Tensor(f1.cam_from_world * f0.cam_from_world.inverse()), co, gen);
+      if (corr.cells0.size(0) < o.min_correspondences) {
+        ++skipped;
+        continue;
+      }
+      pairs.push_back({torch::stack({ImageTensor(f0.rgb), ImageTensor(f1.rgb)}), corr, g});
+    }
+    const double valid = dist.SumScalars({static_cast<double>(pairs.size())})[0];
+    // Every rank fills the same keys: the metrics are summed with one collective.
+    std::map<std::string, double> m = {{"loss", 0}, {"dual_softmax", 0}, {"matchability", 0},
+                                       {"positive_prob", 0}, {"matches", 0}};
+    bool bad = false;
+    for (const auto& p : pairs) {
+      // Dropout masks depend on (seed, step, pair), not on how pairs are spread over ranks.
+      torch::manual_seed(Mix(Mix(c.seed, p.g), step));
+      const auto dense = model->Describe(PadTo32(p.images));
+      const int64_t h = c.height / 4, w = c.width / 4;
+      const auto desc = CropTo(dense.descriptors, h, w);
+      const auto match = CropTo(dense.matchability, h, w);
+      const auto parts = DescriptorPairLoss(desc[0], desc[1], match[0], match[1], p.corr, lo);
+      torch::Tensor loss = parts.total / valid;
+      if (DebugNan(c, step)) loss = loss * std::numeric_limits<float>::quiet_NaN();
+      const double lv = loss.item<double>();
+      if (!std::isfinite(lv)) {
+        bad = true;
+        continue;
+      }
+      loss.backward();
+      m["loss"] += lv;
+      m["dual_softmax"] += parts.dual_softmax.item<double>() / valid;
+      m["matchability"] += parts.matchability.item<double>() / valid;
+      m["positive_prob"] += parts.mean_positive_prob / valid;
+      m["matches"] += static_cast<double>(p.corr.cells0.size(0)) / valid;
+    }
+    m["skipped_pairs"] = skipped;
+    bool ok = false;
+    if (valid > 0) {
+      ok = loop.Update(step, bad);
+      if (ok) dist.AverageBuffers(*model->descriptor());
+    }
+    std::vector<double> vals;
+    for (const auto& [k, v] : m) vals.push_back(v);
+    vals = dist.SumScalars(vals);
+    size_t j = 0;
+    for (auto& [k, v] : m) v = vals[j++];
+    loop.EndStep(step, m, ok, timer.Seconds());
+    if (c.debug_exit_at_step == step + 1) std::_Exit(137);
+    if (bar) {
+      if (ok) {
+        char buf[64];
+        std::snprintf(buf, sizeof(buf), "loss %.3f", m["loss"]);
+        bar->SetPostfix(buf);
+      }
+      bar->Tick();
+    }
+    if (loop.TooManyNans()) {
+      ++step;
+      break;
+    }
+  }
+  if (bar) bar->Finish();
+  return loop.Finish(step, {{"stage", "descriptor"}, {"init", c.init}}, total.Seconds());
+}
+
+BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
+  o.Check();
+  TraqPoint model = ResolveModel(o.model);
+  const int h = o.height, w = o.width, f = o.seq_len;
+  torch::manual_seed(0);
+  // Synthetic sequence: smooth random images, a fronto-parallel plane 4 m away, targets
+  // translated sideways by a few centimetres (most points stay visible).
+  Stage2Batch b;
+  b.images = torch::nn::functional::interpolate(
+                 torch::rand({f, 3, h / 8, w / 8}),
+                 torch::nn::functional::InterpolateFuncOptions()
+                     .size(std::vector<int64_t>{h, w})
+                     .mode(torch::kBilinear)
+                     .align_corners(false))
+                 .unsqueeze(0);
+  b.depths = torch::full({1, f, h, w}, 4.0f);
+  auto k = torch::tensor({{0.8f * w, 0.f, w / 2.f}, {0.f, 0.8f * w, h / 2.f}, {0.f, 0.f, 1.f}});
+  b.intrinsics = k.expand({1, f, 3, 3}).contiguous();
+  std::vector<torch::Tensor> rel;
+  for (int i = 1; i < f; ++i) {
+    auto t = torch::eye(4);
+    t[0][3] = 0.05f * i;
+    rel.push_back(t);
+  }
+  b.target_from_ref = torch::stack(rel).unsqueeze(0);
+  BenchTrainResult r;
+  {
+    Timer t;
+    b.desc_maps = DescribeFrames(model, b.images[0]).unsqueeze(0);
+    r.stage2_descriptor_cache_ms = 1e3 * t.Seconds();
+  }
+  TrainPolicyOptions po;
+  const Stage2Options s2 = MakeStage2Options(po, h, w);
+  model->FreezeDescriptor(true);
+  auto params = model->detector()->parameters();
+  torch::optim::AdamW opt(params, torch::optim::AdamWOptions(2e-4).weight_decay(1e-4));
+  const LogitsFn logits_fn = [&](const torch::Tensor& images) {
+    return CropTo(model->DetectorLogits(PadTo32(images)), images.size(2), images.size(3));
+  };
+  model->train();
+  model->descriptor()->eval();
+  std::vector<double> fwd, rew, bwd, tot;
+  for (int it = 0; it < o.warmup + o.iters; ++it) {
+    Timer t;
+    opt.zero_grad();
+    // Step 1000 of 1000: past the warm-up, the full RL loss.
+    auto res = Stage2Loss(logits_fn, b, 1000, 1000, s2, StepGenerator(0, it));
+    Timer tb;
+    res.loss.backward();
+    torch::nn::utils::clip_grad_norm_(params, 1.0);
+    opt.step();
+    if (it < o.warmup) continue;
+    fwd.push_back(res.seconds_forward);
+    rew.push_back(res.seconds_reward);
+    bwd.push_back(tb.Seconds());
+    tot.push_back(t.Seconds());
+  }
+  r.stage2_forward_ms = 1e3 * Median(fwd);
+  r.stage2_reward_ms = 1e3 * Median(rew);
+  r.stage2_backward_ms = 1e3 * Median(bwd);
+  r.stage2_steps_per_s = 1.0 / Median(tot);
+
+  // Stage 1: one pair (frames 0 and 1 of the sequence), backbone and encoder trained.
+  model->FreezeDescriptor(false);
+  model->train();
+  auto dparams = model->descriptor()->parameters();
+  torch::optim::AdamW opt1(dparams, torch::optim::AdamWOptions(2e-4).weight_decay(1e-4));
+  const auto depth = b.depths[0][0];
+  const auto corr = CoarseCorrespondences(depth, depth, k, k, b.target_from_ref[0][0], {});
+  const auto pair = b.images[0].slice(0, 0, 2);
+  fwd.clear(), rew.clear(), bwd.clear(), tot.clear();
+  for (int it = 0; it < o.warmup + o.iters; ++it) {
+    Timer t;
+    opt1.zero_grad();
+    const auto dense = model->Describe(PadTo32(pair));
+    const auto desc = CropTo(dense.descriptors, h / 4, w / 4);
+    const auto match = CropTo(dense.matchability, h / 4, w / 4);
+    const double tf = t.Seconds();
+    Timer tl;
+    const auto parts = DescriptorPairLoss(desc[0], desc[1], match[0], match[1], corr, {});
+    const double tloss = tl.Seconds();
+    Timer tb;
+    parts.total.backward();
+    torch::nn::utils::clip_grad_norm_(dparams, 1.0);
+    opt1.step();
+    if (it < o.warmup) continue;
+    fwd.push_back(tf);
+    rew.push_back(tloss);
+    bwd.push_back(tb.Seconds());
+    tot.push_back(t.Seconds());
+  }
+  r.stage1_forward_ms = 1e3 * Median(fwd);
+  r.stage1_loss_ms = 1e3 * Median(rew);
+  r.stage1_backward_ms = 1e3 * Median(bwd);
+  r.stage1_steps_per_s = 1.0 / Median(tot);
+  return r;
+}
+
+}  // namespace traqpoint

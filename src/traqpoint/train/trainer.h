@@ -1,0 +1,100 @@
+// The training loops behind `traqpoint train-policy` (stage 2) and `traqpoint
+// train-descriptor` (stage 1): data, run folder, AdamW + cosine schedule, NaN skipping,
+// atomic checkpoints and resume, data parallelism. Torch-free so the CLI stays cheap.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "traqpoint/util/json.h"
+
+namespace traqpoint {
+
+// Options shared by both stages.
+struct TrainCommonOptions {
+  std::string data;        // generated-scenes root (make-scenes output); builds OUT/index.json
+  std::string index;       // or a ready training index (make-sequences output)
+  std::string init;        // --init: model file, preset name, or PRESET:FILE
+  std::string out;         // run folder
+  int64_t steps = 1000;    // total optimiser steps of the run
+  int batch = 4;           // samples per step over ALL ranks (must divide by world size)
+  int height = 240;        // training resolution; padded to a multiple of 32 for the network
+  int width = 320;
+  double lr = 2e-4;        // AdamW peak learning rate
+  double lr_min = 5e-6;    // cosine schedule end
+  double weight_decay = 1e-4;
+  double grad_clip = 1.0;  // max global gradient norm
+  uint64_t seed = 0;       // data order, augmentation, sampling
+  int log_every = 10;      // metrics row + plots every K steps
+  int ckpt_every = 100;    // checkpoint every K steps (and at the end)
+  int max_nan_steps = 5;   // stop after this many non-finite steps in a row
+  bool resume = false;     // continue from OUT/checkpoint.pt
+  bool augment = true;     // photometric augmentation of the loaded frames
+  int workers = 2;         // loader threads
+  double min_overlap = 0.1, max_overlap = 0.7;  // index building from --data
+  // Data parallel.
+  int world_size = 1;
+  int rank = 0;
+  std::string init_method;
+  // Hidden test hooks: the loss of steps [nan_at, nan_at + nan_repeat) is made NaN.
+  int64_t debug_nan_at_step = -1;
+  int debug_nan_repeat = 1;
+  int64_t debug_exit_at_step = -1;  // _Exit(137) once this many steps are done (a kill -9)
+  bool Check() const;      // throws naming the bad flag
+};
+
+struct TrainPolicyOptions {
+  TrainCommonOptions common;
+  int seq_len = 5;              // frames per sequence (2 = pairwise ablation)
+  int num_samples = 256;        // N: one per grid cell + the rest global
+  std::string reward = "track"; // "track" | "match"
+  bool no_rank_reward = false;
+  bool no_dist_reward = false;
+  bool supervised_only = false; // FAST-supervised detector baseline, no RL
+  bool warmup_bce = false;      // BCE warm-up instead of MSE
+  int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
+  std::string desc_cache;       // optional folder caching the frozen descriptors on disk
+  bool Check() const;
+};
+
+struct TrainDescriptorOptions {
+  TrainCommonOptions common;
+  int min_correspondences = 30;  // pairs with fewer ground-truth matches are skipped
+  int max_matches = 10000;       // correspondences kept per pair (random subset)
+  bool Check() const;
+};
+
+// What a finished run reports (also written to OUT/summary.json by rank 0).
+struct TrainSummary {
+  int64_t steps_done = 0;
+  int64_t nan_steps = 0;       // skipped steps in total
+  bool stopped_on_nan = false; // the run ended early: max_nan_steps in a row
+  double seconds = 0;
+  Json last_metrics;
+};
+
+// Both throw Error with a clear message on bad input; a NaN stop returns stopped_on_nan.
+TrainSummary TrainPolicy(const TrainPolicyOptions& options);
+TrainSummary TrainDescriptor(const TrainDescriptorOptions& options);
+
+// `traqpoint bench train`: synthetic 5-frame sequences / pairs at height x width.
+struct BenchTrainOptions {
+  std::string model = "traqpoint-s";  // preset or model file
+  int height = 240, width = 320;
+  int seq_len = 5;
+  int num_samples = 256;
+  int iters = 5;                      // timed steps
+  int warmup = 1;                     // untimed steps first
+  bool Check() const;
+};
+struct BenchTrainResult {
+  double stage2_steps_per_s = 0, stage2_forward_ms = 0, stage2_reward_ms = 0,
+         stage2_backward_ms = 0, stage2_descriptor_cache_ms = 0;
+  double stage1_steps_per_s = 0, stage1_forward_ms = 0, stage1_loss_ms = 0,
+         stage1_backward_ms = 0;
+  Json ToJson() const;
+};
+BenchTrainResult BenchTrain(const BenchTrainOptions& options);
+
+}  // namespace traqpoint

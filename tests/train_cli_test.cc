@@ -1,0 +1,201 @@
+// End-to-end tests of `traqpoint train-policy` / `train-descriptor` on a tiny generated scene:
+// the reward rises, resume after a kill repeats the uninterrupted run, NaN steps are skipped
+// and stop the run, 1 process x batch 2 equals 2 processes x batch 1.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <future>
+#include <map>
+#include <vector>
+
+#include "cli_runner.h"
+#include "traqpoint/util/files.h"
+#include "traqpoint/util/json.h"
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+using testing::FreshTempDir;
+using testing::RunCli;
+
+// One scene of 6 frames at 128x96, generated once for the whole suite.
+const fs::path& Scenes() {
+  static const fs::path dir = [] {
+    const auto d = FreshTempDir("train_scenes");
+    const auto r = RunCli("make-scenes --out " + d.string() +
+                          " --scenes 1 --frames 6 --width 128 --height 96 --seed 3 --quiet");
+    EXPECT_EQ(r.code, 0) << r.output;
+    return d;
+  }();
+  return dir;
+}
+
+std::string Policy(const fs::path& out, const std::string& extra) {
+  return "train-policy --data " + Scenes().string() + " --out " + out.string() +
+         " --init traqpoint-t --height 96 --width 128 --num-samples 64 --workers 1"
+         " --min-overlap 0.05 --max-overlap 0.95 --no-augment --quiet --threads 1 " + extra;
+}
+
+std::vector<Json> Rows(const fs::path& run) {
+  std::vector<Json> rows;
+  std::ifstream in(run / "metrics.jsonl");
+  std::string line;
+  while (std::getline(in, line)) rows.push_back(Json::parse(line));
+  return rows;
+}
+
+// Float tensors of a TraqPoint model file by name (format: docs/model.md).
+std::map<std::string, std::vector<float>> ReadModel(const fs::path& path) {
+  const std::string bytes = ReadFile(path);
+  uint64_t len = 0;
+  std::memcpy(&len, bytes.data() + 16, 8);
+  const Json h = Json::parse(bytes.substr(24, len));
+  const uint64_t data = (24 + len + 63) / 64 * 64;
+  std::map<std::string, std::vector<float>> out;
+  for (const auto& t : h["tensors"]) {
+    if (t["dtype"] != "float32") continue;
+    std::vector<float> v(t["nbytes"].get<uint64_t>() / 4);
+    std::memcpy(v.data(), bytes.data() + data + t["offset"].get<uint64_t>(), v.size() * 4);
+    out[t["name"].get<std::string>()] = std::move(v);
+  }
+  return out;
+}
+
+TEST(TrainPolicy, TwentyStepsRaiseTheRewardAndWriteTheRunFolder) {
+  const auto out = FreshTempDir("train_policy_reward") / "run";
+  // The reward is one scalar per sequence (no per-point credit), so 20 steps move it by
+  // about the size of its sampling noise: a fixed seed with --threads 1 keeps this
+  // deterministic (other seeds rise less or not at all; see docs/training.md).
+  const auto r = RunCli(Policy(out, "--steps 20 --log-every 5 --lr 1e-2 --batch 2 --seed 1"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto rows = Rows(out);
+  ASSERT_EQ(rows.size(), 4u);
+  EXPECT_EQ(rows.back()["step"], 20);
+  for (const char* k : {"loss", "rl_loss", "entropy", "warmup_loss", "mean_reward", "rank_part",
+                        "dist_part", "visible_fraction", "lr", "step_time"}) {
+    EXPECT_TRUE(rows[0].contains(k)) << k;
+  }
+  EXPECT_GT(rows.back()["mean_reward"].get<double>(), rows.front()["mean_reward"].get<double>());
+  EXPECT_LT(rows.back()["lr"].get<double>(), rows.front()["lr"].get<double>());
+  for (const char* f : {"config.json", "curves_reward.png", "curves_loss.png", "checkpoint.pt",
+                        "model.tqp", "summary.json", "index.json"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  }
+  const Json config = ReadJsonFile(out / "config.json");
+  EXPECT_EQ(config["model"]["name"], "traqpoint-t");
+  EXPECT_EQ(config["num_samples"], 64);
+  // The trained model is a regular model file.
+  const auto info = RunCli("model-info --model " + (out / "model.tqp").string());
+  EXPECT_EQ(info.code, 0) << info.output;
+}
+
+TEST(TrainPolicy, ResumeAfterAKillRepeatsTheUninterruptedRun) {
+  const auto dir = FreshTempDir("train_policy_resume");
+  const std::string common = "--steps 20 --ckpt-every 5 --log-every 1 --seed 2 --batch 1";
+  ASSERT_EQ(RunCli(Policy(dir / "a", common)).code, 0);
+  // Dies like kill -9 right after step 12: checkpoint 10 is the last complete one and the
+  // metrics rows 11-12 must be dropped on resume.
+  const auto killed = RunCli(Policy(dir / "b", common + " --debug-exit-at-step 12"));
+  ASSERT_NE(killed.code, 0) << killed.output;
+  EXPECT_EQ(ReadJsonFile(dir / "b" / "checkpoint.json")["step"], 10);
+  EXPECT_FALSE(fs::exists(dir / "b" / "model.tqp"));
+  // Without --resume the folder is refused.
+  const auto refused = RunCli(Policy(dir / "b", common));
+  EXPECT_NE(refused.code, 0);
+  EXPECT_NE(refused.output.find("--resume"), std::string::npos) << refused.output;
+  const auto resumed = RunCli(Policy(dir / "b", common + " --resume"));
+  ASSERT_EQ(resumed.code, 0) << resumed.output;
+  EXPECT_EQ(ReadFile(dir / "a" / "model.tqp"), ReadFile(dir / "b" / "model.tqp"));
+  const auto ra = Rows(dir / "a"), rb = Rows(dir / "b");
+  ASSERT_EQ(rb.size(), 20u);
+  for (size_t i = 0; i < ra.size(); ++i) {
+    EXPECT_EQ(ra[i]["step"], rb[i]["step"]);
+    EXPECT_EQ(ra[i]["loss"], rb[i]["loss"]) << "row " << i;
+  }
+}
+
+TEST(TrainPolicy, NanStepsAreSkippedCountedAndStopTheRun) {
+  const auto dir = FreshTempDir("train_policy_nan");
+  auto r = RunCli(Policy(dir / "one", "--steps 6 --log-every 3 --batch 1 --debug-nan-at-step 1"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("non-finite"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadJsonFile(dir / "one" / "summary.json")["nan_steps"], 1);
+  const auto rows = Rows(dir / "one");
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[0]["skipped_in_interval"], 1);
+  EXPECT_TRUE(std::isfinite(rows[0]["loss"].get<double>()));
+  EXPECT_EQ(rows[1]["skipped_in_interval"], 0);
+
+  r = RunCli(Policy(dir / "many", "--steps 20 --batch 1 --max-nan-steps 3 --debug-nan-at-step 2 "
+                                  "--debug-nan-repeat 100"));
+  EXPECT_EQ(r.code, 3) << r.output;
+  EXPECT_NE(r.output.find("3 non-finite losses in a row"), std::string::npos) << r.output;
+  const Json s = ReadJsonFile(dir / "many" / "summary.json");
+  EXPECT_EQ(s["steps_done"], 5);
+  EXPECT_TRUE(s["stopped_on_nan"].get<bool>());
+}
+
+TEST(TrainPolicy, TwoProcessesWithHalfTheBatchGiveTheSameParameters) {
+  const auto dir = FreshTempDir("train_policy_ddp");
+  const std::string common = "--steps 3 --log-every 1 --seed 4 --lr 1e-3";
+  const auto one = RunCli(Policy(dir / "one", common + " --batch 2"));
+  ASSERT_EQ(one.code, 0) << one.output;
+  const std::string store = "file://" + (dir / "store").string();
+  auto rank = [&](int r) {
+    return RunCli(Policy(dir / "two", common + " --batch 2 --world-size 2 --rank " +
+                                          std::to_string(r) + " --init-method " + store));
+  };
+  auto r1 = std::async(std::launch::async, rank, 1);
+  const auto r0 = rank(0);
+  const auto r1v = r1.get();
+  ASSERT_EQ(r0.code, 0) << r0.output;
+  ASSERT_EQ(r1v.code, 0) << r1v.output;
+  const auto a = ReadModel(dir / "one" / "model.tqp");
+  const auto b = ReadModel(dir / "two" / "model.tqp");
+  ASSERT_EQ(a.size(), b.size());
+  int compared = 0;
+  for (const auto& [name, va] : a) {
+    if (name.rfind("detector.", 0) != 0 || name.find("running_") != std::string::npos) continue;
+    const auto& vb = b.at(name);
+    ASSERT_EQ(va.size(), vb.size()) << name;
+    for (size_t i = 0; i < va.size(); ++i) {
+      EXPECT_NEAR(va[i], vb[i], 1e-5 + 1e-4 * std::abs(va[i])) << name << "[" << i << "]";
+    }
+    ++compared;
+  }
+  EXPECT_GT(compared, 10);
+  // Both runs report the same mean reward (the same samples on the same sequences).
+  EXPECT_NEAR(Rows(dir / "one").back()["mean_reward"].get<double>(),
+              Rows(dir / "two").back()["mean_reward"].get<double>(), 1e-5);
+}
+
+TEST(TrainDescriptor, TenStepsLowerTheLoss) {
+  const auto out = FreshTempDir("train_descriptor") / "run";
+  const auto r = RunCli("train-descriptor --data " + Scenes().string() + " --out " +
+                        out.string() +
+                        " --init traqpoint-t --height 96 --width 128 --batch 2 --steps 10"
+                        " --log-every 5 --lr 1e-3 --workers 1 --min-overlap 0.05"
+                        " --max-overlap 0.95 --no-augment --quiet --threads 2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto rows = Rows(out);
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_LT(rows[1]["loss"].get<double>(), rows[0]["loss"].get<double>());
+  EXPECT_GT(rows[0]["matches"].get<double>(), 30);
+  EXPECT_TRUE(fs::exists(out / "model.tqp"));
+}
+
+TEST(TrainCli, MissingDataSaysHowToMakeScenes) {
+  const auto r = RunCli("train-descriptor --init traqpoint-t --out /tmp/traqpoint_no_run");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("make-scenes"), std::string::npos) << r.output;
+  const auto b = RunCli("train-policy --data " + Scenes().string() +
+                        " --init traqpoint-t --out /tmp/traqpoint_no_run --batch 3 "
+                        "--world-size 2");
+  EXPECT_NE(b.code, 0);
+  EXPECT_NE(b.output.find("--world-size"), std::string::npos) << b.output;
+}
+
+}  // namespace
+}  // namespace traqpoint
