@@ -270,6 +270,7 @@ class Loop {
   }
 
   int64_t start() const { return start_; }
+  void BeginStep() { optimizer_->zero_grad(); }
   TraqPoint& model() { return model_; }
 
   // After the local backward passes: agree on skipping, sum gradients, clip, update.
@@ -566,6 +567,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   for (; step < c.steps; ++step) {
     Timer timer;
     const Batch batch = loader.Next();
+    loop.BeginStep();
     model->train();
     model->descriptor()->eval();  // frozen: no dropout, no BatchNorm statistics updates
     // Keep the detector's BatchNorm statistics so a skipped step leaves no trace.
@@ -690,6 +692,7 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   for (; step < c.steps; ++step) {
     Timer timer;
     const Batch batch = loader.Next();
+    loop.BeginStep();
     model->train();
     // Correspondences first: the loss is averaged over the valid pairs of ALL ranks.
     struct Pair {
