@@ -7,7 +7,7 @@ namespace traqpoint {
 
 namespace F = torch::nn::functional;
 
-bool CorrespondenceOptions::Check() const {
+bool CoarseCorrespondenceOptions::Check() const {
   THROW_CHECK_GT(stride, 0, "stride");
   THROW_CHECK_GT(max_error, 0.0, "max_error");
   THROW_CHECK_GT(max_matches, 0, "max_matches");
@@ -57,7 +57,7 @@ std::pair<torch::Tensor, torch::Tensor> ProjectCells(const torch::Tensor& depth_
 Correspondences CoarseCorrespondences(const torch::Tensor& depth0, const torch::Tensor& depth1,
                                       const torch::Tensor& K0, const torch::Tensor& K1,
                                       const torch::Tensor& T_1from0,
-                                      const CorrespondenceOptions& o,
+                                      const CoarseCorrespondenceOptions& o,
                                       c10::optional<at::Generator> gen) {
   o.Check();
   torch::NoGradGuard no_grad;

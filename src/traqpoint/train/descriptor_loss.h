@@ -9,7 +9,7 @@
 
 namespace traqpoint {
 
-struct CorrespondenceOptions {
+struct CoarseCorrespondenceOptions {
   int stride = 4;              // descriptor-map stride in px
   double max_error = 1.5;      // mutual reprojection error bound, in coarse pixels
   int max_matches = 10000;     // random subset above this
@@ -29,7 +29,7 @@ struct Correspondences {
 Correspondences CoarseCorrespondences(const torch::Tensor& depth0, const torch::Tensor& depth1,
                                       const torch::Tensor& K0, const torch::Tensor& K1,
                                       const torch::Tensor& T_1from0,
-                                      const CorrespondenceOptions& options,
+                                      const CoarseCorrespondenceOptions& options,
                                       c10::optional<at::Generator> gen = c10::nullopt);
 
 struct DescriptorLossOptions {

@@ -29,7 +29,7 @@ TEST(DescriptorLoss, FocalTermsByHand) {
 TEST(DescriptorLoss, CorrespondencesOfAShiftedCamera) {
   const auto depth = torch::full({16, 16}, 2.f);
   const auto K = torch::tensor({10.f, 0.f, 8.f, 0.f, 10.f, 8.f, 0.f, 0.f, 1.f}).view({3, 3});
-  CorrespondenceOptions o;
+  CoarseCorrespondenceOptions o;
   auto c = CoarseCorrespondences(depth, depth, K, K, torch::eye(4), o);
   ASSERT_EQ(c.cells0.size(0), 16);
   EXPECT_TRUE(torch::equal(c.cells0, c.cells1));

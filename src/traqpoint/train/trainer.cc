@@ -670,7 +670,7 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   torch::manual_seed(c.seed);
   TraqPoint model = ResolveModel(c.init);
   DescriptorLossOptions lo;
-  CorrespondenceOptions co;
+  CoarseCorrespondenceOptions co;
   co.max_matches = o.max_matches;
   Json config = {{"stage", "descriptor"},
                  {"common", CommonJson(c)},
