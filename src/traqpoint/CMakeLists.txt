@@ -46,6 +46,9 @@ if(TRAQPOINT_BUILD_TESTS)
         TRAQPOINT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
         TRAQPOINT_BIN="${PROJECT_BINARY_DIR}/bin/traqpoint")
     add_dependencies(e2e_tests traqpoint)
-    gtest_discover_tests(e2e_tests TEST_PREFIX "e2e/" DISCOVERY_MODE PRE_TEST)
+    # The e2e tests share scratch folders under /tmp (e.g. a generated scene several training
+    # tests reuse): one lock keeps them from running concurrently under ctest -j.
+    gtest_discover_tests(e2e_tests TEST_PREFIX "e2e/" DISCOVERY_MODE PRE_TEST
+                         PROPERTIES RESOURCE_LOCK traqpoint_e2e_tmp)
   endif()
 endif()
