@@ -25,6 +25,12 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--repeats", a->options.repeats, "Timed runs per method")
           ->capture_default_str();
+      app.add_option("--image", a->options.image,
+                     "Time on this photo (resized to WxH) instead of the procedural image");
+      app.add_option("--methods", a->options.methods,
+                     "Methods (comma-separated): presets, model files, sift, rootsift, orb, akaze")
+          ->delimiter(',')
+          ->capture_default_str();
       return [a]() {
         if (a->include_base)
           a->options.methods.insert(a->options.methods.begin() + 2, "traqpoint-b");

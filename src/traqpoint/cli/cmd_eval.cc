@@ -1,8 +1,9 @@
-// `traqpoint eval pose|homography|vo|sfm|localize`: benchmark commands (options only; the work is
+// `traqpoint eval pose|homography|vo|sfm|localize|ablation`: benchmark commands (options only; the work is
 // in eval/).
 #include <cstdio>
 
 #include "traqpoint/cli/command.h"
+#include "traqpoint/eval/ablation.h"
 #include "traqpoint/eval/homography_benchmark.h"
 #include "traqpoint/eval/localize_benchmark.h"
 #include "traqpoint/eval/pose_benchmark.h"
@@ -26,10 +27,14 @@ std::function<int()> SetupPose(CLI::App& app) {
   auto methods = std::make_shared<std::string>("sift");
   app.add_option("--pairs", o->pairs,
                  "Pairs: text file (name0 name1 rot0 rot1 K0 K1 T_0to1), ScanNet-1500 test.npz "
-                 "or a MegaDepth-1500 scene_info .npz / folder")
-      ->required();
+                 "or a MegaDepth-1500 scene_info .npz / folder (not used by --layout scenes)");
   app.add_option("--images", o->images, "Image folder (dataset root for npz layouts)")->required();
-  app.add_option("--layout", o->layout, "text | scannet1500 | megadepth1500")
+  app.add_option("--layout", o->layout,
+                 "text | scannet1500 | megadepth1500 | scenes (--images = make-scenes root)")
+      ->capture_default_str();
+  app.add_option("--pairs-per-scene", o->pairs_per_scene, "scenes layout: pairs per scene")
+      ->capture_default_str();
+  app.add_option("--pair-seed", o->pair_seed, "scenes layout: pair selection seed")
       ->capture_default_str();
   app.add_option("--intrinsics", o->intrinsics, "ScanNet-1500 intrinsics.npz");
   app.add_option("--dataset", o->dataset,
@@ -125,6 +130,9 @@ std::function<int()> SetupSfm(CLI::App& app) {
   app.add_option("--cx", o->camera.cx);
   app.add_option("--cy", o->camera.cy);
   app.add_option("--colmap", o->colmap.executable, "colmap executable")->capture_default_str();
+  app.add_option("--init-min-inliers", o->colmap.init_min_num_inliers,
+                 "colmap mapper: inliers of the initial pair")
+      ->capture_default_str();
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, methods]() {
     o->methods = SplitMethods(*methods);
@@ -159,11 +167,40 @@ std::function<int()> SetupLocalize(CLI::App& app) {
   app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
   app.add_option("--pnp-px", o->pnp_threshold_px)->capture_default_str();
   app.add_option("--colmap", o->colmap.executable, "colmap executable")->capture_default_str();
+  app.add_option("--init-min-inliers", o->colmap.init_min_num_inliers,
+                 "colmap mapper: inliers of the initial pair")
+      ->capture_default_str();
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, methods]() {
     o->methods = SplitMethods(*methods);
     o->colmap.num_threads = NumThreads();
     RunLocalizeBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+std::function<int()> SetupAblation(CLI::App& app) {
+  auto o = std::make_shared<AblationOptions>();
+  auto baselines = std::make_shared<std::string>("sift,orb");
+  app.add_option("--runs", o->runs, "train-policy run folders, one per variant (in table order)")
+      ->required();
+  app.add_option("--scenes", o->scenes,
+                 "Held-out make-scenes folder (seeds never used in training)")
+      ->required();
+  app.add_option("--baselines", *baselines, "Comma-separated baselines evaluated alongside")
+      ->capture_default_str();
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--score-threshold", o->score_threshold,
+                 "TraqPoint score threshold (0 = top-k only)")
+      ->capture_default_str();
+  app.add_option("--max-frames", o->max_frames, "Frames per scene sequence (0 = all)")
+      ->capture_default_str();
+  app.add_option("--pairs-per-scene", o->pairs_per_scene, "Pose pairs per scene")
+      ->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, baselines]() {
+    o->baselines = baselines->empty() ? std::vector<std::string>{} : SplitMethods(*baselines);
+    RunAblation(*o);
     return PrintSummary(o->out);
   };
 }
@@ -178,6 +215,10 @@ TRAQPOINT_COMMAND("eval sfm", "COLMAP reconstruction (registered images, points,
                   SetupSfm);
 TRAQPOINT_COMMAND("eval localize", "PnP localisation of queries against a COLMAP model",
                   SetupLocalize);
+TRAQPOINT_COMMAND("eval ablation",
+                  "Paper Table 6 at small scale: stage-2 run folders vs baselines on held-out "
+                  "scenes (AKTL, ATE, pose AUC)",
+                  SetupAblation);
 
 }  // namespace
 }  // namespace traqpoint::cli

@@ -85,6 +85,10 @@ TRAQPOINT_COMMAND(
       app.add_flag("--supervised-only", o->supervised_only,
                    "baseline: FAST-supervised detector, no RL");
       app.add_flag("--warmup-bce", o->warmup_bce, "BCE warm-up loss instead of MSE");
+      app.add_option("--credit", o->credit,
+                     "REINFORCE credit: set (paper: R(A) x sum log p) | point (R_i minus the "
+                     "batch mean, per sample)")
+          ->capture_default_str();
       app.add_option("--rank-patch", o->rank_patch,
                      "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")
           ->capture_default_str();

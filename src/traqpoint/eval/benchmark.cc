@@ -23,8 +23,33 @@ std::vector<std::string> SplitMethods(const std::string& list) {
   return out;
 }
 
+namespace {
+// Position of the '=' of "NAME=SPEC", or npos (a '=' inside a path does not count).
+size_t NameSeparator(const std::string& spec) {
+  const size_t eq = spec.find('=');
+  return eq != std::string::npos && spec.substr(0, eq).find('/') == std::string::npos
+             ? eq
+             : std::string::npos;
+}
+}  // namespace
+
+std::string MethodSpec(const std::string& spec) {
+  const size_t eq = NameSeparator(spec);
+  return eq == std::string::npos ? spec : spec.substr(eq + 1);
+}
+
 std::string MethodName(const std::string& spec) {
-  if (spec.find('/') != std::string::npos || fs::exists(spec)) return fs::path(spec).stem();
+  const size_t eq = NameSeparator(spec);
+  if (eq != std::string::npos) {
+    if (eq == 0) THROW_USER_ERROR("method '", spec, "': empty name before '='");
+    return spec.substr(0, eq);
+  }
+  if (spec.find('/') != std::string::npos || fs::exists(spec)) {
+    const fs::path p(spec);
+    if (p.stem() == "model" && p.has_parent_path() && !p.parent_path().filename().empty())
+      return p.parent_path().filename().string();
+    return p.stem().string();
+  }
   return spec;
 }
 
@@ -32,7 +57,7 @@ Method CreateMethod(const std::string& spec, ExtractorOptions extractor_options,
                     const std::string& matcher_method) {
   Method m;
   m.name = MethodName(spec);
-  extractor_options.model = spec;
+  extractor_options.model = MethodSpec(spec);
   m.extractor = CreateExtractor(extractor_options);
   m.matcher.method = matcher_method.empty() ? m.extractor->default_matcher() : matcher_method;
   m.matcher.Check();

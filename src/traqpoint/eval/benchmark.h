@@ -19,8 +19,11 @@ using MetricRow = std::map<std::string, double>;
 // "sift,orb,traqpoint-s" -> {"sift", "orb", "traqpoint-s"}; throws on an empty list.
 std::vector<std::string> SplitMethods(const std::string& list);
 
-// Display name of a method spec: presets and baselines as given, model files by their stem.
+// Display name of a method spec: "NAME=SPEC" gives NAME; presets and baselines as given;
+// model files by their stem, or by their folder for a run folder's `model.tqp`.
 std::string MethodName(const std::string& spec);
+// The extractor part of a spec (after "NAME=", if any).
+std::string MethodSpec(const std::string& spec);
 
 // An extractor plus the matcher it uses by default (ratio 0.8 + mutual for the float
 // baselines, Hamming ratio for ORB/AKAZE, dual-softmax for TraqPoint) unless overridden.

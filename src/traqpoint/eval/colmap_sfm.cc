@@ -193,6 +193,7 @@ void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& imag
 bool ColmapRunOptions::Check() const {
   if (executable.empty()) THROW_USER_ERROR("--colmap must not be empty");
   if (max_num_trials < 1) THROW_USER_ERROR("max_num_trials must be >= 1");
+  if (init_min_num_inliers < 5) THROW_USER_ERROR("--init-min-inliers must be >= 5");
   if (!(min_inlier_ratio >= 0 && min_inlier_ratio < 1))
     THROW_USER_ERROR("min_inlier_ratio must be in [0, 1)");
   return true;
@@ -257,7 +258,9 @@ SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
           " --SiftMatching.min_inlier_ratio " + std::to_string(options.min_inlier_ratio));
   const fs::path mapper_log =
       run("mapper", "--database_path " + Quote(db) + " --image_path " + Quote(image_dir) +
-                        " --output_path " + Quote(sparse) + " --Mapper.num_threads " + threads);
+                        " --output_path " + Quote(sparse) + " --Mapper.num_threads " + threads +
+                        " --Mapper.init_min_num_inliers " +
+                        std::to_string(options.init_min_num_inliers));
   SfmStats best;
   int num_models = 0;
   for (const auto& e : fs::directory_iterator(sparse)) {

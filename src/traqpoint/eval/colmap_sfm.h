@@ -45,6 +45,9 @@ struct ColmapRunOptions {
   int max_num_trials = 20000;  // geometric verification RANSAC (hloc's values)
   double min_inlier_ratio = 0.1;
   int num_threads = -1;  // -1 = all cores
+  // Mapper: inlier matches the initial pair needs (colmap's default 100; small images with
+  // a few hundred keypoints need less).
+  int init_min_num_inliers = 100;
   bool Check() const;
 };
 

@@ -68,7 +68,8 @@ Json LocalizeBenchmarkOptions::ToJson() const {
               {"max_keypoints", max_keypoints},
               {"score_threshold", score_threshold},
               {"pnp_threshold_px", pnp_threshold_px},
-              {"min_inliers", min_inliers}};
+              {"min_inliers", min_inliers},
+              {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
 }
 
 namespace {

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "traqpoint/eval/homography_metrics.h"
+#include "traqpoint/eval/localize_benchmark.h"
 #include "traqpoint/eval/pose_metrics.h"
 #include "traqpoint/eval/tracker.h"
 #include "traqpoint/eval/vo.h"
@@ -224,6 +225,30 @@ TEST(Tracker, CosineGateAndBinaryDescriptors) {
   binary.AddFrame(k1, b1);
   EXPECT_EQ(binary.tracks().size(), 1u);
   EXPECT_EQ(binary.tracks()[0].length(), 2);
+}
+
+// Umeyama alignment (eval localize maps the model into the GT frame with it): a known
+// similarity is recovered from noise-free points, and fewer than 3 points are refused.
+TEST(Localize, AlignSimilarityRecoversAKnownTransform) {
+  const double s = 2.5;
+  const cv::Vec3d axis(0.3, -0.5, 0.8);
+  cv::Matx33d R;
+  cv::Rodrigues(axis, R);
+  const cv::Vec3d t(1.0, -2.0, 0.5);
+  std::vector<cv::Vec3d> a, b;
+  for (int i = 0; i < 8; ++i) {
+    const cv::Vec3d x(std::sin(i * 1.3), std::cos(i * 0.7) * 2, 0.1 * i * i);
+    a.push_back(x);
+    b.push_back(s * (R * x) + t);
+  }
+  const Similarity3 sim = AlignSimilarity(a, b);
+  EXPECT_NEAR(sim.s, s, 1e-9);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(sim.t[i], t[i], 1e-9);
+    for (int j = 0; j < 3; ++j) EXPECT_NEAR(sim.R(i, j), R(i, j), 1e-9);
+  }
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_LT(cv::norm(sim.Apply(a[i]) - b[i]), 1e-9);
+  EXPECT_THROW(AlignSimilarity({a[0], a[1]}, {b[0], b[1]}), std::exception);
 }
 
 }  // namespace

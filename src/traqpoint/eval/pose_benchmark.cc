@@ -1,11 +1,13 @@
 // Relative-pose benchmark: extract, match, essential matrix, AUC per method.
 #include "traqpoint/eval/pose_benchmark.h"
 
+#include <Eigen/LU>
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/data/readers.h"
+#include "traqpoint/data/sequences.h"
 #include "traqpoint/geometry/camera.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/log.h"
@@ -50,12 +52,18 @@ cv::Size ResizeRule::Apply(const cv::Size& s) const {
 }
 
 bool PoseBenchmarkOptions::Check() const {
-  if (layout != "text" && layout != "scannet1500" && layout != "megadepth1500")
-    THROW_USER_ERROR("--layout '", layout, "': expected text, scannet1500 or megadepth1500");
+  if (layout != "text" && layout != "scannet1500" && layout != "megadepth1500" &&
+      layout != "scenes")
+    THROW_USER_ERROR("--layout '", layout,
+                     "': expected text, scannet1500, megadepth1500 or scenes");
   if (dataset != "scannet" && dataset != "megadepth")
     THROW_USER_ERROR("--dataset '", dataset, "': expected scannet or megadepth");
-  if (pairs.empty()) THROW_USER_ERROR("--pairs is required");
-  if (!fs::exists(pairs)) THROW_USER_ERROR("--pairs not found: ", pairs.string());
+  if (layout != "scenes") {
+    if (pairs.empty()) THROW_USER_ERROR("--pairs is required");
+    if (!fs::exists(pairs)) THROW_USER_ERROR("--pairs not found: ", pairs.string());
+  } else if (pairs_per_scene <= 0) {
+    THROW_USER_ERROR("--pairs-per-scene must be > 0, got ", pairs_per_scene);
+  }
   if (images.empty() || !fs::is_directory(images))
     THROW_USER_ERROR("--images must be a folder: '", images.string(), "'");
   if (layout == "scannet1500" && !fs::exists(intrinsics))
@@ -73,7 +81,11 @@ Json PoseBenchmarkOptions::ToJson() const {
   return Json{
       {"benchmark", "pose"},
       {"layout", layout},
-      {"pairs", fs::absolute(pairs).string()},
+      {"pairs", layout == "scenes" ? Json(Json{{"per_scene", pairs_per_scene},
+                                                {"min_overlap", pair_min_overlap},
+                                                {"max_overlap", pair_max_overlap},
+                                                {"seed", pair_seed}})
+                                   : Json(fs::absolute(pairs).string())},
       {"images", fs::absolute(images).string()},
       {"dataset", dataset},
       {"resize", ResizeRule::Parse(resize.empty() ? (md ? "1600" : "640x480") : resize).ToString()},
@@ -87,12 +99,41 @@ Json PoseBenchmarkOptions::ToJson() const {
 
 namespace {
 
+// Pairs of generated (or any frames.json) scenes, from the stage-1 pair index.
+std::vector<PosePair> ScenePairs(const PoseBenchmarkOptions& o) {
+  DatasetOptions data;
+  data.type = "scenes";
+  data.root = o.images;
+  SequenceOptions seq;
+  seq.pair_min_overlap = o.pair_min_overlap;
+  seq.pair_max_overlap = o.pair_max_overlap;
+  seq.max_pairs_per_scene = o.pairs_per_scene;
+  seq.seed = o.pair_seed;
+  const TrainingIndex index = BuildTrainingIndex(data, seq);
+  std::vector<PosePair> pairs;
+  for (const PairEntry& e : index.pairs) {
+    const FrameList& scene = index.scenes[e.scene];
+    const FrameRecord& f0 = scene.frames[e.frame0];
+    const FrameRecord& f1 = scene.frames[e.frame1];
+    PosePair p;
+    p.image0 = f0.image, p.image1 = f1.image;
+    p.depth0 = f0.depth, p.depth1 = f1.depth;
+    p.K0 = f0.K, p.K1 = f1.K;
+    p.T_0to1 = f1.cam_from_world * f0.cam_from_world.inverse();
+    p.overlap = e.overlap;
+    pairs.push_back(p);
+  }
+  return pairs;
+}
+
 std::vector<PosePair> LoadPairs(const PoseBenchmarkOptions& o) {
   std::vector<PosePair> pairs;
   if (o.layout == "text") {
     pairs = ReadPairsWithGt(o.pairs, o.images);
   } else if (o.layout == "scannet1500") {
     pairs = ReadScanNet1500(o.images, o.pairs, o.intrinsics);
+  } else if (o.layout == "scenes") {
+    pairs = ScenePairs(o);
   } else {
     std::vector<fs::path> files;
     if (fs::is_directory(o.pairs)) {

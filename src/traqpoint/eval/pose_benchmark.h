@@ -24,7 +24,13 @@ struct PoseBenchmarkOptions {
   // "text": --pairs is a pairs-with-GT text file, images in --images.
   // "scannet1500": --pairs test.npz, --intrinsics intrinsics.npz, --images the ScanNet root.
   // "megadepth1500": --pairs a scene_info .npz file or a folder of them, --images the root.
+  // "scenes": --images a root of SCENE/frames.json folders (make-scenes output); pairs with
+  //           overlap in [pair_min_overlap, pair_max_overlap], at most pairs_per_scene per
+  //           scene (seeded), ground truth from the frames' K and poses; --pairs unused.
   std::string layout = "text";
+  int pairs_per_scene = 25;
+  double pair_min_overlap = 0.1, pair_max_overlap = 0.7;
+  uint64_t pair_seed = 0;
   std::filesystem::path pairs, images, intrinsics;
   // "scannet" (640x480, TraqPoint score threshold 0.0) or "megadepth" (long side 1600,
   // threshold 0.2); sets the defaults of resize and score_threshold.

@@ -53,7 +53,8 @@ Json SfmBenchmarkOptions::ToJson() const {
               {"min_matches", min_matches},
               {"camera", {camera.fx, camera.fy, camera.cx, camera.cy}},
               {"colmap_max_num_trials", colmap.max_num_trials},
-              {"colmap_min_inlier_ratio", colmap.min_inlier_ratio}};
+              {"colmap_min_inlier_ratio", colmap.min_inlier_ratio},
+              {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
 }
 
 Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {

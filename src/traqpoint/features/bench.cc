@@ -4,10 +4,12 @@
 #include <torch/torch.h>
 
 #include <cstdio>
+#include <opencv2/imgproc.hpp>
 
 #include "traqpoint/features/demo.h"
 #include "traqpoint/features/dense_match.h"
 #include "traqpoint/features/extractor.h"
+#include "traqpoint/features/pipeline.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/log.h"
 #include "traqpoint/util/timer.h"
@@ -32,7 +34,12 @@ bool BenchMatchOptions::Check() const {
 
 std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
   o.Check();
-  const cv::Mat image = ProceduralImage(o.width, o.height, 1);
+  cv::Mat image;
+  if (o.image.empty()) {
+    image = ProceduralImage(o.width, o.height, 1);
+  } else {
+    cv::resize(ReadImage(o.image), image, cv::Size(o.width, o.height), 0, 0, cv::INTER_AREA);
+  }
   std::vector<BenchLine> out;
   for (const auto& m : o.methods) {
     ExtractorOptions eo;
@@ -48,7 +55,7 @@ std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
       ms.push_back(t.Millis());
     }
     LogInfo("bench extract: " + m + " " + std::to_string(n) + " keypoints");
-    out.push_back({m, Median(ms)});
+    out.push_back({m, Median(ms), n});
   }
   return out;
 }
@@ -61,10 +68,11 @@ std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
   char buf[256];
   for (const auto& l : lines) {
     if (sift > 0) {
-      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  %.2fx SIFT\n", l.name.c_str(), l.median_ms,
-                    l.median_ms / sift);
+      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  %.2fx SIFT  (%d keypoints)\n",
+                    l.name.c_str(), l.median_ms, l.median_ms / sift, l.keypoints);
     } else {
-      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  n/a SIFT\n", l.name.c_str(), l.median_ms);
+      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  n/a SIFT  (%d keypoints)\n", l.name.c_str(),
+                    l.median_ms, l.keypoints);
     }
     s += buf;
   }

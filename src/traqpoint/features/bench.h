@@ -12,12 +12,15 @@ struct BenchExtractOptions {
   int max_keypoints = 4096;
   int repeats = 5;                // timed runs per method (median reported)
   int warmup = 1;                 // untimed runs first
+  std::string image;              // photo resized to width x height; empty = the demo's
+                                  // procedural image
   bool Check() const;
 };
 
 struct BenchLine {
   std::string name;
   double median_ms = 0;
+  int keypoints = 0;
 };
 
 // Times every method on the same procedural image, each with options.max_keypoints.

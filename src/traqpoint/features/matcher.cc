@@ -253,6 +253,13 @@ torch::Tensor MatToTensor(const cv::Mat& m) {
 Matches MatchDescriptors(const cv::Mat& desc0, const cv::Mat& desc1,
                          const MatcherOptions& options) {
   options.Check();
+  // An empty set (no keypoint detected) matches nothing, whatever its Mat type.
+  if (desc0.rows == 0 || desc1.rows == 0) {
+    Matches none;
+    none.matches0.assign(desc0.rows, -1);
+    none.scores0.assign(desc0.rows, 0.0f);
+    return none;
+  }
   if (desc0.type() != desc1.type())
     THROW_USER_ERROR("cannot match descriptors of different types (binary vs float)");
   if (!desc0.empty() && !desc1.empty() && desc0.cols != desc1.cols)

@@ -185,6 +185,10 @@ TEST(Matcher, EmptyInputsAndBadOptions) {
   const Matches m = MatchDescriptors(a, none, o);
   EXPECT_EQ(m.matches0, std::vector<int>(5, -1));
   EXPECT_EQ(MatchDescriptors(none, a, o).matches0.size(), 0u);
+  // A frame without keypoints has an empty Mat of no particular type (here 8-bit): it
+  // matches nothing instead of failing the type checks.
+  EXPECT_EQ(MatchDescriptors(a, cv::Mat(), o).matches0, std::vector<int>(5, -1));
+  EXPECT_EQ(MatchDescriptors(cv::Mat(), a, o).matches0.size(), 0u);
   o.method = "nope";
   EXPECT_THROW(o.Check(), std::exception);
 }

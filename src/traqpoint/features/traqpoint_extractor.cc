@@ -40,7 +40,7 @@ std::string TraqPointExtractor::name() const { return model_->config().name; }
 
 Features TraqPointExtractor::Extract(const cv::Mat& image) {
   if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;
   float sx = 1, sy = 1;  // --resize step (original -> resized)
   const cv::Mat resized = ResizeLongSide(image, options_.resize, &sx, &sy);
   torch::Tensor x = ImageToTensor(resized);
@@ -52,7 +52,7 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
   }
   const torch::Tensor scores = torch::sigmoid(model_->DetectorLogits(x));
   const Detections det = SoftDetect(scores, detect_);
-  const DenseOutput dense = model_->Describe(x);
+  const DenseOutput dense = model_->Describe(x, /*with_matchability=*/false);
 
   const torch::Tensor valid = det.valid[0];
   const torch::Tensor kpts = det.keypoints[0].index({valid});  // [N,2] in net pixels

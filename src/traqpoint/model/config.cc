@@ -30,38 +30,32 @@ ModelConfig PresetBResNet50() {
   return c;
 }
 
-// CPU presets: same structure, reduced widths/depths (figures in docs/model.md).
+// CPU presets: same structure at reduced widths/depths, sized by measurement at 640x480 on
+// 2 threads (docs/model.md, `traqpoint bench extract`). The stride-4 level holds 3/4 of the
+// tokens, so it bypasses the attention (its projection goes straight into the fusion).
 ModelConfig PresetS() {
   ModelConfig c;
   c.name = "traqpoint-s";
-  c.backbone.depths = {1, 1, 3, 1};
-  c.backbone.dims = {32, 64, 128, 256};
-  c.encoder.d_model = 128;
-  c.encoder.num_layers = 2;
-  c.encoder.num_heads = 4;
-  c.encoder.num_points = 4;
-  c.encoder.num_levels = 4;
-  c.encoder.ffn_dim = 256;
-  c.detector.block_dims = {8, 16, 32, 64};
-  c.detector.head_dim = 16;
-  c.descriptor_dim = 128;
-  return c;
-}
-
-ModelConfig PresetT() {
-  ModelConfig c;
-  c.name = "traqpoint-t";
-  c.backbone.depths = {1, 1, 1};
-  c.backbone.dims = {16, 32, 64};
+  c.backbone.depths = {1, 1, 1, 1};
+  c.backbone.dims = {16, 32, 64, 128};
   c.encoder.d_model = 64;
   c.encoder.num_layers = 1;
   c.encoder.num_heads = 4;
   c.encoder.num_points = 4;
-  c.encoder.num_levels = 3;
+  c.encoder.num_levels = 4;
+  c.encoder.bypass_levels = 1;  // attention over strides 8, 16, 32
   c.encoder.ffn_dim = 128;
-  c.detector.block_dims = {8, 16, 32, 64};
-  c.detector.head_dim = 16;
+  c.detector.block_dims = {4, 8, 16, 32};
+  c.detector.head_dim = 8;
   c.descriptor_dim = 64;
+  return c;
+}
+
+// Smaller still: attention over strides 16 and 32 only.
+ModelConfig PresetT() {
+  ModelConfig c = PresetS();
+  c.name = "traqpoint-t";
+  c.encoder.bypass_levels = 2;
   return c;
 }
 
@@ -113,6 +107,9 @@ void ModelConfig::Check() const {
   if (e.num_levels < int(b.dims.size()) || e.num_levels > int(b.dims.size()) + 2)
     THROW_USER_ERROR("model config '", name, "': encoder.num_levels (", e.num_levels,
                      ") must be the backbone stage count (", b.dims.size(), ") plus 0..2 extra");
+  if (e.bypass_levels < 0 || e.bypass_levels >= e.num_levels)
+    THROW_USER_ERROR("model config '", name, "': encoder.bypass_levels must be in [0, ",
+                     "num_levels), got ", e.bypass_levels);
   if (e.dropout < 0.f || e.dropout >= 1.f)
     THROW_USER_ERROR("model config '", name, "': encoder.dropout must be in [0,1)");
   if (descriptor_dim != e.d_model)
@@ -138,6 +135,7 @@ Json ModelConfig::ToJson() const {
   j["encoder"] = {{"d_model", encoder.d_model},     {"num_layers", encoder.num_layers},
                   {"num_heads", encoder.num_heads}, {"num_points", encoder.num_points},
                   {"num_levels", encoder.num_levels}, {"ffn_dim", encoder.ffn_dim},
+                  {"bypass_levels", encoder.bypass_levels},
                   {"dropout", encoder.dropout}};
   j["detector"] = {{"block_dims", detector.block_dims}, {"head_dim", detector.head_dim}};
   j["descriptor_dim"] = descriptor_dim;
@@ -166,6 +164,7 @@ ModelConfig ModelConfig::FromJson(const Json& j) {
     Get(e, "num_points", &c.encoder.num_points);
     Get(e, "num_levels", &c.encoder.num_levels);
     Get(e, "ffn_dim", &c.encoder.ffn_dim);
+    Get(e, "bypass_levels", &c.encoder.bypass_levels);
     Get(e, "dropout", &c.encoder.dropout);
   }
   if (j.contains("detector")) {

@@ -20,7 +20,11 @@ struct EncoderConfig {
   int num_layers = 4;
   int num_heads = 8;
   int num_points = 8;
-  int num_levels = 4;
+  int num_levels = 4;     // projected levels (backbone stages + extra coarser ones)
+  // CPU presets: the finest `bypass_levels` levels skip the attention (their projection goes
+  // straight into the stride-4 fusion), so the encoder attends over num_levels - bypass_levels
+  // levels. The stride-4 level holds 3/4 of all tokens. 0 = the paper's network.
+  int bypass_levels = 0;
   int ffn_dim = 1024;
   float dropout = 0.1f;
 };

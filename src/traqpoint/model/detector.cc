@@ -76,7 +76,11 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   const int64_t h = rgb01.size(2), w = rgb01.size(3);
   THROW_CHECK(h % 32 == 0 && w % 32 == 0, "detector input must be a multiple of 32, got ", h,
               "x", w);
-  auto x1 = block1(rgb01);                          // stride 1
+  // Inference runs channels-last: oneDNN's convolutions with few channels are 2-2.5x faster
+  // in it. Training keeps NCHW, whose BatchNorm batch statistics match the reference to
+  // 3e-6 (channels-last reduces in another order: 8e-5).
+  auto x1 = block1(is_training() ? rgb01
+                                 : rgb01.contiguous(torch::MemoryFormat::ChannelsLast));
   auto x2 = block2(torch::max_pool2d(x1, 2, 2));    // stride 2
   auto x3 = block3(torch::max_pool2d(x2, 4, 4));    // stride 8
   auto x4 = block4(torch::max_pool2d(x3, 4, 4));    // stride 32
@@ -88,7 +92,7 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   auto s2 = torch::conv2d(torch::relu(conv2(x2)), wk[1]);
   auto s3 = torch::conv2d(torch::relu(conv3(x3)), wk[2]);
   auto s4 = torch::conv2d(torch::relu(conv4(x4)), wk[3]);
-  return s1 + Upsample(s2, h, w) + Upsample(s3, h, w) + Upsample(s4, h, w);
+  return (s1 + Upsample(s2, h, w) + Upsample(s3, h, w) + Upsample(s4, h, w)).contiguous();
 }
 
 }  // namespace traqpoint

@@ -12,6 +12,7 @@
 #include "traqpoint/model/name_map.h"  // .pth by content (parity engineer)
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
+#include "traqpoint/util/json.h"
 #include "traqpoint/util/log.h"
 
 namespace traqpoint {
@@ -309,6 +310,19 @@ TraqPoint ResolveModel(const std::string& spec) {
     LogWarn("--model " + spec + ": preset with RANDOM weights (untrained); pass a model file " +
             "for meaningful output");
     TraqPoint model(ModelConfig::Preset(spec));
+    model->eval();
+    return model;
+  }
+  if (fs::exists(spec) && fs::path(spec).extension() == ".json") {
+    // A model config file (docs/model.md): that architecture with random weights.
+    ModelConfig cfg;
+    try {
+      cfg = ModelConfig::FromJson(ReadJsonFile(spec));
+    } catch (const std::exception& e) {
+      THROW_USER_ERROR("--model ", spec, ": ", e.what());
+    }
+    LogWarn("--model " + spec + ": config with RANDOM weights (untrained)");
+    TraqPoint model(cfg);
     model->eval();
     return model;
   }

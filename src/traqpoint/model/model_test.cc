@@ -223,12 +223,15 @@ void ExpectShapes(const std::string& preset, int64_t h, int64_t w) {
   const int d = cfg.encoder.d_model;
   ASSERT_EQ(int(dbg.srcs.size()), cfg.encoder.num_levels);
   int64_t total = 0;
+  const int bypass = cfg.encoder.bypass_levels;
+  ASSERT_EQ(int(dbg.pos.size()), cfg.encoder.num_levels - bypass);
   for (int l = 0; l < cfg.encoder.num_levels; ++l) {
     const int64_t s = int64_t(4) << l;
     const int64_t hl = (h + s - 1) / s, wl = (w + s - 1) / s;
     EXPECT_EQ(dbg.srcs[l].sizes(), (std::vector<int64_t>{2, d, hl, wl})) << preset << " " << l;
-    EXPECT_EQ(dbg.pos[l].sizes(), (std::vector<int64_t>{1, d, hl, wl}));
-    EXPECT_EQ(dbg.level_start_index[l], total);
+    if (l < bypass) continue;  // projected only, not attended
+    EXPECT_EQ(dbg.pos[l - bypass].sizes(), (std::vector<int64_t>{1, d, hl, wl}));
+    EXPECT_EQ(dbg.level_start_index[l - bypass], total);
     total += hl * wl;
   }
   EXPECT_EQ(dbg.encoder_out.sizes(), (std::vector<int64_t>{2, total, d}));
@@ -244,6 +247,36 @@ void ExpectShapes(const std::string& preset, int64_t h, int64_t w) {
   auto logits = model->DetectorLogits(img);
   EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{2, 1, h, w}));
   EXPECT_THROW(model->DetectorLogits(torch::rand({1, 3, h + 8, w})), Error);
+}
+
+// With bypass levels the stride-4 map is the finest projection plus the upsampled encoder
+// levels; rebuilt here from the intermediates, in NCHW, independently of the fast path.
+TEST(TraqPoint, BypassedLevelIsSummedIntoTheFusion) {
+  torch::manual_seed(0);
+  const auto cfg = ModelConfig::Preset("traqpoint-s");
+  ASSERT_EQ(cfg.encoder.bypass_levels, 1);
+  TraqPoint model(cfg);
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const auto dbg = model->DescribeDebug(torch::rand({1, 3, 64, 96}));
+  const int64_t d = cfg.encoder.d_model, h4 = 16, w4 = 24;
+  torch::Tensor expected = dbg.srcs[0].contiguous();
+  for (size_t l = 0; l < dbg.spatial_shapes.size(); ++l) {
+    const auto [h, w] = dbg.spatial_shapes[l];
+    const auto m = dbg.encoder_out.narrow(1, dbg.level_start_index[l], h * w)
+                       .transpose(1, 2)
+                       .reshape({1, d, h, w})
+                       .contiguous();
+    expected = expected + torch::nn::functional::interpolate(
+                              m, torch::nn::functional::InterpolateFuncOptions()
+                                     .size(std::vector<int64_t>{h4, w4})
+                                     .mode(torch::kBilinear)
+                                     .align_corners(true));
+  }
+  EXPECT_TRUE(torch::allclose(dbg.dense.descriptors, expected, 1e-5, 1e-5));
+  // The encoder attends over strides 8, 16, 32 only.
+  ASSERT_EQ(dbg.spatial_shapes.size(), 3u);
+  EXPECT_EQ(dbg.spatial_shapes[0], (std::pair<int64_t, int64_t>{8, 12}));
 }
 
 TEST(TraqPoint, ShapesSmallPresets) {

@@ -243,7 +243,11 @@ ModelConfig InferConfigFromStateDict(const std::map<std::string, torch::Tensor>&
   }
   auto& e = c.encoder;
   const torch::Tensor& level_embed = Need(t, "descriptor.transformer.level_embed", source);
-  e.num_levels = static_cast<int>(level_embed.size(0));
+  // input_proj.N holds every level; the level embedding only the attended ones.
+  const int projected = CountIndices(t, std::regex(R"(descriptor\.input_proj\.(\d+)\.)"));
+  const int attended = static_cast<int>(level_embed.size(0));
+  e.num_levels = std::max(projected, attended);
+  e.bypass_levels = e.num_levels - attended;
   e.d_model = static_cast<int>(level_embed.size(1));
   c.descriptor_dim = e.d_model;
   e.num_layers = CountIndices(t, std::regex(R"(transformer\.encoder\.layers\.(\d+)\.)"));
@@ -251,11 +255,11 @@ ModelConfig InferConfigFromStateDict(const std::map<std::string, torch::Tensor>&
     const std::string l0 = "descriptor.transformer.encoder.layers.0.";
     e.ffn_dim = static_cast<int>(Need(t, l0 + "linear1.weight", source).size(0));
     const int64_t hlp = Need(t, l0 + "self_attn.attention_weights.weight", source).size(0);
-    e.num_heads = hlp % (8 * e.num_levels) == 0 ? 8 : 4;
-    if (hlp % (e.num_heads * e.num_levels) != 0)
+    e.num_heads = hlp % (8 * attended) == 0 ? 8 : 4;
+    if (hlp % (e.num_heads * attended) != 0)
       THROW_USER_ERROR(source, ": cannot split attention_weights rows (", hlp,
                        ") into heads x levels x points; pass --config");
-    e.num_points = static_cast<int>(hlp / (e.num_heads * e.num_levels));
+    e.num_points = static_cast<int>(hlp / (e.num_heads * attended));
   }
   const std::string det = "detector.";
   c.detector.block_dims = {

@@ -65,7 +65,9 @@ DescriptorImpl::DescriptorImpl(const ModelConfig& cfg) : cfg_(cfg) {
     input_proj->push_back(proj);
   }
   // Registration order = the reference state_dict order.
-  transformer = register_module("transformer", DeformableTransformer(cfg.encoder));
+  EncoderConfig attended = cfg.encoder;
+  attended.num_levels = cfg.encoder.num_levels - cfg.encoder.bypass_levels;
+  transformer = register_module("transformer", DeformableTransformer(attended));
   matchibility_head = register_module(
       "matchibility_head", nn::Sequential(BasicLayer(d, d / 2), BasicLayer(d / 2, d / 4),
                                           nn::Conv2d(nn::Conv2dOptions(d / 4, 1, 1)),
@@ -74,7 +76,8 @@ DescriptorImpl::DescriptorImpl(const ModelConfig& cfg) : cfg_(cfg) {
   register_module("backbone", backbone);
 }
 
-DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01) {
+DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01,
+                                                    bool with_matchability) {
   CheckModelInput(rgb01);
   DescribeIntermediates out;
   torch::Tensor x = rgb01;
@@ -97,38 +100,44 @@ DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01) 
                                 : (l == n_bb ? out.backbone_levels.back() : out.srcs.back());
     out.srcs.push_back(proj.forward(in));
   }
-  for (const auto& s : out.srcs) {
+  // Levels below `bypass` go straight to the fusion; the rest are attended.
+  const int bypass = cfg_.encoder.bypass_levels;
+  std::vector<torch::Tensor> attended(out.srcs.begin() + bypass, out.srcs.end());
+  for (const auto& s : attended) {
     out.spatial_shapes.emplace_back(s.size(2), s.size(3));
     out.pos.push_back(SinePositionEncoding(s.size(2), s.size(3), cfg_.encoder.d_model,
                                            s.options()));
   }
-  out.encoder_out = transformer(out.srcs, out.pos);
-  // Split the encoder output back into maps and fuse at stride 4.
+  out.encoder_out = transformer(attended, out.pos);
+  // Split the encoder output back into maps and fuse at stride 4 (the finest level's size).
   const int64_t B = rgb01.size(0), d = cfg_.encoder.d_model;
-  int64_t start = 0;
+  const std::vector<int64_t> fine{out.srcs[0].size(2), out.srcs[0].size(3)};
+  auto upsample = [&](const torch::Tensor& m) {
+    if (m.size(2) == fine[0] && m.size(3) == fine[1]) return m;
+    return F::interpolate(
+        m, F::InterpolateFuncOptions().size(fine).mode(torch::kBilinear).align_corners(true));
+  };
+  // The whole fusion runs in channels-last layout: the encoder output already is
+  // token-major, and mixing layouts made bilinear upsampling and the sums copy (3x slower).
+  const auto cl = torch::MemoryFormat::ChannelsLast;
   torch::Tensor fused;
+  auto add = [&](const torch::Tensor& m) { fused = fused.defined() ? fused + upsample(m) : m; };
+  for (int l = 0; l < bypass; ++l) add(out.srcs[l].contiguous(cl));
+  int64_t start = 0;
   for (size_t l = 0; l < out.spatial_shapes.size(); ++l) {
     const auto [h, w] = out.spatial_shapes[l];
     out.level_start_index.push_back(start);
-    auto m = out.encoder_out.narrow(1, start, h * w).transpose(1, 2).reshape({B, d, h, w});
+    add(out.encoder_out.narrow(1, start, h * w).reshape({B, h, w, d}).permute({0, 3, 1, 2}));
     start += h * w;
-    if (l == 0) {
-      fused = m;
-    } else {
-      fused = fused + F::interpolate(m, F::InterpolateFuncOptions()
-                                            .size(std::vector<int64_t>{out.spatial_shapes[0].first,
-                                                                       out.spatial_shapes[0].second})
-                                            .mode(torch::kBilinear)
-                                            .align_corners(true));
-    }
   }
   out.dense.descriptors = fused.contiguous();
-  out.dense.matchability = matchibility_head->forward(out.dense.descriptors);
+  if (with_matchability)
+    out.dense.matchability = matchibility_head->forward(out.dense.descriptors);
   return out;
 }
 
-DenseOutput DescriptorImpl::forward(const torch::Tensor& rgb01) {
-  return forward_debug(rgb01).dense;
+DenseOutput DescriptorImpl::forward(const torch::Tensor& rgb01, bool with_matchability) {
+  return forward_debug(rgb01, with_matchability).dense;
 }
 
 TraqPointImpl::TraqPointImpl(const ModelConfig& cfg) : cfg_(cfg) {
@@ -138,8 +147,8 @@ TraqPointImpl::TraqPointImpl(const ModelConfig& cfg) : cfg_(cfg) {
   descriptor_ = register_module("descriptor", Descriptor(cfg_));
 }
 
-DenseOutput TraqPointImpl::Describe(const torch::Tensor& rgb01) {
-  return descriptor_->forward(rgb01);
+DenseOutput TraqPointImpl::Describe(const torch::Tensor& rgb01, bool with_matchability) {
+  return descriptor_->forward(rgb01, with_matchability);
 }
 
 DescribeIntermediates TraqPointImpl::DescribeDebug(const torch::Tensor& rgb01) {

@@ -25,9 +25,10 @@ struct DescribeIntermediates {
   std::vector<torch::Tensor> backbone_levels;  // per backbone stage [B,C_l,H_l,W_l]; the last
                                                // stage has the final LayerNorm applied
   std::vector<torch::Tensor> srcs;             // per encoder level, after input_proj [B,d,H_l,W_l]
-  std::vector<torch::Tensor> pos;              // sine position encoding per level [1,d,H_l,W_l]
+  std::vector<torch::Tensor> pos;              // sine position encoding per attended level
                                                // (without the level embedding)
-  std::vector<std::pair<int64_t, int64_t>> spatial_shapes;  // (H_l, W_l) per encoder level
+  std::vector<std::pair<int64_t, int64_t>> spatial_shapes;  // (H_l, W_l) per attended level
+                                               // (levels >= encoder.bypass_levels)
   std::vector<int64_t> level_start_index;      // offset of each level in encoder_out
   torch::Tensor encoder_out;                   // [B, sum_l H_l*W_l, d]
   DenseOutput dense;
@@ -39,8 +40,10 @@ class DescriptorImpl : public torch::nn::Module {
   explicit DescriptorImpl(const ModelConfig& cfg);
   // rgb01: [B,3,H,W] in [0,1]. Resizes bicubically to a multiple of 16 (identity when it
   // already is), applies ImageNet normalisation, runs everything.
-  DescribeIntermediates forward_debug(const torch::Tensor& rgb01);
-  DenseOutput forward(const torch::Tensor& rgb01);
+  // with_matchability = false skips the matchability head (inference does not use it);
+  // dense.matchability is then undefined.
+  DescribeIntermediates forward_debug(const torch::Tensor& rgb01, bool with_matchability = true);
+  DenseOutput forward(const torch::Tensor& rgb01, bool with_matchability = true);
 
   torch::nn::ModuleList backbone;  // one element, `backbone.0` (as in the reference Joiner)
   torch::nn::ModuleList input_proj;
@@ -58,7 +61,7 @@ class TraqPointImpl : public torch::nn::Module {
   explicit TraqPointImpl(const ModelConfig& cfg);  // random init; throws if !cfg.Check()
 
   // Dense descriptor map and matchability. rgb01: [B,3,H,W] float in [0,1], H,W % 32 == 0.
-  DenseOutput Describe(const torch::Tensor& rgb01);
+  DenseOutput Describe(const torch::Tensor& rgb01, bool with_matchability = true);
   // Same, with all intermediates (backbone levels, srcs, pos, encoder output).
   DescribeIntermediates DescribeDebug(const torch::Tensor& rgb01);
   // Detector logits [B,1,H,W] on the unnormalised [0,1] RGB. Train/eval mode of the module

@@ -95,6 +95,15 @@ TEST(Policy, ReinforceLossByHand) {
   EXPECT_NEAR(ReinforceLoss(reward, lp).item<double>(), 2.75, 1e-6);
 }
 
+TEST(Policy, PointReinforceLossByHand) {
+  // R = [[1, 0], [0.5, 0.5]], mean 0.5 -> advantages [[0.5, -0.5], [0, 0]].
+  const auto r = torch::tensor({1.f, 0.f, 0.5f, 0.5f}).view({2, 2});
+  const auto lp = torch::tensor({-1.f, -3.f, -2.f, -2.f}).view({2, 2});
+  // -(0.5 * -1 + -0.5 * -3 + 0) / 2 = -(1) / 2
+  EXPECT_NEAR(PointReinforceLoss(r, lp).item<double>(), -0.5, 1e-6);
+  EXPECT_THROW(PointReinforceLoss(r.view({4}), lp), std::exception);
+}
+
 TEST(Policy, PolicyGradientMatchesFiniteDifferences) {
   torch::manual_seed(3);
   auto logits = torch::randn({2, 1, 4, 4}, torch::kDouble);

@@ -489,6 +489,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.reward.rank_patch = o.rank_patch;
   s.reward_type = o.reward;
   s.supervised_only = o.supervised_only;
+  s.credit = o.credit;
   s.warmup_bce = o.warmup_bce;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
   int g = 16;
@@ -552,6 +553,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"dist_reward", !o.no_dist_reward},
                  {"rank_patch", s2.reward.RankPatch(c.height)},
                  {"supervised_only", o.supervised_only},
+                 {"credit", o.credit},
                  {"warmup", o.warmup_bce ? "bce" : "mse"},
                  {"model", model->config().ToJson()}};
   Loop loop(c, config, model, model->detector()->parameters(), &dist);

@@ -52,6 +52,10 @@ struct TrainPolicyOptions {
   bool no_rank_reward = false;
   bool no_dist_reward = false;
   bool supervised_only = false; // FAST-supervised detector baseline, no RL
+  // REINFORCE credit (stage2.h): "point" (default here: per-sample R_i minus the batch mean;
+  // the reward rises within 20 steps on 3/3 seeds where "set" moves within its noise) or
+  // "set" (the paper's R(A) for every sample).
+  std::string credit = "point";
   bool warmup_bce = false;      // BCE warm-up instead of MSE
   int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
   std::string desc_cache;       // optional folder caching the frozen descriptors on disk

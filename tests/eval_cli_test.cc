@@ -1,0 +1,116 @@
+// End-to-end tests of `eval ablation`, `eval pose --layout scenes` and `bench extract --image`
+// on data the test generates (a 6-frame scene at 128x96 and two 4-step stage-2 runs).
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "cli_runner.h"
+#include "traqpoint/util/files.h"
+#include "traqpoint/util/json.h"
+
+namespace traqpoint {
+namespace {
+using testing::FreshTempDir;
+using testing::RunCli;
+namespace fs = std::filesystem;
+
+const fs::path& Work() {
+  static const fs::path dir = [] {
+    const auto d = FreshTempDir("eval_cli");
+    auto r = RunCli("make-scenes --out " + (d / "scenes").string() +
+                    " --scenes 1 --frames 6 --width 128 --height 96 --seed 3 --quiet");
+    EXPECT_EQ(r.code, 0) << r.output;
+    const std::string common = " --data " + (d / "scenes").string() +
+                               " --init traqpoint-t --height 96 --width 128 --num-samples 64"
+                               " --workers 1 --min-overlap 0.05 --max-overlap 0.95 --no-augment"
+                               " --quiet --threads 1 --steps 4 --batch 2";
+    r = RunCli("train-policy --out " + (d / "full").string() + common);
+    EXPECT_EQ(r.code, 0) << r.output;
+    r = RunCli("train-policy --out " + (d / "pairwise").string() + common + " --seq-len 2");
+    EXPECT_EQ(r.code, 0) << r.output;
+    r = RunCli("train-policy --out " + (d / "no_rl").string() + common + " --supervised-only");
+    EXPECT_EQ(r.code, 0) << r.output;
+    return d;
+  }();
+  return dir;
+}
+
+TEST(EvalAblation, OneRowPerVariantThenBaselinesWithLabelsFromTheRunConfigs) {
+  const fs::path out = Work() / "ablation";
+  const auto r = RunCli("eval ablation --runs " + (Work() / "full").string() + " " +
+                        (Work() / "pairwise").string() + " " + (Work() / "no_rl").string() +
+                        " --scenes " + (Work() / "scenes").string() + " --baselines sift" +
+                        " --pairs-per-scene 4 --out " + out.string() + " --threads 1 --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const Json s = ReadJsonFile(out / "summary.json");
+  ASSERT_EQ(s.size(), 4u) << s.dump();
+  EXPECT_EQ(s["full"]["label"], "5 frames, track (rank+dist), N 64");
+  EXPECT_EQ(s["pairwise"]["label"], "2 frames, track (rank+dist), N 64");
+  EXPECT_EQ(s["no_rl"]["label"], "no RL (FAST-supervised)");
+  EXPECT_EQ(s["sift"]["label"], "baseline");
+  // SIFT tracks on the generated sequence; every row has the table's metrics.
+  EXPECT_GT(s["sift"]["aktl"].get<double>(), 1.0);
+  for (const char* k : {"aktl", "ate", "mte", "auc@5", "auc@10", "auc@20"})
+    EXPECT_TRUE(s["full"].contains(k)) << k;
+  // The table keeps the order given on the command line.
+  const std::string md = ReadFile(out / "summary.md");
+  const auto pf = md.find("| full |"), pp = md.find("| pairwise |"), pn = md.find("| no_rl |"),
+             ps = md.find("| sift |");
+  ASSERT_NE(pf, std::string::npos) << md;
+  EXPECT_LT(pf, pp);
+  EXPECT_LT(pp, pn);
+  EXPECT_LT(pn, ps);
+  // Per-scene VO outputs and the pose run are kept.
+  EXPECT_TRUE(fs::exists(out / "vo" / "scene_0000" / "full" / "tracks.png"));
+  EXPECT_TRUE(fs::exists(out / "pose" / "summary.json"));
+}
+
+TEST(EvalAblation, RunWithoutModelAndDuplicateNamesAreRefused) {
+  const fs::path unfinished = Work() / "unfinished";
+  fs::create_directories(unfinished);
+  std::ofstream(unfinished / "config.json") << "{\"seq_len\": 5}";
+  auto r = RunCli("eval ablation --runs " + unfinished.string() + " --scenes " +
+                  (Work() / "scenes").string() + " --out " + (Work() / "bad").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("no model.tqp"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
+  r = RunCli("eval ablation --runs " + (Work() / "full").string() + " " +
+             (Work() / "full").string() + " --scenes " + (Work() / "scenes").string() +
+             " --out " + (Work() / "bad2").string() + " --quiet");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("two run folders are called 'full'"), std::string::npos) << r.output;
+}
+
+TEST(EvalPose, ScenesLayoutBuildsPairsWithGroundTruth) {
+  const fs::path out = Work() / "pose";
+  const auto r = RunCli("eval pose --layout scenes --images " + (Work() / "scenes").string() +
+                        " --resize none --pairs-per-scene 3 --methods sift,full=" +
+                        (Work() / "full" / "model.tqp").string() + " --out " + out.string() +
+                        " --threads 1 --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const Json s = ReadJsonFile(out / "summary.json");
+  ASSERT_TRUE(s.contains("sift") && s.contains("full")) << s.dump();
+  EXPECT_EQ(s["sift"]["num_pairs"].get<int>(), 3);
+  const Json c = ReadJsonFile(out / "config.json");
+  EXPECT_EQ(c["pairs"]["per_scene"], 3);
+}
+
+TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
+  const fs::path img = Work() / "photo.png";
+  cv::Mat m(120, 160, CV_8UC3);
+  cv::randu(m, 0, 255);
+  cv::imwrite(img.string(), m);
+  const auto r = RunCli("bench extract --image " + img.string() +
+                        " --width 128 --height 96 --repeats 1 --methods sift,orb --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("sift  "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("1.00x SIFT  ("), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(" keypoints)"), std::string::npos) << r.output;
+  const auto bad = RunCli("bench extract --image /nonexistent.png --repeats 1 --quiet");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("/nonexistent.png"), std::string::npos) << bad.output;
+}
+
+}  // namespace
+}  // namespace traqpoint
