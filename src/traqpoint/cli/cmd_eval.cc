@@ -24,7 +24,7 @@ int PrintSummary(const std::filesystem::path& out) {
 
 std::function<int()> SetupPose(CLI::App& app) {
   auto o = std::make_shared<PoseBenchmarkOptions>();
-  auto methods = std::make_shared<std::string>("sift");
+  auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--pairs", o->pairs,
                  "Pairs: text file (name0 name1 rot0 rot1 K0 K1 T_0to1), ScanNet-1500 test.npz "
                  "or a MegaDepth-1500 scene_info .npz / folder (not used by --layout scenes)");
@@ -59,7 +59,7 @@ std::function<int()> SetupPose(CLI::App& app) {
 
 std::function<int()> SetupHomography(CLI::App& app) {
   auto o = std::make_shared<HomographyBenchmarkOptions>();
-  auto methods = std::make_shared<std::string>("sift");
+  auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--hpatches", o->hpatches, "HPatches root or one sequence folder");
   app.add_option("--image0", o->image0, "Single pair: first image");
   app.add_option("--image1", o->image1, "Single pair: second image");
@@ -80,7 +80,7 @@ std::function<int()> SetupHomography(CLI::App& app) {
 
 std::function<int()> SetupVo(CLI::App& app) {
   auto o = std::make_shared<VoBenchmarkOptions>();
-  auto methods = std::make_shared<std::string>("sift");
+  auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--layout", o->layout, "kitti | tum | frames")->capture_default_str();
   app.add_option("--images", o->images, "KITTI: folder of <index>.png frames");
   app.add_option("--poses", o->poses, "KITTI: poses file (3x4 camera-to-world per line)");
@@ -113,7 +113,7 @@ std::function<int()> SetupVo(CLI::App& app) {
 
 std::function<int()> SetupSfm(CLI::App& app) {
   auto o = std::make_shared<SfmBenchmarkOptions>();
-  auto methods = std::make_shared<std::string>("sift");
+  auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--images", o->images, "Folder of images")->required();
   app.add_option("--pairs", o->pairs, "Pairs list 'name0 name1' per line (default: all pairs)");
   app.add_option("--max-images", o->max_images, "Only the first N images (0 = all)");
@@ -145,7 +145,7 @@ std::function<int()> SetupSfm(CLI::App& app) {
 
 std::function<int()> SetupLocalize(CLI::App& app) {
   auto o = std::make_shared<LocalizeBenchmarkOptions>();
-  auto methods = std::make_shared<std::string>("sift");
+  auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--layout", o->layout, "kitti | tum | frames (sequence with GT poses)")
       ->capture_default_str();
   app.add_option("--images", o->images, "KITTI: folder of <index>.png frames");

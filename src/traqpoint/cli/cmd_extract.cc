@@ -22,8 +22,9 @@ TRAQPOINT_COMMAND(
                      "per line)")
           ->required();
       app.add_option("--model", a->extractor.model,
-                     "Preset (traqpoint-s, ...), TraqPoint model file, PRESET:weights.pth, or "
-                     "a baseline: sift, rootsift, orb, akaze")
+                     "auto (the shipped trained model), preset (traqpoint-s, ...; random "
+                     "weights), TraqPoint model file, PRESET:weights.pth, or a baseline: sift, "
+                     "rootsift, orb, akaze")
           ->capture_default_str();
       app.add_option("--max-keypoints", a->extractor.max_keypoints, "Keypoints per image (top-k)")
           ->capture_default_str();

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <sstream>
 
+#include "traqpoint/model/model_file.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 
@@ -38,8 +39,10 @@ std::string MethodSpec(const std::string& spec) {
   return eq == std::string::npos ? spec : spec.substr(eq + 1);
 }
 
-std::string MethodName(const std::string& spec) {
-  const size_t eq = NameSeparator(spec);
+std::string MethodName(const std::string& spec_in) {
+  const size_t eq = NameSeparator(spec_in);
+  // "auto" is named after the model it resolves to (the shipped traqpoint-s).
+  const std::string spec = eq == std::string::npos ? ResolveAutoModel(spec_in) : spec_in;
   if (eq != std::string::npos) {
     if (eq == 0) THROW_USER_ERROR("method '", spec, "': empty name before '='");
     return spec.substr(0, eq);

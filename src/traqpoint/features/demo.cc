@@ -79,23 +79,7 @@ cv::Matx33d RandomHomography(int width, int height, uint64_t seed) {
   return cv::Matx33d(H);
 }
 
-std::string ResolveDemoModel(const std::string& model) {
-  if (model != "auto") return model;
-  std::vector<fs::path> dirs{"models"};
-  char exe[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", exe, sizeof(exe) - 1);
-  if (n > 0) dirs.push_back(fs::path(std::string(exe, n)).parent_path() / ".." / ".." / "models");
-  for (const auto& dir : dirs) {
-    std::error_code ec;
-    if (!fs::is_directory(dir, ec)) continue;
-    std::vector<fs::path> files;
-    for (const auto& e : fs::directory_iterator(dir, ec))
-      if (e.is_regular_file() && IsModelFile(e.path())) files.push_back(e.path());
-    std::sort(files.begin(), files.end());
-    if (!files.empty()) return fs::weakly_canonical(files.front()).string();
-  }
-  return "traqpoint-s";
-}
+std::string ResolveDemoModel(const std::string& model) { return ResolveAutoModel(model); }
 
 namespace {
 

@@ -6,6 +6,7 @@
 
 #include "traqpoint/features/baselines.h"
 #include "traqpoint/model/config.h"
+#include "traqpoint/model/model_file.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -23,8 +24,10 @@ bool IsBaselineName(const std::string& name) {
   return name == "sift" || name == "rootsift" || name == "orb" || name == "akaze";
 }
 
-std::unique_ptr<Extractor> CreateExtractor(const ExtractorOptions& options) {
-  options.Check();
+std::unique_ptr<Extractor> CreateExtractor(const ExtractorOptions& options_in) {
+  options_in.Check();
+  ExtractorOptions options = options_in;
+  options.model = ResolveAutoModel(options.model);
   if (IsBaselineName(options.model)) return CreateBaselineExtractor(options.model, options);
   const auto presets = ModelConfig::PresetNames();
   const bool preset =

@@ -12,7 +12,8 @@ namespace traqpoint {
 struct ExtractorOptions {
   // A preset ("traqpoint-s", "traqpoint-b", ...), a model file (ours or a PyTorch .pth),
   // or a baseline: "sift", "rootsift", "orb", "akaze".
-  std::string model = "traqpoint-s";
+  // "auto" = the shipped trained model (models/traqpoint-s.tqp; model/model_io.h).
+  std::string model = "auto";
   int max_keypoints = 4096;      // top-k; must be > 0
   float score_threshold = 0.0f;  // applied after top-k (TraqPoint only)
   int resize = 0;                // > 0: resize so the long side is this many pixels, then

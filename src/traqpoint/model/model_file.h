@@ -33,6 +33,15 @@ struct ModelFileHeader {
 // True when the file starts with the model-file magic.
 bool IsModelFile(const std::filesystem::path& path);
 
+// The shipped trained model (`models/traqpoint-s.tqp`), searched in $TRAQPOINT_MODEL_DIR,
+// ./models and <exe>/../../models (the source tree of a build/bin binary). Empty when none.
+std::filesystem::path FindShippedModel();
+
+// "auto" -> FindShippedModel(), or "traqpoint-s" (random weights, warns) without one; any
+// other spec unchanged.
+std::string ResolveAutoModel(const std::string& spec);
+
+
 // Parses and validates the header (throws naming the file on a bad magic, version, JSON or
 // a tensor extending past the end of the file).
 ModelFileHeader ReadModelFileHeader(const std::filesystem::path& path);

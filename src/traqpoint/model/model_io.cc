@@ -2,7 +2,10 @@
 // with shape checks, and `--model` spec resolution.
 #include "traqpoint/model/model_io.h"
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <mutex>
@@ -301,7 +304,32 @@ TraqPoint LoadModel(const fs::path& path) {
   return model;
 }
 
-TraqPoint ResolveModel(const std::string& spec) {
+fs::path FindShippedModel() {
+  std::vector<fs::path> dirs;
+  if (const char* env = std::getenv("TRAQPOINT_MODEL_DIR")) dirs.emplace_back(env);
+  dirs.emplace_back("models");
+  char exe[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", exe, sizeof(exe) - 1);
+  if (n > 0) dirs.push_back(fs::path(std::string(exe, n)).parent_path() / ".." / ".." / "models");
+  for (const auto& dir : dirs) {
+    std::error_code ec;
+    const fs::path f = dir / "traqpoint-s.tqp";
+    if (fs::is_regular_file(f, ec)) return fs::weakly_canonical(f, ec);
+  }
+  return {};
+}
+
+std::string ResolveAutoModel(const std::string& spec) {
+  if (spec != "auto") return spec;
+  const fs::path f = FindShippedModel();
+  if (!f.empty()) return f.string();
+  LogWarn("--model auto: no shipped model (models/traqpoint-s.tqp) found; using the "
+          "traqpoint-s preset");
+  return "traqpoint-s";
+}
+
+TraqPoint ResolveModel(const std::string& spec_in) {
+  const std::string spec = ResolveAutoModel(spec_in);
   const auto presets = ModelConfig::PresetNames();
   const auto is_preset = [&](const std::string& s) {
     return std::find(presets.begin(), presets.end(), s) != presets.end();

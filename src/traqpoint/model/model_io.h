@@ -51,8 +51,10 @@ using StateDictReader =
     std::function<std::map<std::string, torch::Tensor>(const std::filesystem::path&)>;
 void RegisterStateDictReader(const std::string& extension, StateDictReader reader);
 
-// `--model` spec: a preset name -> random-init model of that preset (warns); a file -> that
-// model; "PRESET:FILE" -> the preset's architecture with the file's weights (for .pth files).
+// `--model` spec: "auto" (the shipped model, see ResolveAutoModel); a preset name ->
+// random-init model of that preset (warns); a file -> that model; "PRESET:FILE" -> the
+// preset's architecture with the file's weights (for .pth files); a .json config -> that
+// architecture with random weights.
 TraqPoint ResolveModel(const std::string& spec);
 
 }  // namespace traqpoint

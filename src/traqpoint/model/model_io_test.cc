@@ -68,6 +68,30 @@ TEST_F(ModelIoTest, SaveLoadRoundTripGivesIdenticalOutputs) {
             std::string::npos);
 }
 
+// "auto" finds the shipped model through TRAQPOINT_MODEL_DIR first, and a .json config gives
+// that architecture.
+TEST_F(ModelIoTest, AutoResolvesTheShippedModelAndJsonConfigsBuildTheirArchitecture) {
+  torch::manual_seed(3);
+  TraqPoint model(ModelConfig::Preset("traqpoint-s"));
+  model->eval();
+  const fs::path shipped = dir_ / "shipped";
+  fs::create_directories(shipped);
+  SaveModel(shipped / "traqpoint-s.tqp", model);
+  ::setenv("TRAQPOINT_MODEL_DIR", shipped.c_str(), 1);
+  EXPECT_EQ(fs::path(ResolveAutoModel("auto")), fs::weakly_canonical(shipped / "traqpoint-s.tqp"));
+  EXPECT_EQ(ResolveAutoModel("sift"), "sift");
+  TraqPoint loaded = ResolveModel("auto");
+  const auto img = torch::rand({1, 3, 64, 64});
+  torch::NoGradGuard no_grad;
+  EXPECT_TRUE(torch::equal(loaded->DetectorLogits(img), model->DetectorLogits(img)));
+  ::unsetenv("TRAQPOINT_MODEL_DIR");
+  const fs::path cfg = dir_ / "cfg.json";
+  std::ofstream(cfg) << R"({"name": "traqpoint-s", "encoder": {"bypass_levels": 2}})";
+  EXPECT_EQ(ResolveModel(cfg.string())->config().encoder.bypass_levels, 2);
+  std::ofstream(cfg) << R"({"name": "x", "encoder": {"bypass_levels": 9}})";
+  EXPECT_NE(ErrorOf([&] { ResolveModel(cfg.string()); }).find("bypass_levels"), std::string::npos);
+}
+
 TEST_F(ModelIoTest, LoadingAnotherPresetNamesTheTensorAndBothShapes) {
   TraqPoint t(ModelConfig::Preset("traqpoint-t"));
   const fs::path path = dir_ / "t.tqpm";

@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# Trains the shipped CPU model and the paper's Table 6 at small scale, then evaluates every
+# variant beside SIFT and ORB. Every step resumes: rerun the script after a kill and it
+# continues where it stopped (finished runs are skipped, killed ones --resume).
+#
+#   scripts/ablation.sh WORK_DIR [SHARED_DATA_DIR]
+#
+# WORK_DIR receives scenes/, runs/ and eval/ (gigabytes of frames: keep it out of the repo).
+# SHARED_DATA_DIR (e.g. ../shared/data) adds KITTI and ScanNet-sample evaluations.
+# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (600),
+# PARALLEL (2 stage-2 runs at once, 1 thread each), VARIANTS (default: all below).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+work="$(mkdir -p "$1" && cd "$1" && pwd)"
+shared="${2:-}"
+bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
+s1_steps="${S1_STEPS:-2000}"
+s2_steps="${S2_STEPS:-600}"
+parallel="${PARALLEL:-2}"
+variants="${VARIANTS:-full pairwise match no_rank no_dist no_rl credit_set}"
+
+# 1. Data: training scenes (seed 0), held-out scenes (seed 1000) for the evaluation.
+[ -f "$work/scenes/train/manifest.json" ] ||
+  "$bin" make-scenes --out "$work/scenes/train" --scenes 64 --frames 20 --seed 0 \
+    --width 320 --height 240 --quiet
+[ -f "$work/scenes/heldout/manifest.json" ] ||
+  "$bin" make-scenes --out "$work/scenes/heldout" --scenes 6 --frames 20 --seed 1000 \
+    --width 320 --height 240 --trajectories orbit forward pan --quiet
+
+# Runs a training command unless its model exists; resumes a killed run.
+train() {
+  local out="$1"; shift
+  [ -f "$out/model.tqp" ] && return 0
+  local resume=""
+  [ -f "$out/checkpoint.pt" ] && resume="--resume"
+  "$bin" "$@" --out "$out" $resume
+}
+
+# 2. Stage 1: the descriptor branch from random weights (no pretrained backbone exists here).
+train "$work/runs/s1" train-descriptor --data "$work/scenes/train" --init traqpoint-s \
+  --steps "$s1_steps" --batch 4 --lr 1e-3 --lr-min 1e-5 --log-every 20 --ckpt-every 100 \
+  --seed 0 --quiet
+
+# 3. Stage 2: every variant from the same stage-1 model with the same budget.
+flags_of() {
+  case "$1" in
+    full) echo "" ;;
+    pairwise) echo "--seq-len 2" ;;
+    match) echo "--reward match" ;;
+    no_rank) echo "--no-rank-reward" ;;
+    no_dist) echo "--no-dist-reward" ;;
+    no_rl) echo "--supervised-only" ;;
+    credit_set) echo "--credit set" ;;
+    seq3) echo "--seq-len 3" ;;
+    seq7) echo "--seq-len 7" ;;
+    n128) echo "--num-samples 128" ;;
+    n512) echo "--num-samples 512" ;;
+    *) echo "unknown variant $1" >&2; return 1 ;;
+  esac
+}
+running=0
+for v in $variants; do
+  flags="$(flags_of "$v")"
+  # shellcheck disable=SC2086
+  train "$work/runs/$v" train-policy --data "$work/scenes/train" --init "$work/runs/s1/model.tqp" \
+    --steps "$s2_steps" --batch 2 --lr 5e-4 --lr-min 1e-5 --log-every 20 --ckpt-every 50 \
+    --desc-cache "$work/desc_cache" --seed 0 --threads 1 --workers 1 --quiet $flags \
+    > "$work/runs/$v.log" 2>&1 &
+  running=$((running + 1))
+  if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi
+done
+wait
+
+# 4. The table: held-out generated sequences (AKTL, ATE/MTE) and pairs (pose AUC).
+runs=()
+for v in $variants; do runs+=("$work/runs/$v"); done
+"$bin" eval ablation --runs "${runs[@]}" --scenes "$work/scenes/heldout" \
+  --out "$work/eval/ablation" --quiet
+
+# 5. Data nobody here made: KITTI 00 frames 100-119 and the ScanNet sample.
+if [ -n "$shared" ]; then
+  methods="sift,orb"
+  for v in $variants; do methods="$methods,$v=$work/runs/$v/model.tqp"; done
+  kitti="$shared/kitti_00_100-119"
+  "$bin" eval vo --layout kitti --images "$kitti/images" --poses "$kitti/KITTI_00_gt.txt" \
+    --fx 718.856 --fy 718.856 --cx 607.1928 --cy 185.2157 --methods "$methods" \
+    --score-threshold 0 --out "$work/eval/kitti_vo" --quiet
+  scannet="$shared/scannet_sample"
+  "$bin" eval pose --pairs "$scannet/scannet_sample_pairs_with_gt.txt" \
+    --images "$scannet/scannet_sample_images" --dataset scannet --methods "$methods" \
+    --out "$work/eval/scannet" --quiet
+fi
+echo "done: $work/eval"
