@@ -246,6 +246,11 @@ SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
   auto run = [&](const std::string& step, const std::string& args) {
     const fs::path log = logs / (step + ".log");
     const int rc = RunLogged(exe + " " + step + " " + args, log);
+    // colmap 3.8's mapper exits with 1 when it finds no initial pair: that is a result (no
+    // model, 0 registered images), not a failure of the tool.
+    if (rc != 0 && step == "mapper" &&
+        ReadFile(log).find("No good initial image pair found") != std::string::npos)
+      return log;
     if (rc != 0)
       THROW_USER_ERROR("colmap ", step, " failed (exit ", rc, "); log kept in ", log.string(), ":",
                        LastLines(log, 8));

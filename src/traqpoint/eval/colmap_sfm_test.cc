@@ -138,5 +138,28 @@ TEST(ColmapSfm, GeneratedSceneRegistersAllImages) {
   fs::remove_all(work);
 }
 
+// Too few matches for colmap's initial pair is a result (no model), not an error.
+TEST(ColmapSfm, NoInitialPairGivesAnEmptyResult) {
+  if (!ColmapAvailable()) GTEST_SKIP() << "colmap is not installed: skipping the SfM run";
+  std::vector<SfmImage> images;
+  std::vector<SfmPairMatches> pairs;
+  MakeScene(6, &images, &pairs);
+  for (auto& p : pairs) p.matches.resize(std::min<size_t>(p.matches.size(), 20));
+  const fs::path work = fs::temp_directory_path() / "traqpoint_colmap_noinit_test";
+  fs::remove_all(work);
+  fs::create_directories(work / "images");
+  for (const auto& im : images)
+    cv::imwrite((work / "images" / im.name).string(), cv::Mat(im.size, CV_8UC3, cv::Scalar(128)));
+  ColmapRunOptions ro;
+  ro.num_threads = 2;
+  const SfmStats none = RunColmapSfm(work / "strict", work / "images", images, pairs, {}, ro);
+  EXPECT_EQ(none.num_models, 0);
+  EXPECT_EQ(none.registered_images, 0);
+  EXPECT_TRUE(fs::exists(work / "strict" / "logs" / "mapper.log"));
+  ro.init_min_num_inliers = 2;
+  EXPECT_THROW(ro.Check(), std::exception);
+  fs::remove_all(work);
+}
+
 }  // namespace
 }  // namespace traqpoint
