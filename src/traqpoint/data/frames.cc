@@ -49,10 +49,12 @@ Json MatrixToJson(const M& m) {
   return rows;
 }
 
+// In memory a frame's paths are absolute or relative to the working directory, like the
+// scene root itself (a relative `make-scenes --out` gives relative ones); on disk they are
+// relative to the scene folder.
 std::string RelativeTo(const fs::path& p, const fs::path& root) {
   if (p.empty()) return "";
-  if (p.is_relative()) return p.generic_string();
-  return fs::relative(p, root).generic_string();
+  return fs::relative(fs::absolute(p), fs::absolute(root)).generic_string();
 }
 
 }  // namespace

@@ -1,12 +1,38 @@
-// MegaDepth scene_info .npz (LoFTR layout, non-pickled variant) -> frames and pairs.
+// MegaDepth scene_info .npz (LoFTR/RDD layout) -> frames and pairs. The real files hold NumPy
+// object arrays (None for unregistered images; pair_infos of ((i, j), overlap, matches)),
+// read through data/pickle.h; fixed-width string / numeric variants are read as well.
 #include <Eigen/Dense>
 
 #include "traqpoint/data/npy.h"
+#include "traqpoint/data/pickle.h"
 #include "traqpoint/data/readers.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
 namespace fs = std::filesystem;
+namespace {
+
+// Entry i of intrinsics/poses: [N,R,C] numeric, or an object array of R x C arrays / None.
+// Returns false for None.
+bool EntryMatrix(const NpyArray& a, int64_t i, int rows, int cols, const char* key,
+                 const fs::path& npz, Eigen::MatrixXd* out) {
+  if (!a.is_object()) {
+    *out = a.matrix(i);
+    return true;
+  }
+  const auto& o = a.objects.at(static_cast<size_t>(i));
+  if (!o || o->is_none()) return false;
+  if (o->kind != PyValue::Kind::kArray || !o->array->is_numeric() ||
+      o->array->numel() != rows * cols)
+    THROW_USER_ERROR(npz.string(), ": ", key, "[", i, "] is a ", o->TypeName(), ", not ", rows,
+                     "x", cols);
+  NpyArray m = *o->array;
+  m.shape = {rows, cols};
+  *out = m.matrix();
+  return true;
+}
+
+}  // namespace
 
 MegaDepthScene ReadMegaDepthSceneInfo(const fs::path& npz, const fs::path& image_root,
                                       const fs::path& depth_root) {
@@ -19,9 +45,13 @@ MegaDepthScene ReadMegaDepthSceneInfo(const fs::path& npz, const fs::path& image
   if (images.is_numeric() || depths.is_numeric())
     THROW_USER_ERROR(npz.string(), ": image_paths/depth_paths must be string arrays");
   const int64_t n = images.numel();
-  if (depths.numel() != n || intr.ndim() != 3 || intr.shape[0] != n || intr.shape[1] != 3 ||
-      intr.shape[2] != 3 || poses.ndim() != 3 || poses.shape[0] != n || poses.shape[1] != 4 ||
-      poses.shape[2] != 4)
+  const bool bad_intr = intr.is_object() ? intr.numel() != n
+                                         : (intr.ndim() != 3 || intr.shape[0] != n ||
+                                            intr.shape[1] != 3 || intr.shape[2] != 3);
+  const bool bad_poses = poses.is_object() ? poses.numel() != n
+                                           : (poses.ndim() != 3 || poses.shape[0] != n ||
+                                              poses.shape[1] != 4 || poses.shape[2] != 4);
+  if (depths.numel() != n || bad_intr || bad_poses)
     THROW_USER_ERROR(npz.string(), ": inconsistent shapes: image_paths ", images.describe(),
                      ", depth_paths ", depths.describe(), ", intrinsics ", intr.describe(),
                      ", poses ", poses.describe());
@@ -37,21 +67,54 @@ MegaDepthScene ReadMegaDepthSceneInfo(const fs::path& npz, const fs::path& image
     r.name = fs::path(image_names[i]).stem().string();
     r.image = image_root / image_names[i];
     if (!depth_names[i].empty()) r.depth = depth_root / depth_names[i];
-    r.K = intr.matrix(i);
-    r.cam_from_world = poses.matrix(i);
+    Eigen::MatrixXd K, T;
+    if (!EntryMatrix(intr, i, 3, 3, "intrinsics", npz, &K) ||
+        !EntryMatrix(poses, i, 4, 4, "poses", npz, &T))
+      THROW_USER_ERROR(npz.string(), ": image ", image_names[i], " (entry ", i,
+                       ") has no intrinsics or pose");
+    r.K = K;
+    r.cam_from_world = T;
     frame_of[i] = static_cast<int>(scene.frames.frames.size());
     scene.frames.frames.push_back(r);
   }
-  // pair_infos: int [P,2] + overlaps [P], or [P,3] (i, j, overlap).
-  if (pair_infos.ndim() != 2 || (pair_infos.shape[1] != 2 && pair_infos.shape[1] != 3) ||
-      !pair_infos.is_numeric())
-    THROW_USER_ERROR(npz.string(), ": pair_infos must be numeric [P,2] or [P,3], got ",
-                     pair_infos.describe());
-  const NpyArray* overlaps = info.count("overlaps") ? &info.at("overlaps") : nullptr;
-  const int64_t cols = pair_infos.shape[1];
-  for (int64_t p = 0; p < pair_infos.shape[0]; ++p) {
-    const int64_t i = static_cast<int64_t>(pair_infos.at(p * cols));
-    const int64_t j = static_cast<int64_t>(pair_infos.at(p * cols + 1));
+  // pair_infos: objects ((i, j), overlap, central_matches) as in the real files, or numeric
+  // int [P,2] + overlaps [P], or [P,3] (i, j, overlap).
+  struct Row {
+    int64_t i, j;
+    double overlap;
+  };
+  std::vector<Row> rows;
+  if (pair_infos.is_object()) {
+    for (int64_t p = 0; p < pair_infos.numel(); ++p) {
+      const auto& o = pair_infos.objects[p];
+      const bool ok = o && o->kind == PyValue::Kind::kTuple && o->items.size() >= 2 &&
+                      o->items[0]->kind == PyValue::Kind::kTuple &&
+                      o->items[0]->items.size() == 2;
+      if (!ok)
+        THROW_USER_ERROR(npz.string(), ": pair_infos[", p, "] is a ",
+                         o ? o->TypeName() : std::string("null"),
+                         ", not ((i, j), overlap, matches)");
+      rows.push_back({static_cast<int64_t>(o->items[0]->items[0]->number()),
+                      static_cast<int64_t>(o->items[0]->items[1]->number()),
+                      o->items[1]->number()});
+    }
+  } else {
+    if (pair_infos.ndim() != 2 || (pair_infos.shape[1] != 2 && pair_infos.shape[1] != 3) ||
+        !pair_infos.is_numeric())
+      THROW_USER_ERROR(npz.string(), ": pair_infos must be numeric [P,2] or [P,3], got ",
+                       pair_infos.describe());
+    const NpyArray* overlaps = info.count("overlaps") ? &info.at("overlaps") : nullptr;
+    const int64_t cols = pair_infos.shape[1];
+    for (int64_t p = 0; p < pair_infos.shape[0]; ++p) {
+      double ov = -1;
+      if (cols == 3) ov = pair_infos.at(p * cols + 2);
+      else if (overlaps && overlaps->numel() > p) ov = overlaps->at(p);
+      rows.push_back({static_cast<int64_t>(pair_infos.at(p * cols)),
+                      static_cast<int64_t>(pair_infos.at(p * cols + 1)), ov});
+    }
+  }
+  for (size_t p = 0; p < rows.size(); ++p) {
+    const int64_t i = rows[p].i, j = rows[p].j;
     if (i < 0 || j < 0 || i >= n || j >= n || frame_of[i] < 0 || frame_of[j] < 0)
       THROW_USER_ERROR(npz.string(), ": pair_infos row ", p, " refers to missing entries ", i,
                        ", ", j);
@@ -65,8 +128,7 @@ MegaDepthScene ReadMegaDepthSceneInfo(const fs::path& npz, const fs::path& image
     pp.K0 = a.K;
     pp.K1 = b.K;
     pp.T_0to1 = b.cam_from_world * a.cam_from_world.inverse();
-    if (cols == 3) pp.overlap = pair_infos.at(p * cols + 2);
-    else if (overlaps && overlaps->numel() > p) pp.overlap = overlaps->at(p);
+    pp.overlap = rows[p].overlap;
     scene.pairs.push_back(pp);
   }
   return scene;

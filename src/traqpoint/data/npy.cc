@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "traqpoint/data/pickle.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 
@@ -22,9 +23,9 @@ constexpr char kMagic[] = "\x93NUMPY";
 void ParseDescr(const std::string& descr, const std::string& what, NpyArray* a, bool* swap) {
   *swap = false;
   if (descr.size() >= 2 && descr[1] == 'O') {
-    THROW_USER_ERROR(what, ": pickled object array (dtype '", descr,
-                     "') cannot be read without Python; convert it to fixed-width strings "
-                     "(numpy: arr.astype(str)) or numeric arrays, see docs/data.md");
+    a->dtype = NpyDtype::kObject;
+    a->itemsize = 8;
+    return;
   }
   if (descr.size() < 3) THROW_USER_ERROR(what, ": unsupported .npy dtype '", descr, "'");
   const char order = descr[0];
@@ -118,6 +119,8 @@ std::string DescrOf(const NpyArray& a) {
     case NpyDtype::kBool: return "|b1";
     case NpyDtype::kUnicode: return "<U" + std::to_string(a.itemsize / 4);
     case NpyDtype::kBytes: return "|S" + std::to_string(a.itemsize);
+    case NpyDtype::kObject:
+      THROW_USER_ERROR("writing object arrays (pickles) is not supported");
   }
   return "";
 }
@@ -185,6 +188,7 @@ std::string NpyDtypeName(NpyDtype dtype, int64_t itemsize) {
     case NpyDtype::kBool: return "bool";
     case NpyDtype::kUnicode: return "<U" + std::to_string(itemsize / 4);
     case NpyDtype::kBytes: return "|S" + std::to_string(itemsize);
+    case NpyDtype::kObject: return "object";
   }
   return "?";
 }
@@ -235,6 +239,18 @@ double NpyArray::at(int64_t i) const {
 std::vector<std::string> NpyArray::strings() const {
   THROW_CHECK(!is_numeric(), "array ", describe(), " is not a string array");
   std::vector<std::string> out;
+  if (is_object()) {
+    for (const auto& o : objects) {
+      if (!o || o->is_none()) {
+        out.emplace_back();
+      } else if (o->kind == PyValue::Kind::kStr || o->kind == PyValue::Kind::kBytes) {
+        out.push_back(o->s);
+      } else {
+        THROW_USER_ERROR("object array element is a ", o->TypeName(), ", not a string");
+      }
+    }
+    return out;
+  }
   out.reserve(numel());
   for (int64_t i = 0; i < numel(); ++i) {
     const uint8_t* p = bytes.data() + i * itemsize;
@@ -356,6 +372,26 @@ NpyArray NpyArray::FromStrings(const std::vector<std::string>& v) {
   return a;
 }
 
+NpyArray NpyFromRaw(const std::string& descr, std::vector<int64_t> shape, const std::string& raw,
+                    const std::string& what) {
+  NpyArray a;
+  bool swap = false;
+  ParseDescr(descr, what, &a, &swap);
+  THROW_CHECK(!a.is_object(), what, ": raw bytes for an object dtype");
+  a.shape = std::move(shape);
+  const size_t nbytes = static_cast<size_t>(a.numel() * a.itemsize);
+  if (raw.size() != nbytes)
+    THROW_USER_ERROR(what, ": array data of ", raw.size(), " bytes for ", a.describe(), " (",
+                     nbytes, " expected)");
+  a.bytes.assign(raw.begin(), raw.end());
+  if (swap) {
+    const int64_t w = a.dtype == NpyDtype::kUnicode ? 4 : a.itemsize;
+    for (size_t i = 0; i + w <= a.bytes.size(); i += w)
+      std::reverse(a.bytes.begin() + i, a.bytes.begin() + i + w);
+  }
+  return a;
+}
+
 NpyArray ParseNpy(const std::string& data, const std::string& what) {
   if (data.size() < 10 || data.compare(0, 6, kMagic, 6) != 0)
     THROW_USER_ERROR(what, ": not a .npy file (bad magic)");
@@ -381,6 +417,17 @@ NpyArray ParseNpy(const std::string& data, const std::string& what) {
   a.shape = ParseShape(HeaderField(header, "shape", what), what);
   if (fortran.find("True") != std::string::npos && a.ndim() > 1)
     THROW_USER_ERROR(what, ": Fortran-order arrays are not supported (save with C order)");
+  if (a.is_object()) {
+    // numpy.save pickles the whole object array after the header.
+    const PyRef v = Unpickle(data, offset + header_len, what);
+    if (v->kind != PyValue::Kind::kArray || !v->array->is_object() ||
+        v->array->numel() != a.numel())
+      THROW_USER_ERROR(what, ": the pickle of an object array holds a ", v->TypeName(),
+                       ", not an object array of ", a.numel(), " elements");
+    NpyArray out = *v->array;
+    out.shape = a.shape;
+    return out;
+  }
   const size_t nbytes = static_cast<size_t>(a.numel() * a.itemsize);
   const size_t begin = offset + header_len;
   if (data.size() < begin + nbytes)

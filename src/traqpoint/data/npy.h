@@ -6,14 +6,17 @@
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
 
 namespace traqpoint {
 
-// Element types we understand. Pickled object arrays ('|O') are recognised only to give a
-// clear error: unpickling needs Python.
+struct PyValue;  // data/pickle.h
+
+// Element types we understand. Object arrays ('|O') are unpickled by data/pickle.h (strings,
+// None, tuples, nested arrays, NumPy scalars).
 enum class NpyDtype {
   kFloat32,  // '<f4'
   kFloat64,  // '<f8'
@@ -23,6 +26,7 @@ enum class NpyDtype {
   kBool,     // '|b1'
   kUnicode,  // '<U<n>': n UCS-4 code points per element, zero padded
   kBytes,    // '|S<n>': n bytes per element, zero padded
+  kObject,   // '|O': pickled Python objects, in `objects`
 };
 
 // Short name ("float32", "<U12", ...) for messages.
@@ -33,11 +37,15 @@ struct NpyArray {
   NpyDtype dtype = NpyDtype::kFloat64;
   int64_t itemsize = 8;        // bytes per element (4 * n for kUnicode, n for kBytes)
   std::vector<int64_t> shape;  // empty = 0-d scalar (one element)
-  std::vector<uint8_t> bytes;  // numel() * itemsize bytes
+  std::vector<uint8_t> bytes;  // numel() * itemsize bytes (empty for kObject)
+  std::vector<std::shared_ptr<PyValue>> objects;  // kObject: numel() elements, C order
 
   int64_t numel() const;
   int ndim() const { return static_cast<int>(shape.size()); }
-  bool is_numeric() const { return dtype != NpyDtype::kUnicode && dtype != NpyDtype::kBytes; }
+  bool is_numeric() const {
+    return dtype != NpyDtype::kUnicode && dtype != NpyDtype::kBytes && dtype != NpyDtype::kObject;
+  }
+  bool is_object() const { return dtype == NpyDtype::kObject; }
   std::string describe() const;  // "float32 [3, 4]"
 
   // Element i (flat C-order index) converted to double; throws for string arrays.
@@ -49,7 +57,8 @@ struct NpyArray {
     for (int64_t i = 0; i < numel(); ++i) out[i] = static_cast<T>(at(i));
     return out;
   }
-  // String elements (kUnicode decoded to UTF-8, kBytes as is), trailing zeros stripped.
+  // String elements (kUnicode decoded to UTF-8, kBytes as is), trailing zeros stripped; for
+  // object arrays each element must be a str, bytes or None (-> "").
   std::vector<std::string> strings() const;
 
   // 2-d array (or 1-d as a column) as a double matrix; throws for ndim > 2.
@@ -67,6 +76,11 @@ struct NpyArray {
   static NpyArray FromInt64(const std::vector<int64_t>& v, std::vector<int64_t> shape);
   static NpyArray FromStrings(const std::vector<std::string>& v);  // '<U<max len>' 1-d
 };
+
+// An array from a dtype string ("<f8", "|u1", ...), a shape and raw C-order bytes (the pickle
+// reader's ndarrays). Throws naming `what` on an unsupported dtype or a size mismatch.
+NpyArray NpyFromRaw(const std::string& descr, std::vector<int64_t> shape, const std::string& raw,
+                    const std::string& what);
 
 // Parses .npy bytes (format versions 1.0, 2.0 and 3.0). `what` names the source in errors.
 NpyArray ParseNpy(const std::string& data, const std::string& what);

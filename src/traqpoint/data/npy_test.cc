@@ -96,7 +96,7 @@ TEST(Npy, ParsesNumpyWrittenHeaders) {
   const NpyArray be = ParseNpy(HandNpy(">f4", "(1,)", std::string("\x3f\x80\x00\x00", 4)), "x");
   EXPECT_EQ(be.at(0), 1.0);
   ExpectErrorContaining([] { ParseNpy(HandNpy("|O", "(1,)", "xxxxxxxx"), "obj.npy"); },
-                        {"obj.npy", "pickled"});
+                        {"obj.npy", "pickle opcode 0x78"});
   ExpectErrorContaining([] { ParseNpy(HandNpy("<f4", "(4,)", "abc"), "short.npy"); },
                         {"short.npy", "truncated"});
 }

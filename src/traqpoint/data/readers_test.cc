@@ -122,6 +122,51 @@ TEST(MegaDepth, ReadsNonPickledSceneInfo) {
                         {"bad.npz", "pair_infos"});
 }
 
+// The real LoFTR/RDD scene_info files are object arrays (pickles): the committed fixture was
+// written by numpy (tests/fixtures/npz/make_megadepth_fixture.py) with None entries, numpy
+// scalars and nested arrays, as those files have.
+TEST(MegaDepth, ReadsThePickledSceneInfoLayout) {
+  const fs::path npz = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/npz" /
+                       "megadepth_scene_info_pickled.npz";
+  const auto raw = ReadNpz(npz);
+  ASSERT_TRUE(raw.at("image_paths").is_object());
+  EXPECT_EQ(raw.at("image_paths").numel(), 5);
+  const MegaDepthScene s = ReadMegaDepthSceneInfo(npz, "/mega", "/mega/depth");
+  ASSERT_EQ(s.frames.frames.size(), 3u);  // entries 1 and 3 are None
+  EXPECT_EQ(s.frames.frames[1].name, "0002");
+  EXPECT_EQ(s.frames.frames[1].image, fs::path("/mega/Undistorted_SfM/0015/images/0002.jpg"));
+  EXPECT_EQ(s.frames.frames[1].depth,
+            fs::path("/mega/depth/phoenix/S6/zl548/MegaDepth_v1/0015/dense0/depths/0002.h5"));
+  EXPECT_DOUBLE_EQ(s.frames.frames[1].K(0, 0), 502.0);
+  EXPECT_DOUBLE_EQ(s.frames.frames[2].K(1, 1), 514.0);
+  EXPECT_DOUBLE_EQ(s.frames.frames[2].cam_from_world(0, 3), 0.4);
+  EXPECT_NEAR(s.frames.frames[1].cam_from_world(0, 2), std::sin(0.2), 1e-15);
+  ASSERT_EQ(s.pairs.size(), 3u);
+  EXPECT_DOUBLE_EQ(s.pairs[0].overlap, 0.45);   // numpy float64 scalar
+  EXPECT_DOUBLE_EQ(s.pairs[1].overlap, 0.31);   // Python float, numpy int64 indices
+  EXPECT_DOUBLE_EQ(s.pairs[2].overlap, 0.125);  // numpy float32 scalar
+  EXPECT_EQ(s.pairs[1].image0.filename(), "0002.jpg");
+  EXPECT_EQ(s.pairs[1].image1.filename(), "0004.jpg");
+  const Eigen::Matrix4d T0 = s.frames.frames[0].cam_from_world, T2 = s.frames.frames[2].cam_from_world;
+  EXPECT_LT((s.pairs[2].T_0to1 - T2 * T0.inverse()).norm(), 1e-12);
+  // A truncated pickle and an unknown global name the file.
+  auto object_npy = [](const std::string& pickle) {
+    std::string header = "{'descr': '|O', 'fortran_order': False, 'shape': (1,), }";
+    while ((10 + header.size() + 1) % 64) header += ' ';
+    header += '\n';
+    std::string npy = std::string("\x93NUMPY\x01\x00", 8);
+    npy += static_cast<char>(header.size() & 0xff);
+    npy += static_cast<char>(header.size() >> 8);
+    return npy + header + pickle;
+  };
+  ExpectErrorContaining(
+      [&] { ParseNpy(object_npy("\x80\x03" "cnumpy.core.multiarray\n_reconstruct\n"), "cut.npy"); },
+      {"cut.npy", "truncated"});
+  ExpectErrorContaining(
+      [&] { ParseNpy(object_npy("\x80\x03" "cos\nsystem\n)R."), "evil.npy"); },
+      {"evil.npy", "unsupported global 'os.system'"});
+}
+
 TEST(ScanNet, ReadsTestNpzIntrinsicsAndPoseFiles) {
   const fs::path dir = TempDir("scannet");
   std::mt19937 rng(3);

@@ -208,3 +208,37 @@ TEST(Sequences, OptionsAreChecked) {
 
 }  // namespace
 }  // namespace traqpoint
+
+namespace traqpoint {
+namespace {
+
+// A scene root given relative to the working directory (`make-scenes --out out/scenes`)
+// is written with paths relative to the scene folder, which read back to the same files.
+TEST(FrameList, RelativeRootWritesResolvablePaths) {
+  namespace fs = std::filesystem;
+  const fs::path base = fs::temp_directory_path() / "traqpoint_framelist_relative";
+  fs::remove_all(base);
+  fs::create_directories(base / "scene" / "images");
+  const fs::path cwd = fs::current_path();
+  fs::current_path(base);
+  FrameList scene;
+  scene.root = "scene";
+  FrameRecord r;
+  r.name = "000000";
+  r.image = fs::path("scene") / "images" / "000000.png";
+  r.width = 4;
+  r.height = 3;
+  cv::imwrite(r.image.string(), cv::Mat(3, 4, CV_8UC3, cv::Scalar(1, 2, 3)));
+  scene.frames.push_back(r);
+  WriteFrameList(scene);
+  const std::string json = ReadFile(fs::path("scene") / kFramesJson);
+  fs::current_path(cwd);
+  EXPECT_NE(json.find("\"images/000000.png\""), std::string::npos) << json;
+  const FrameList back = ReadFrameList(base / "scene");
+  ASSERT_EQ(back.frames.size(), 1u);
+  EXPECT_TRUE(fs::exists(back.frames[0].image)) << back.frames[0].image;
+  fs::remove_all(base);
+}
+
+}  // namespace
+}  // namespace traqpoint
