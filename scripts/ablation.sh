@@ -7,7 +7,7 @@
 #
 # WORK_DIR receives scenes/, runs/ and eval/ (gigabytes of frames: keep it out of the repo).
 # SHARED_DATA_DIR (e.g. ../shared/data) adds KITTI and ScanNet-sample evaluations.
-# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (600),
+# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (800),
 # PARALLEL (2 stage-2 runs at once, 1 thread each), VARIANTS (default: all below).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -15,9 +15,9 @@ work="$(mkdir -p "$1" && cd "$1" && pwd)"
 shared="${2:-}"
 bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 s1_steps="${S1_STEPS:-2000}"
-s2_steps="${S2_STEPS:-600}"
+s2_steps="${S2_STEPS:-800}"
 parallel="${PARALLEL:-2}"
-variants="${VARIANTS:-full pairwise match no_rank no_dist no_rl credit_set}"
+variants="${VARIANTS:-full no_rl pairwise match no_rank no_dist credit_set}"
 
 # 1. Data: training scenes (seed 0), held-out scenes (seed 1000) for the evaluation.
 [ -f "$work/scenes/train/manifest.json" ] ||

@@ -107,6 +107,10 @@ TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
   EXPECT_NE(r.output.find("sift  "), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("1.00x SIFT  ("), std::string::npos) << r.output;
   EXPECT_NE(r.output.find(" keypoints)"), std::string::npos) << r.output;
+  const auto proc = RunCli("bench extract --procedural --width 128 --height 96 --repeats 1 "
+                           "--methods orb --quiet");
+  ASSERT_EQ(proc.code, 0) << proc.output;
+  EXPECT_NE(proc.output.find("orb  "), std::string::npos) << proc.output;
   const auto bad = RunCli("bench extract --image /nonexistent.png --repeats 1 --quiet");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("/nonexistent.png"), std::string::npos) << bad.output;

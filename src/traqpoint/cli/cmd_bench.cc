@@ -25,8 +25,14 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--repeats", a->options.repeats, "Timed runs per method")
           ->capture_default_str();
-      app.add_option("--image", a->options.image,
-                     "Time on this photo (resized to WxH) instead of the procedural image");
+      app.add_option("--image", a->options.images,
+                     "Photo(s) to time on, resized to WxH (default: the installed Debian "
+                     "photographs, up to --max-photos)")
+          ->delimiter(',');
+      app.add_option("--max-photos", a->options.max_photos, "Installed photos used by default")
+          ->capture_default_str();
+      app.add_flag("--procedural", a->options.procedural,
+                   "Time the demo's procedural image instead of photos");
       app.add_option("--methods", a->options.methods,
                      "Methods (comma-separated): presets, model files, sift, rootsift, orb, akaze")
           ->delimiter(',')

@@ -9,6 +9,7 @@
 #include "traqpoint/features/demo.h"
 #include "traqpoint/features/dense_match.h"
 #include "traqpoint/features/extractor.h"
+#include "traqpoint/data/render_texture.h"
 #include "traqpoint/features/pipeline.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/log.h"
@@ -22,6 +23,7 @@ bool BenchExtractOptions::Check() const {
   if (max_keypoints <= 0) THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
   if (repeats <= 0) THROW_USER_ERROR("--repeats must be > 0, got ", repeats);
   if (warmup < 0) THROW_USER_ERROR("--warmup must be >= 0, got ", warmup);
+  if (max_photos <= 0) THROW_USER_ERROR("--max-photos must be > 0, got ", max_photos);
   return true;
 }
 
@@ -34,27 +36,43 @@ bool BenchMatchOptions::Check() const {
 
 std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
   o.Check();
-  cv::Mat image;
-  if (o.image.empty()) {
-    image = ProceduralImage(o.width, o.height, 1);
-  } else {
-    cv::resize(ReadImage(o.image), image, cv::Size(o.width, o.height), 0, 0, cv::INTER_AREA);
+  std::vector<std::string> paths = o.images;
+  if (paths.empty() && !o.procedural) {
+    try {
+      for (const auto& p : FindPhotos()) {
+        if (int(paths.size()) >= o.max_photos) break;
+        paths.push_back(p.path.string());
+      }
+    } catch (const std::exception&) {
+      LogWarn("bench extract: no photographs installed; timing the procedural image");
+    }
   }
+  std::vector<cv::Mat> images;
+  for (const auto& p : paths) {
+    cv::Mat m;
+    cv::resize(ReadImage(p), m, cv::Size(o.width, o.height), 0, 0, cv::INTER_AREA);
+    images.push_back(m);
+  }
+  if (images.empty()) images.push_back(ProceduralImage(o.width, o.height, 1));
+  LogInfo("bench extract: " + std::to_string(images.size()) +
+          (paths.empty() ? " procedural image" : " photo(s), first " + paths.front()));
   std::vector<BenchLine> out;
   for (const auto& m : o.methods) {
     ExtractorOptions eo;
     eo.model = m;
     eo.max_keypoints = o.max_keypoints;
     const auto ex = CreateExtractor(eo);
-    for (int i = 0; i < o.warmup; ++i) ex->Extract(image);
+    for (int i = 0; i < o.warmup; ++i) ex->Extract(images[0]);
     std::vector<double> ms;
-    int n = 0;
-    for (int i = 0; i < o.repeats; ++i) {
-      Timer t;
-      n = ex->Extract(image).size();
-      ms.push_back(t.Millis());
+    double n = 0;
+    for (const cv::Mat& image : images) {
+      for (int i = 0; i < o.repeats; ++i) {
+        Timer t;
+        const int k = ex->Extract(image).size();
+        ms.push_back(t.Millis());
+        if (i == 0) n += double(k) / images.size();
+      }
     }
-    LogInfo("bench extract: " + m + " " + std::to_string(n) + " keypoints");
     out.push_back({m, Median(ms), n});
   }
   return out;
@@ -68,10 +86,10 @@ std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
   char buf[256];
   for (const auto& l : lines) {
     if (sift > 0) {
-      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  %.2fx SIFT  (%d keypoints)\n",
+      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  %.2fx SIFT  (%.0f keypoints)\n",
                     l.name.c_str(), l.median_ms, l.median_ms / sift, l.keypoints);
     } else {
-      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  n/a SIFT  (%d keypoints)\n", l.name.c_str(),
+      std::snprintf(buf, sizeof(buf), "%s  %.1f ms  n/a SIFT  (%.0f keypoints)\n", l.name.c_str(),
                     l.median_ms, l.keypoints);
     }
     s += buf;

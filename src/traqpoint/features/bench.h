@@ -12,15 +12,19 @@ struct BenchExtractOptions {
   int max_keypoints = 4096;
   int repeats = 5;                // timed runs per method (median reported)
   int warmup = 1;                 // untimed runs first
-  std::string image;              // photo resized to width x height; empty = the demo's
-                                  // procedural image
+  // Photos resized to width x height; each method's figure is the median over all images
+  // and repeats. Empty: the photographs installed from Debian packages (data/render_texture.h,
+  // at most max_photos, sorted by path), or the procedural image when none is installed.
+  std::vector<std::string> images;
+  int max_photos = 8;
+  bool procedural = false;  // force the demo's procedural image
   bool Check() const;
 };
 
 struct BenchLine {
   std::string name;
   double median_ms = 0;
-  int keypoints = 0;
+  double keypoints = 0;  // mean over the images
 };
 
 // Times every method on the same procedural image, each with options.max_keypoints.

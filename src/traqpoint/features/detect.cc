@@ -141,6 +141,7 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
   out.dispersity = dispersity;
   out.peaks = peaks;
   out.valid = out.scores > options.score_threshold;
+  if (!options.keep_suppressed) out.valid = out.valid & (std::get<0>(top) > 0);
   return out;
 }
 

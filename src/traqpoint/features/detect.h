@@ -15,6 +15,10 @@ struct DetectOptions {
   float score_threshold = 0.0f; // keep refined points with score > this (after top-k)
   int refine_radius = 2;        // soft-argmax window is (2r+1)^2 (reference: 5x5)
   float temperature = 0.1f;     // soft-argmax temperature (reference: 0.1)
+  // The reference's top-k also returns suppressed pixels (NMS value 0, picked in row-major
+  // order) when the map has fewer than top_k maxima; their refined scores are tiny but > 0,
+  // so they pass a 0 threshold. Off (default): only NMS maxima are detections.
+  bool keep_suppressed = false;
   bool Check() const;           // throws naming the bad field
 };
 
@@ -34,7 +38,8 @@ struct Detections {
   torch::Tensor scores;      // [B,K] bilinear sample of the score map at the keypoint
   torch::Tensor dispersity;  // [B,K] soft-argmax spread around the refined point
   torch::Tensor peaks;       // [B,K] int64 flat index y*W+x of the NMS peak, top-k order
-  torch::Tensor valid;       // [B,K] bool, score > options.score_threshold
+  torch::Tensor valid;       // [B,K] bool, score > options.score_threshold (and an NMS
+                             // maximum unless keep_suppressed)
 };
 
 // Soft detection: NMS, border, top-k on the NMS map, 5x5 soft-argmax refinement on the

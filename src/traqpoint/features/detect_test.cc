@@ -117,6 +117,25 @@ TEST(SoftDetect, TopKClampedToMapSize) {
   EXPECT_EQ(d.keypoints.size(1), 64);
 }
 
+// A map with fewer maxima than top_k: only the maxima are valid; the reference behaviour
+// (keep_suppressed) also returns suppressed pixels, whose refined scores are tiny but > 0.
+TEST(SoftDetect, SuppressedPixelsAreNotDetections) {
+  // Zero background (as where a sigmoid underflows): the refinement of a suppressed pixel
+  // next to a peak picks up the peak's mass, so its refined score is > 0.
+  auto map = torch::zeros({1, 1, 16, 16});
+  map[0][0][5][6] = 0.9f;
+  map[0][0][11][10] = 0.7f;
+  DetectOptions o;
+  o.top_k = 10;
+  const Detections d = SoftDetect(map, o);
+  EXPECT_EQ(d.valid.sum().item<int64_t>(), 2);
+  EXPECT_TRUE(d.valid[0][0].item<bool>() && d.valid[0][1].item<bool>());
+  EXPECT_NEAR(d.keypoints[0][0][0].item<float>(), 6.f, 1e-3);
+  o.keep_suppressed = true;
+  // Suppressed pixels within the refinement window of a peak pass the 0 threshold.
+  EXPECT_GT(SoftDetect(map, o).valid.sum().item<int64_t>(), 2);
+}
+
 TEST(DetectOptions, RejectsBadValues) {
   DetectOptions o;
   o.top_k = 0;
