@@ -17,7 +17,7 @@ bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 s1_steps="${S1_STEPS:-2000}"
 s2_steps="${S2_STEPS:-800}"
 parallel="${PARALLEL:-2}"
-variants="${VARIANTS:-full no_rl pairwise match no_rank no_dist credit_set}"
+variants="${VARIANTS:-full no_rl pairwise match no_rank no_dist credit_point}"
 
 # 1. Data: training scenes (seed 0), held-out scenes (seed 1000) for the evaluation.
 [ -f "$work/scenes/train/manifest.json" ] ||
@@ -50,7 +50,7 @@ flags_of() {
     no_rank) echo "--no-rank-reward" ;;
     no_dist) echo "--no-dist-reward" ;;
     no_rl) echo "--supervised-only" ;;
-    credit_set) echo "--credit set" ;;
+    credit_point) echo "--credit point" ;;
     seq3) echo "--seq-len 3" ;;
     seq7) echo "--seq-len 7" ;;
     n128) echo "--num-samples 128" ;;

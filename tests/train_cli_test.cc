@@ -65,7 +65,7 @@ std::map<std::string, std::vector<float>> ReadModel(const fs::path& path) {
 
 TEST(TrainPolicy, TwentyStepsRaiseTheRewardAndWriteTheRunFolder) {
   const auto out = FreshTempDir("train_policy_reward") / "run";
-  // Per-point credit (the CLI default) raises the reward within 20 steps on every seed tried
+  // Per-point credit raises the training reward within 20 steps on every seed tried
   // (1, 2, 3: +0.02 to +0.08); the paper's set credit moves it only within its noise.
   const auto r = RunCli(Policy(out, "--steps 20 --log-every 5 --lr 1e-2 --batch 2 --seed 1 "
                                     "--credit point"));

@@ -87,7 +87,7 @@ TRAQPOINT_COMMAND(
       app.add_flag("--warmup-bce", o->warmup_bce, "BCE warm-up loss instead of MSE");
       app.add_option("--credit", o->credit,
                      "REINFORCE credit: set (paper: R(A) x sum log p) | point (R_i minus the "
-                     "batch mean, per sample)")
+                     "batch mean, per sample) | point-mean (the same averaged over the samples)")
           ->capture_default_str();
       app.add_option("--rank-patch", o->rank_patch,
                      "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")

@@ -47,8 +47,9 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   if (!c.contains("seq_len"))
     THROW_USER_ERROR(run.string(), "/config.json: no seq_len (not a train-policy run)");
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
-                        "supervised_only", "credit", "steps"})
+                        "supervised_only", "credit"})
     v.fields[k] = get(k, nullptr);
+  if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
     v.label = "no RL (FAST-supervised)";
   } else {
@@ -63,7 +64,7 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     v.label = std::to_string(get("seq_len", 5).get<int>()) + " frames, " + parts +
               ", N " + std::to_string(get("num_samples", 256).get<int>());
     const Json credit = get("credit", nullptr);
-    if (credit.is_string() && credit != "point") v.label += ", credit " + credit.get<std::string>();
+    if (credit.is_string() && credit != "set") v.label += ", credit " + credit.get<std::string>();
   }
   return v;
 }

@@ -96,12 +96,14 @@ torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& lo
   return -(reward.detach().view({-1}) * log_probs.sum(1)).mean();
 }
 
-torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs) {
+torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs,
+                                 bool mean_over_points) {
   THROW_CHECK_EQ(log_probs.dim(), 2, "log_probs must be [B,N]");
   THROW_CHECK(per_point.sizes() == log_probs.sizes(), "per-point rewards must be [B,N] like ",
               "log_probs, got ", per_point.sizes(), " vs ", log_probs.sizes());
   const auto r = per_point.detach();
-  return -((r - r.mean()) * log_probs).sum(1).mean();
+  const auto per_sample = ((r - r.mean()) * log_probs).sum(1);
+  return -(mean_over_points ? per_sample / log_probs.size(1) : per_sample).mean();
 }
 
 torch::Tensor FastWarmupTarget(const torch::Tensor& rgb01, int fast_threshold, double sigma) {

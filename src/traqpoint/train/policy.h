@@ -44,8 +44,10 @@ torch::Tensor SpatialEntropy(const torch::Tensor& policy, int grid = 16);
 // REINFORCE without baseline: -mean_b(R_b * sum_i log p_bi). reward [B] (no gradient),
 // log_probs [B,N].
 torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& log_probs);
-// Per-sample credit: -mean_b sum_i (R_bi - mean(R)) log p_bi, R = per_point [B,N] (detached).
-torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs);
+// Per-sample credit: -mean_b sum_i (R_bi - mean(R)) log p_bi, R = per_point [B,N] (detached);
+// mean_over_points divides by N.
+torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs,
+                                 bool mean_over_points = false);
 
 // Warm-up target: cv::FAST (threshold 20, non-max suppression) corners of the RGB [0,1]
 // images [B,3,H,W] rendered as ones, GaussianBlur 13x13 sigma 2, divided by the max.

@@ -101,6 +101,7 @@ TEST(Policy, PointReinforceLossByHand) {
   const auto lp = torch::tensor({-1.f, -3.f, -2.f, -2.f}).view({2, 2});
   // -(0.5 * -1 + -0.5 * -3 + 0) / 2 = -(1) / 2
   EXPECT_NEAR(PointReinforceLoss(r, lp).item<double>(), -0.5, 1e-6);
+  EXPECT_NEAR(PointReinforceLoss(r, lp, /*mean_over_points=*/true).item<double>(), -0.25, 1e-6);
   EXPECT_THROW(PointReinforceLoss(r.view({4}), lp), std::exception);
 }
 

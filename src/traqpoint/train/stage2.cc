@@ -13,8 +13,8 @@ bool Stage2Options::Check() const {
   THROW_CHECK(reward_type == "track" || reward_type == "match",
               "--reward must be track or match, not ", reward_type);
   THROW_CHECK_GT(entropy_grid, 0, "entropy_grid");
-  THROW_CHECK(credit == "set" || credit == "point", "--credit must be set or point, not ",
-              credit);
+  THROW_CHECK(credit == "set" || credit == "point" || credit == "point-mean",
+              "--credit must be set, point or point-mean, not ", credit);
   return true;
 }
 
@@ -54,7 +54,8 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   res.seconds_reward = timer.Seconds();
   const auto policy = LogPolicy(ref_logits).exp();
   const auto ent = SpatialEntropy(policy, o.entropy_grid);
-  const auto rl = o.credit == "point" ? PointReinforceLoss(reward.per_point, sample.log_probs)
+  const auto rl = o.credit != "set" ? PointReinforceLoss(reward.per_point, sample.log_probs,
+                                                         o.credit == "point-mean")
                                       : ReinforceLoss(reward.total, sample.log_probs);
   res.loss = res.weights.rl * (rl - res.weights.entropy * ent) + res.weights.warmup * warm;
   res.rl_loss = rl.item<double>();

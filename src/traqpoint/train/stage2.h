@@ -23,7 +23,8 @@ struct Stage2Options {
   // REINFORCE credit assignment. "set" (paper and reference): every sample of a sequence is
   // weighted by the set reward R(A). "point" (our variance reduction for short CPU runs):
   // sample i is weighted by its own track reward R_i minus the batch mean of R_i, so points
-  // that track worse than average are pushed down.
+  // that track worse than average are pushed down. "point-mean": the same averaged over the
+  // N points instead of summed, so the entropy term keeps its weight whatever N is.
   std::string credit = "set";
   int entropy_grid = 16;           // spatial entropy pooling grid
   bool Check() const;

@@ -52,10 +52,11 @@ struct TrainPolicyOptions {
   bool no_rank_reward = false;
   bool no_dist_reward = false;
   bool supervised_only = false; // FAST-supervised detector baseline, no RL
-  // REINFORCE credit (stage2.h): "point" (default here: per-sample R_i minus the batch mean;
-  // the reward rises within 20 steps on 3/3 seeds where "set" moves within its noise) or
-  // "set" (the paper's R(A) for every sample).
-  std::string credit = "point";
+  // REINFORCE credit (stage2.h): "set" (the paper's R(A) for every sample; default), "point"
+  // (per-sample R_i minus the batch mean: the training reward rises faster, but on the
+  // generated validation scenes the policy collapses onto few points and pose AUC and AKTL
+  // fall; docs/training.md) or "point-mean".
+  std::string credit = "set";
   bool warmup_bce = false;      // BCE warm-up instead of MSE
   int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
   std::string desc_cache;       // optional folder caching the frozen descriptors on disk
