@@ -1,8 +1,6 @@
 // The demo: warped image pairs with a known homography, TraqPoint vs SIFT, drawings + summary.
 #include "traqpoint/features/demo.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -79,8 +77,6 @@ cv::Matx33d RandomHomography(int width, int height, uint64_t seed) {
   return cv::Matx33d(H);
 }
 
-std::string ResolveDemoModel(const std::string& model) { return ResolveAutoModel(model); }
-
 namespace {
 
 // Resize keeping the aspect, then centre-crop to exactly width x height.
@@ -151,7 +147,7 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
   options.Check();
   fs::create_directories(options.out);
   const std::vector<DemoPair> pairs = MakePairs(options);
-  std::vector<std::string> methods{ResolveDemoModel(options.model)};
+  std::vector<std::string> methods{ResolveAutoModel(options.model)};
   for (const auto& b : options.baselines)
     if (std::find(methods.begin(), methods.end(), b) == methods.end()) methods.push_back(b);
 

@@ -13,7 +13,7 @@ namespace traqpoint {
 
 struct DemoOptions {
   std::filesystem::path out;         // output folder (required)
-  std::string model = "auto";        // "auto": a model file under models/, else traqpoint-s
+  std::string model = "auto";        // "auto": models/traqpoint-s.tqp (ResolveAutoModel)
   std::vector<std::string> baselines{"sift"};  // always compared against
   int max_keypoints = 2048;          // per image
   int num_pairs = 2;                 // image pairs (photos if found, else procedural)
@@ -34,9 +34,6 @@ struct DemoResult {
 // returns the per-pair, per-method results.
 std::vector<DemoResult> RunDemo(const DemoOptions& options);
 
-// "auto" -> the first TraqPoint model file under ./models or <exe>/../../models (sorted),
-// else "traqpoint-s"; anything else is returned unchanged.
-std::string ResolveDemoModel(const std::string& model);
 
 // A textured, deterministic test image (gradients, shapes, noise): the fallback when no
 // photo is installed, and the benchmark image.
