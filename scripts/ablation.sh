@@ -8,7 +8,11 @@
 # WORK_DIR receives scenes/, runs/ and eval/ (gigabytes of frames: keep it out of the repo).
 # SHARED_DATA_DIR (e.g. ../shared/data) adds KITTI and ScanNet-sample evaluations.
 # Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (800),
-# PARALLEL (2 stage-2 runs at once, 1 thread each), VARIANTS (default: all below).
+# S2_FLAGS (stage-2 flags shared by every variant: the recipe), PARALLEL (2 stage-2 runs at
+# once, 1 thread each), VARIANTS (default: all below), S1_MODEL (a model whose descriptor is
+# used instead of training stage 1, e.g. models/traqpoint-s.tqp: stage 2 freezes the
+# descriptor and --reset-detector restores the detector stage 1 started from, so this is the
+# same as the runs/s1 that trained it).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
@@ -18,6 +22,8 @@ s1_steps="${S1_STEPS:-2000}"
 s2_steps="${S2_STEPS:-800}"
 parallel="${PARALLEL:-2}"
 variants="${VARIANTS:-full no_rl pairwise match no_rank no_dist credit_point}"
+s2_flags="${S2_FLAGS:-}"
+s1_model="${S1_MODEL:-$work/runs/s1/model.tqp}"
 
 # 1. Data: training scenes (seed 0), held-out scenes (seed 1000) for the evaluation.
 [ -f "$work/scenes/train/manifest.json" ] ||
@@ -37,7 +43,7 @@ train() {
 }
 
 # 2. Stage 1: the descriptor branch from random weights (no pretrained backbone exists here).
-train "$work/runs/s1" train-descriptor --data "$work/scenes/train" --init traqpoint-s \
+[ -n "${S1_MODEL:-}" ] || train "$work/runs/s1" train-descriptor --data "$work/scenes/train" --init traqpoint-s \
   --steps "$s1_steps" --batch 4 --lr 1e-3 --lr-min 1e-5 --log-every 20 --ckpt-every 100 \
   --seed 0 --quiet
 
@@ -62,9 +68,10 @@ running=0
 for v in $variants; do
   flags="$(flags_of "$v")"
   # shellcheck disable=SC2086
-  train "$work/runs/$v" train-policy --data "$work/scenes/train" --init "$work/runs/s1/model.tqp" \
-    --steps "$s2_steps" --batch 2 --lr 5e-4 --lr-min 1e-5 --log-every 20 --ckpt-every 50 \
-    --desc-cache "$work/desc_cache" --seed 0 --threads 1 --workers 1 --quiet $flags \
+  train "$work/runs/$v" train-policy --data "$work/scenes/train" --init "$s1_model" \
+    --reset-detector --steps "$s2_steps" --batch 2 --lr 5e-4 --lr-min 1e-5 --log-every 20 \
+    --ckpt-every 50 --desc-cache "$work/desc_cache" --seed 0 --threads 1 --workers 1 --quiet \
+    $s2_flags $flags \
     > "$work/runs/$v.log" 2>&1 &
   running=$((running + 1))
   if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi

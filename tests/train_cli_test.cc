@@ -32,10 +32,14 @@ const fs::path& Scenes() {
   return dir;
 }
 
-std::string Policy(const fs::path& out, const std::string& extra) {
-  return "train-policy --data " + Scenes().string() + " --out " + out.string() +
-         " --init traqpoint-t --height 96 --width 128 --num-samples 64 --workers 1"
+std::string PolicyFrom(const std::string& init, const fs::path& out, const std::string& extra) {
+  return "train-policy --data " + Scenes().string() + " --out " + out.string() + " --init " +
+         init + " --height 96 --width 128 --num-samples 64 --workers 1"
          " --min-overlap 0.05 --max-overlap 0.95 --no-augment --quiet --threads 1 " + extra;
+}
+
+std::string Policy(const fs::path& out, const std::string& extra) {
+  return PolicyFrom("traqpoint-t", out, extra);
 }
 
 std::vector<Json> Rows(const fs::path& run) {
@@ -184,6 +188,46 @@ TEST(TrainDescriptor, TenStepsLowerTheLoss) {
   EXPECT_LT(rows[1]["loss"].get<double>(), rows[0]["loss"].get<double>());
   EXPECT_GT(rows[0]["matches"].get<double>(), 30);
   EXPECT_TRUE(fs::exists(out / "model.tqp"));
+}
+
+// The tensors of a model file whose names start with prefix ("detector." / "descriptor.").
+std::map<std::string, std::vector<float>> Branch(const fs::path& model, const std::string& prefix) {
+  std::map<std::string, std::vector<float>> out;
+  for (auto& [name, v] : ReadModel(model)) {
+    if (name.rfind(prefix, 0) == 0) out[name] = v;
+  }
+  return out;
+}
+
+TEST(TrainPolicy, ResetDetectorKeepsTheDescriptorAndRestartsThePolicy) {
+  const auto dir = FreshTempDir("train_policy_reset");
+  // Stage 1 from the preset under seed 5: a trained descriptor, the seed-5 random detector.
+  ASSERT_EQ(RunCli("train-descriptor --data " + Scenes().string() + " --out " +
+                   (dir / "s1").string() +
+                   " --init traqpoint-t --height 96 --width 128 --batch 2 --steps 2 --seed 5"
+                   " --workers 1 --min-overlap 0.05 --max-overlap 0.95 --no-augment --quiet"
+                   " --threads 1")
+                .code,
+            0);
+  const std::string steps = "--steps 3 --batch 1 --lr 1e-2 --seed 5";
+  ASSERT_EQ(RunCli(PolicyFrom((dir / "s1" / "model.tqp").string(), dir / "a", steps)).code, 0);
+  // The reset detector under seed 5 is the stage-1 run's own initial detector: same run.
+  ASSERT_EQ(RunCli(PolicyFrom((dir / "s1" / "model.tqp").string(), dir / "b",
+                              steps + " --reset-detector")).code, 0);
+  const auto det_a = Branch(dir / "a" / "model.tqp", "detector.");
+  ASSERT_FALSE(det_a.empty());
+  EXPECT_EQ(det_a, Branch(dir / "b" / "model.tqp", "detector."));
+  // Starting from a's trained policy, the reset throws that policy away (c = b again) but
+  // keeps a's descriptor, which is s1's.
+  ASSERT_EQ(RunCli(PolicyFrom((dir / "a" / "model.tqp").string(), dir / "c",
+                              steps + " --reset-detector")).code, 0);
+  ASSERT_EQ(RunCli(PolicyFrom((dir / "a" / "model.tqp").string(), dir / "d", steps)).code, 0);
+  EXPECT_EQ(det_a, Branch(dir / "c" / "model.tqp", "detector."));
+  EXPECT_NE(det_a, Branch(dir / "d" / "model.tqp", "detector."));
+  const auto desc = Branch(dir / "s1" / "model.tqp", "descriptor.");
+  ASSERT_FALSE(desc.empty());
+  EXPECT_EQ(desc, Branch(dir / "c" / "model.tqp", "descriptor."));
+  EXPECT_EQ(ReadJsonFile(dir / "c" / "config.json")["reset_detector"], true);
 }
 
 TEST(TrainCli, MissingDataSaysHowToMakeScenes) {

@@ -87,8 +87,17 @@ TRAQPOINT_COMMAND(
       app.add_flag("--warmup-bce", o->warmup_bce, "BCE warm-up loss instead of MSE");
       app.add_option("--credit", o->credit,
                      "REINFORCE credit: set (paper: R(A) x sum log p) | point (R_i minus the "
-                     "batch mean, per sample) | point-mean (the same averaged over the samples)")
+                     "batch mean, per sample) | point-mean (the same averaged over the samples) "
+                     "| covisible (point-mean crediting only points that stay in some target's "
+                     "view)")
           ->capture_default_str();
+      app.add_option("--warmup-floor", o->warmup_floor,
+                     "the FAST warm-up weight never drops below this (0 = the paper's 10 -> 0 "
+                     "over the first 10% of steps)")
+          ->capture_default_str();
+      app.add_flag("--reset-detector", o->reset_detector,
+                   "re-initialise the keypoint branch (seeded by --seed) and keep only the "
+                   "descriptor of --init");
       app.add_option("--rank-patch", o->rank_patch,
                      "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")
           ->capture_default_str();

@@ -97,12 +97,22 @@ torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& lo
 }
 
 torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs,
-                                 bool mean_over_points) {
+                                 bool mean_over_points, const torch::Tensor& mask) {
   THROW_CHECK_EQ(log_probs.dim(), 2, "log_probs must be [B,N]");
   THROW_CHECK(per_point.sizes() == log_probs.sizes(), "per-point rewards must be [B,N] like ",
               "log_probs, got ", per_point.sizes(), " vs ", log_probs.sizes());
   const auto r = per_point.detach();
-  const auto per_sample = ((r - r.mean()) * log_probs).sum(1);
+  torch::Tensor advantage;
+  if (mask.defined()) {
+    THROW_CHECK(mask.sizes() == log_probs.sizes(), "credit mask must be [B,N], got ",
+                mask.sizes());
+    const auto m = mask.detach().to(r.dtype());
+    const auto baseline = (r * m).sum() / m.sum().clamp_min(1.0);
+    advantage = (r - baseline) * m;
+  } else {
+    advantage = r - r.mean();
+  }
+  const auto per_sample = (advantage * log_probs).sum(1);
   return -(mean_over_points ? per_sample / log_probs.size(1) : per_sample).mean();
 }
 
@@ -150,6 +160,7 @@ bool Stage2ScheduleOptions::Check() const {
   THROW_CHECK_GE(warmup_weight0, 0.0);
   THROW_CHECK_GE(lambda0, 0.0);
   THROW_CHECK_GE(lambda1, 0.0);
+  THROW_CHECK_GE(warmup_floor, 0.0);
   return true;
 }
 
@@ -169,6 +180,7 @@ Stage2Weights Stage2WeightsAt(int64_t step, int64_t total_steps,
     wt.warmup = 0.0;
     wt.rl = 1.0;
   }
+  wt.warmup = std::max(wt.warmup, o.warmup_floor);
   return wt;
 }
 

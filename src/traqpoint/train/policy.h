@@ -46,8 +46,11 @@ torch::Tensor SpatialEntropy(const torch::Tensor& policy, int grid = 16);
 torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& log_probs);
 // Per-sample credit: -mean_b sum_i (R_bi - mean(R)) log p_bi, R = per_point [B,N] (detached);
 // mean_over_points divides by N.
+// mask [B,N] bool (optional) keeps only the credited points: the baseline is the mean of R
+// over them and the others contribute nothing.
 torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs,
-                                 bool mean_over_points = false);
+                                 bool mean_over_points = false,
+                                 const torch::Tensor& mask = {});
 
 // Warm-up target: cv::FAST (threshold 20, non-max suppression) corners of the RGB [0,1]
 // images [B,3,H,W] rendered as ones, GaussianBlur 13x13 sigma 2, divided by the max.
@@ -62,7 +65,7 @@ torch::Tensor WarmupLoss(const torch::Tensor& logits, const torch::Tensor& targe
 // Loss-term weights at step t of a run of total_steps (reference schedule).
 struct Stage2Weights {
   double rl = 1.0;        // 0.1 -> 1 linearly over the warm-up, then 1
-  double warmup = 0.0;    // 10 -> 0 linearly over the warm-up, then 0
+  double warmup = 0.0;    // 10 -> 0 linearly over the warm-up, then 0 (or the floor)
   double entropy = 0.0;   // lambda: 0.015 -> 0.005 linearly over the whole run
 };
 
@@ -72,6 +75,9 @@ struct Stage2ScheduleOptions {
   double rl_weight0 = 0.1;        // RL weight at step 0
   double lambda0 = 0.015;         // entropy weight at step 0
   double lambda1 = 0.005;         // entropy weight at the last step
+  // Warm-up weight never below this (0 = the paper's schedule). A floor keeps the detector
+  // anchored to the FAST map while RL re-ranks it (a regulariser for short CPU runs).
+  double warmup_floor = 0.0;
   bool Check() const;
 };
 

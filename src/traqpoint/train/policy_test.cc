@@ -105,6 +105,25 @@ TEST(Policy, PointReinforceLossByHand) {
   EXPECT_THROW(PointReinforceLoss(r.view({4}), lp), std::exception);
 }
 
+TEST(Policy, MaskedPointCreditUsesOnlyTheCreditedPoints) {
+  // R = [[1, 0.5, 0]], only the first two credited: baseline 0.75 (not 0.5), advantages
+  // [0.25, -0.25, 0]; the uncredited point gets no gradient however low its reward.
+  const auto r = torch::tensor({1.f, 0.5f, 0.f}).view({1, 3});
+  auto lp = torch::tensor({-1.f, -2.f, -4.f}).view({1, 3}).requires_grad_(true);
+  const auto mask = torch::tensor({true, true, false}).view({1, 3});
+  const auto loss = PointReinforceLoss(r, lp, true, mask);
+  // -(0.25 * -1 + -0.25 * -2) / 3
+  EXPECT_NEAR(loss.item<double>(), -0.25 / 3, 1e-6);
+  loss.backward();
+  EXPECT_NEAR(lp.grad()[0][0].item<double>(), -0.25 / 3, 1e-6);
+  EXPECT_NEAR(lp.grad()[0][1].item<double>(), 0.25 / 3, 1e-6);
+  EXPECT_EQ(lp.grad()[0][2].item<double>(), 0.0);
+  // Nothing credited: no loss, no NaN.
+  const auto none = PointReinforceLoss(r, lp.detach(), true, torch::zeros({1, 3}, torch::kBool));
+  EXPECT_EQ(none.item<double>(), 0.0);
+  EXPECT_THROW(PointReinforceLoss(r, lp, true, mask.view({3})), std::exception);
+}
+
 TEST(Policy, PolicyGradientMatchesFiniteDifferences) {
   torch::manual_seed(3);
   auto logits = torch::randn({2, 1, 4, 4}, torch::kDouble);
@@ -168,6 +187,19 @@ TEST(Policy, ScheduleByHand) {
   EXPECT_DOUBLE_EQ(w.warmup, 0.0);
   EXPECT_NEAR(Stage2WeightsAt(50, 100).entropy, 0.010, 1e-12);
   EXPECT_NEAR(Stage2WeightsAt(100, 100).entropy, 0.005, 1e-12);
+}
+
+TEST(Policy, WarmupFloorHoldsTheWarmupWeightAfterTheWarmup) {
+  Stage2ScheduleOptions o;
+  o.warmup_floor = 0.5;
+  EXPECT_DOUBLE_EQ(Stage2WeightsAt(0, 100, o).warmup, 10.0);
+  EXPECT_NEAR(Stage2WeightsAt(5, 100, o).warmup, 5.0, 1e-12);
+  EXPECT_NEAR(Stage2WeightsAt(9, 100, o).warmup, 1.0, 1e-12);
+  EXPECT_DOUBLE_EQ(Stage2WeightsAt(10, 100, o).warmup, 0.5);
+  EXPECT_DOUBLE_EQ(Stage2WeightsAt(99, 100, o).warmup, 0.5);
+  EXPECT_DOUBLE_EQ(Stage2WeightsAt(99, 100, o).rl, 1.0);  // the RL ramp is unchanged
+  o.warmup_floor = -1;
+  EXPECT_THROW(Stage2WeightsAt(50, 100, o), std::exception);
 }
 
 }  // namespace

@@ -13,8 +13,9 @@ bool Stage2Options::Check() const {
   THROW_CHECK(reward_type == "track" || reward_type == "match",
               "--reward must be track or match, not ", reward_type);
   THROW_CHECK_GT(entropy_grid, 0, "entropy_grid");
-  THROW_CHECK(credit == "set" || credit == "point" || credit == "point-mean",
-              "--credit must be set, point or point-mean, not ", credit);
+  THROW_CHECK(credit == "set" || credit == "point" || credit == "point-mean" ||
+                  credit == "covisible",
+              "--credit must be set, point, point-mean or covisible, not ", credit);
   return true;
 }
 
@@ -54,9 +55,19 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   res.seconds_reward = timer.Seconds();
   const auto policy = LogPolicy(ref_logits).exp();
   const auto ent = SpatialEntropy(policy, o.entropy_grid);
-  const auto rl = o.credit != "set" ? PointReinforceLoss(reward.per_point, sample.log_probs,
-                                                         o.credit == "point-mean")
-                                      : ReinforceLoss(reward.total, sample.log_probs);
+  torch::Tensor rl;
+  if (o.credit == "set") {
+    rl = ReinforceLoss(reward.total, sample.log_probs);
+  } else if (o.credit == "covisible") {
+    // Only points that project into some target with consistent depth are credited: whether a
+    // point leaves the view is the camera's doing, and crediting it teaches a spatial prior
+    // (mass moves to where the training trajectories keep points in view).
+    THROW_CHECK(reward.in_bounds.defined() && reward.depth_ok.defined());
+    const auto covisible = (reward.in_bounds & reward.depth_ok).any(1);  // [B,N]
+    rl = PointReinforceLoss(reward.per_point, sample.log_probs, true, covisible);
+  } else {
+    rl = PointReinforceLoss(reward.per_point, sample.log_probs, o.credit == "point-mean");
+  }
   res.loss = res.weights.rl * (rl - res.weights.entropy * ent) + res.weights.warmup * warm;
   res.rl_loss = rl.item<double>();
   res.entropy = ent.item<double>();

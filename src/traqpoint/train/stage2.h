@@ -25,6 +25,8 @@ struct Stage2Options {
   // sample i is weighted by its own track reward R_i minus the batch mean of R_i, so points
   // that track worse than average are pushed down. "point-mean": the same averaged over the
   // N points instead of summed, so the entropy term keeps its weight whatever N is.
+  // "covisible": point-mean over the points that project into at least one target inside the
+  // image with consistent depth (baseline = their mean reward); the others get no credit.
   std::string credit = "set";
   int entropy_grid = 16;           // spatial entropy pooling grid
   bool Check() const;

@@ -75,6 +75,7 @@ bool TrainPolicyOptions::Check() const {
     THROW_USER_ERROR("--reward must be track or match, got ", reward);
   }
   if (rank_patch < 0) THROW_USER_ERROR("--rank-patch must be >= 0");
+  if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
   return true;
 }
 
@@ -481,6 +482,17 @@ HybridSamplerOptions SamplerFor(int h, int w, int num_samples) {
   return s;
 }
 
+// Copies every parameter and buffer of from's keypoint branch into to's (same config).
+void CopyDetectorWeights(TraqPoint from, TraqPoint to) {
+  torch::NoGradGuard no_grad;
+  auto dst = to->detector()->named_parameters(true);
+  for (const auto& p : from->detector()->named_parameters(true)) dst[p.key()].copy_(p.value());
+  auto dst_buf = to->detector()->named_buffers(true);
+  for (const auto& b : from->detector()->named_buffers(true)) {
+    dst_buf[b.key()].copy_(b.value());
+  }
+}
+
 Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   Stage2Options s;
   s.sampler = SamplerFor(h, w, o.num_samples);
@@ -491,6 +503,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.supervised_only = o.supervised_only;
   s.credit = o.credit;
   s.warmup_bce = o.warmup_bce;
+  s.schedule.warmup_floor = o.warmup_floor;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
   int g = 16;
   while (g > 1 && (h % g || w % g)) --g;
@@ -539,6 +552,13 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   // whole run) must depend on --seed only.
   torch::manual_seed(c.seed);
   TraqPoint model = ResolveModel(c.init);
+  if (o.reset_detector) {
+    // The detector a preset gets from random init under --seed: the whole model is built as
+    // train-descriptor builds it, so a stage-1 run's own initial detector is reproduced.
+    torch::manual_seed(c.seed);
+    TraqPoint fresh(model->config());
+    CopyDetectorWeights(fresh, model);
+  }
   model->FreezeDescriptor(true);
   const Stage2Options s2 = MakeStage2Options(o, c.height, c.width);
   Json config = {{"stage", "policy"},
@@ -555,6 +575,8 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"supervised_only", o.supervised_only},
                  {"credit", o.credit},
                  {"warmup", o.warmup_bce ? "bce" : "mse"},
+                 {"warmup_floor", o.warmup_floor},
+                 {"reset_detector", o.reset_detector},
                  {"model", model->config().ToJson()}};
   Loop loop(c, config, model, model->detector()->parameters(), &dist);
   DescriptorCache cache(model, &clean, o.desc_cache, c.height, c.width);

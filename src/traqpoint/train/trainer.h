@@ -55,9 +55,14 @@ struct TrainPolicyOptions {
   // REINFORCE credit (stage2.h): "set" (the paper's R(A) for every sample; default), "point"
   // (per-sample R_i minus the batch mean: the training reward rises faster, but on the
   // generated validation scenes the policy collapses onto few points and pose AUC and AKTL
-  // fall; docs/training.md) or "point-mean".
+  // fall; docs/training.md), "point-mean" or "covisible" (point-mean over the points that
+  // project into some target with consistent depth; the others get no credit).
   std::string credit = "set";
   bool warmup_bce = false;      // BCE warm-up instead of MSE
+  double warmup_floor = 0.0;    // the warm-up weight never drops below this (0 = paper)
+  // Re-initialise the keypoint branch (seeded by --seed, as a preset's random init) instead
+  // of keeping the --init model's: a new policy on top of a trained descriptor.
+  bool reset_detector = false;
   int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
   std::string desc_cache;       // optional folder caching the frozen descriptors on disk
   bool Check() const;
