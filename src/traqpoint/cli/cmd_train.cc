@@ -95,6 +95,10 @@ TRAQPOINT_COMMAND(
                      "the FAST warm-up weight never drops below this (0 = the paper's 10 -> 0 "
                      "over the first 10% of steps)")
           ->capture_default_str();
+      app.add_option("--grid-logp", o->grid_logp,
+                     "log-probability of a grid sample: global (paper: the global log-softmax) "
+                     "| local (its cell's log-softmax, the distribution it was drawn from)")
+          ->capture_default_str();
       app.add_flag("--reset-detector", o->reset_detector,
                    "re-initialise the keypoint branch (seeded by --seed) and keep only the "
                    "descriptor of --init");

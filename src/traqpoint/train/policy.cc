@@ -72,6 +72,22 @@ PolicySample HybridSample(const torch::Tensor& logits, const HybridSamplerOption
   {
     at::AutoGradMode grad_mode(true);
     out.log_probs = GatherAtPixels(LogPolicy(logits), out.coords);
+    if (options.local_grid_logp && out.num_grid > 0) {
+      const auto cells = logits.select(1, 0)
+                             .slice(1, 0, gh * g)
+                             .slice(2, 0, gw * g)
+                             .reshape({b, gh, g, gw, g})
+                             .permute({0, 1, 3, 2, 4})
+                             .reshape({b, gh * gw, g * g});
+      const auto xy = out.coords.narrow(1, 0, out.num_grid).to(torch::kLong);
+      const auto within = torch::remainder(xy.select(2, 1), g) * g +
+                          torch::remainder(xy.select(2, 0), g);  // [B,cells], row-major cells
+      const auto local = torch::log_softmax(cells, 2).gather(2, within.unsqueeze(2)).squeeze(2);
+      out.log_probs = torch::cat({local, out.log_probs.narrow(1, out.num_grid,
+                                                              out.log_probs.size(1) -
+                                                                  out.num_grid)},
+                                 1);
+    }
   }
   return out;
 }

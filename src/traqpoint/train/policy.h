@@ -16,12 +16,17 @@ torch::Tensor LogPolicy(const torch::Tensor& logits);
 struct HybridSamplerOptions {
   int grid_cell = 40;         // px side of a grid cell (reference: 40 at 480 px, 16 at 192 px)
   int num_global = 112;       // extra samples drawn with replacement from the global softmax
+  // false (paper, reference): every log-probability is read from the global log-softmax.
+  // true: a grid sample's log-probability is that of the draw that made it, the log-softmax
+  // of its cell, so its credit moves mass inside the cell only (global samples unchanged).
+  bool local_grid_logp = false;
   bool Check() const;         // throws naming the bad field
 };
 
 struct PolicySample {
   torch::Tensor coords;     // [B,N,2] float (x,y), integer-valued pixel positions
-  torch::Tensor log_probs;  // [B,N] log pi(x) from the GLOBAL log-softmax; carries the gradient
+  torch::Tensor log_probs;  // [B,N] log pi(x) from the GLOBAL log-softmax (grid samples: the
+                            // cell's, with local_grid_logp); carries the gradient
   int64_t num_grid = 0;     // the first num_grid points are one per cell, row-major cell order
 };
 

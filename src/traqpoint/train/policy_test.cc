@@ -46,6 +46,40 @@ TEST(Policy, HybridSamplerDrawsOnePointPerCellAndReadsGlobalLogProbs) {
   EXPECT_TRUE(s.log_probs.requires_grad());
 }
 
+TEST(Policy, LocalGridLogProbsAreThoseOfTheCellDraw) {
+  torch::manual_seed(4);
+  const auto logits = torch::randn({2, 1, 8, 12}).set_requires_grad(true);
+  HybridSamplerOptions o;
+  o.grid_cell = 4;
+  o.num_global = 5;
+  o.local_grid_logp = true;
+  const auto s = HybridSample(logits, o, at::detail::createCPUGenerator(7));
+  o.local_grid_logp = false;
+  const auto global = HybridSample(logits, o, at::detail::createCPUGenerator(7));
+  ASSERT_TRUE(torch::equal(s.coords, global.coords));  // the draw itself is unchanged
+  const auto c = s.coords.to(torch::kLong);
+  const auto l = logits.detach();
+  for (int b = 0; b < 2; ++b) {
+    for (int k = 0; k < 11; ++k) {
+      const int64_t x = c[b][k][0].item<int64_t>(), y = c[b][k][1].item<int64_t>();
+      if (k < 6) {
+        const auto cell = l[b][0].slice(0, y / 4 * 4, y / 4 * 4 + 4).slice(1, x / 4 * 4,
+                                                                            x / 4 * 4 + 4);
+        const double expect = l[b][0][y][x].item<double>() - cell.exp().sum().log().item<double>();
+        EXPECT_NEAR(s.log_probs[b][k].item<double>(), expect, 1e-5) << b << "," << k;
+      } else {
+        EXPECT_FLOAT_EQ(s.log_probs[b][k].item<float>(), global.log_probs[b][k].item<float>());
+      }
+    }
+  }
+  // A grid sample's gradient stays in its cell: d/dlogits of the first sample of image 0.
+  s.log_probs[0][0].backward();
+  const auto g = logits.grad()[0][0];
+  EXPECT_GT(g.slice(0, 0, 4).slice(1, 0, 4).abs().sum().item<double>(), 0.0);
+  EXPECT_EQ(g.slice(0, 4, 8).abs().sum().item<double>(), 0.0);
+  EXPECT_EQ(g.slice(1, 4, 12).abs().sum().item<double>(), 0.0);
+}
+
 TEST(Policy, HybridSamplerPicksThePeakOfEachCell) {
   auto logits = torch::zeros({1, 1, 4, 4});
   logits[0][0][1][0] = 60;  // cell 0

@@ -76,6 +76,9 @@ bool TrainPolicyOptions::Check() const {
   }
   if (rank_patch < 0) THROW_USER_ERROR("--rank-patch must be >= 0");
   if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
+  if (grid_logp != "global" && grid_logp != "local") {
+    THROW_USER_ERROR("--grid-logp must be global or local, got ", grid_logp);
+  }
   return true;
 }
 
@@ -496,6 +499,7 @@ void CopyDetectorWeights(TraqPoint from, TraqPoint to) {
 Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   Stage2Options s;
   s.sampler = SamplerFor(h, w, o.num_samples);
+  s.sampler.local_grid_logp = o.grid_logp == "local";
   s.reward.use_rank = !o.no_rank_reward;
   s.reward.use_dist = !o.no_dist_reward;
   s.reward.rank_patch = o.rank_patch;
@@ -576,6 +580,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"credit", o.credit},
                  {"warmup", o.warmup_bce ? "bce" : "mse"},
                  {"warmup_floor", o.warmup_floor},
+                 {"grid_logp", o.grid_logp},
                  {"reset_detector", o.reset_detector},
                  {"model", model->config().ToJson()}};
   Loop loop(c, config, model, model->detector()->parameters(), &dist);

@@ -60,6 +60,9 @@ struct TrainPolicyOptions {
   std::string credit = "set";
   bool warmup_bce = false;      // BCE warm-up instead of MSE
   double warmup_floor = 0.0;    // the warm-up weight never drops below this (0 = paper)
+  // "global" (paper): every sample's log-probability from the global log-softmax; "local":
+  // grid samples use their cell's log-softmax, the distribution they were drawn from.
+  std::string grid_logp = "global";
   // Re-initialise the keypoint branch (seeded by --seed, as a preset's random init) instead
   // of keeping the --init model's: a new policy on top of a trained descriptor.
   bool reset_detector = false;
