@@ -57,6 +57,7 @@ flags_of() {
     no_dist) echo "--no-dist-reward" ;;
     no_rl) echo "--supervised-only" ;;
     credit_point) echo "--credit point" ;;
+    paper) echo "" ;;
     seq3) echo "--seq-len 3" ;;
     seq7) echo "--seq-len 7" ;;
     n128) echo "--num-samples 128" ;;
@@ -67,11 +68,15 @@ flags_of() {
 running=0
 for v in $variants; do
   flags="$(flags_of "$v")"
+  # "paper" and "credit_point" are the paper's estimator and plain per-point credit: they
+  # do not take the shared recipe.
+  recipe="$s2_flags"
+  case "$v" in paper|credit_point) recipe="" ;; esac
   # shellcheck disable=SC2086
   train "$work/runs/$v" train-policy --data "$work/scenes/train" --init "$s1_model" \
     --reset-detector --steps "$s2_steps" --batch 2 --lr 5e-4 --lr-min 1e-5 --log-every 20 \
     --ckpt-every 50 --desc-cache "$work/desc_cache" --seed 0 --threads 1 --workers 1 --quiet \
-    $s2_flags $flags \
+    $recipe $flags \
     > "$work/runs/$v.log" 2>&1 &
   running=$((running + 1))
   if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi

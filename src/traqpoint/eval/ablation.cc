@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <sstream>
 
 #include "traqpoint/data/sequences.h"
 #include "traqpoint/eval/benchmark.h"
@@ -47,7 +48,7 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   if (!c.contains("seq_len"))
     THROW_USER_ERROR(run.string(), "/config.json: no seq_len (not a train-policy run)");
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
-                        "supervised_only", "credit"})
+                        "supervised_only", "credit", "grid_logp", "warmup_floor"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -65,6 +66,14 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
               ", N " + std::to_string(get("num_samples", 256).get<int>());
     const Json credit = get("credit", nullptr);
     if (credit.is_string() && credit != "set") v.label += ", credit " + credit.get<std::string>();
+    const Json logp = get("grid_logp", nullptr);
+    if (logp.is_string() && logp != "global") v.label += ", " + logp.get<std::string>() + " grid log p";
+    const Json floor = get("warmup_floor", nullptr);
+    if (floor.is_number() && floor.get<double>() > 0) {
+      std::ostringstream f;
+      f << floor.get<double>();
+      v.label += ", warm-up floor " + f.str();
+    }
   }
   return v;
 }

@@ -1,0 +1,45 @@
+// The ablation table's variant labels, read from train-policy config files.
+#include "traqpoint/eval/ablation.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path WriteRun(const std::string& name, const Json& config) {
+  const fs::path dir = fs::temp_directory_path() / "traqpoint_ablation_label" / name;
+  fs::create_directories(dir);
+  std::ofstream(dir / "config.json") << config.dump();
+  return dir;
+}
+
+TEST(AblationVariant, LabelNamesTheRecipe) {
+  Json c = {{"seq_len", 5}, {"num_samples", 256}, {"reward", "track"}, {"rank_reward", true},
+            {"dist_reward", true}, {"supervised_only", false}, {"credit", "set"},
+            {"grid_logp", "global"}, {"warmup_floor", 0.0}};
+  EXPECT_EQ(ReadAblationVariant(WriteRun("paper", c)).label, "5 frames, track (rank+dist), N 256");
+  c["credit"] = "covisible";
+  c["grid_logp"] = "local";
+  c["warmup_floor"] = 0.5;
+  c["seq_len"] = 2;
+  c["dist_reward"] = false;
+  const auto v = ReadAblationVariant(WriteRun("recipe", c));
+  EXPECT_EQ(v.name, "recipe");
+  EXPECT_EQ(v.label,
+            "2 frames, track (rank), N 256, credit covisible, local grid log p, warm-up floor 0.5");
+  EXPECT_EQ(v.fields["grid_logp"], "local");
+  // Configs written before these options existed still read.
+  const auto old = ReadAblationVariant(
+      WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));
+  EXPECT_EQ(old.label, "5 frames, track (rank+dist), N 128");
+  EXPECT_THROW(ReadAblationVariant(WriteRun("stage1", {{"stage", "descriptor"}})), Error);
+}
+
+}  // namespace
+}  // namespace traqpoint
