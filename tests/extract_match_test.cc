@@ -152,3 +152,24 @@ TEST(Bench, MatchPrintsGflops) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(ModelInfo, ImageReportsTheLogitRangeAndKeypointCount) {
+  const fs::path dir = MakeImages("model_info_image");
+  const auto r = RunCli("model-info --model traqpoint-t --runs 0 --max-keypoints 50 --image " +
+                        (dir / "imgs" / "one.png").string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "(top-left 160x128): logits min")) << r.output;
+  const auto at = r.output.find("threshold 0): ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  const int n = std::stoi(r.output.substr(at + 14));
+  EXPECT_GT(n, 0);
+  EXPECT_LE(n, 50);
+  const auto bad = RunCli("model-info --model traqpoint-t --runs 0 --image " +
+                          (dir / "nope.png").string());
+  EXPECT_NE(bad.code, 0);
+  EXPECT_TRUE(Contains(bad.output, "nope.png")) << bad.output;
+}
+
+}  // namespace

@@ -1,11 +1,15 @@
-// `traqpoint model-info`: a model's config, parameter counts per branch and forward time.
+// `traqpoint model-info`: a model's config, parameter counts per branch and forward time;
+// with --image, the detector's logit range and keypoint count on that image (a collapsed or
+// over-smoothed policy shows as few keypoints).
 #include <torch/torch.h>
 
 #include <cstdio>
 #include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/cli/command.h"
+#include "traqpoint/features/traqpoint_extractor.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/runtime.h"
@@ -19,7 +23,37 @@ struct ModelInfoOptions {
   std::string size = "640x480";       // WxH of the timed input (rounded down to /32)
   int runs = 3;                       // timed runs after one warm-up (0 = no timing)
   bool sift = false;                  // also time OpenCV SIFT on a same-size image
+  std::string image;                  // report the detector's map on this image
+  int max_keypoints = 4096;           // top-k for the --image keypoint count
 };
+
+// Logit statistics and the number of keypoints the extractor keeps (top-k, threshold 0).
+void ReportImage(TraqPoint model, const ModelInfoOptions& o) {
+  const cv::Mat bgr = cv::imread(o.image, cv::IMREAD_COLOR);
+  if (bgr.empty()) THROW_USER_ERROR("--image: cannot read '", o.image, "'");
+  const int w = bgr.cols / 32 * 32, h = bgr.rows / 32 * 32;
+  if (w == 0 || h == 0) THROW_USER_ERROR("--image: '", o.image, "' is smaller than 32x32");
+  cv::Mat rgb;
+  cv::cvtColor(bgr(cv::Rect(0, 0, w, h)), rgb, cv::COLOR_BGR2RGB);
+  const auto x = torch::from_blob(rgb.data, {1, h, w, 3}, torch::kUInt8)
+                     .permute({0, 3, 1, 2})
+                     .to(torch::kFloat)
+                     .div(255);
+  torch::Tensor l;
+  {
+    torch::NoGradGuard no_grad;
+    l = model->DetectorLogits(x).flatten();
+  }
+  std::printf("detector on %s (top-left %dx%d): logits min %.4g median %.4g max %.4g (range %.4g)\n",
+              o.image.c_str(), w, h, l.min().item<double>(), l.median().item<double>(),
+              l.max().item<double>(), (l.max() - l.min()).item<double>());
+  ExtractorOptions eo;
+  eo.max_keypoints = o.max_keypoints;
+  TraqPointExtractor extractor(model, eo);
+  const Features f = extractor.Extract(bgr);
+  std::printf("keypoints on the whole image (top-k %d, threshold 0): %d\n", o.max_keypoints,
+              f.size());
+}
 
 // A textured grey image so that SIFT finds a realistic number of keypoints.
 cv::Mat TexturedImage(int w, int h) {
@@ -49,6 +83,7 @@ int Run(const ModelInfoOptions& o) {
   std::printf("    transformer     %12lld\n", (long long)CountParameters(*desc->transformer));
   std::printf("    matchability    %12lld\n",
               (long long)CountParameters(*desc->matchibility_head));
+  if (!o.image.empty()) ReportImage(model, o);
   if (o.runs <= 0) return 0;
   torch::NoGradGuard no_grad;
   auto img = torch::rand({1, 3, h, w});
@@ -96,6 +131,11 @@ TRAQPOINT_COMMAND("model-info", "Print a model's config, parameter counts and fo
                     app.add_option("--size", o->size, "Timed input size WxH (default 640x480)");
                     app.add_option("--runs", o->runs, "Timed runs, 0 = no timing (default 3)");
                     app.add_flag("--sift", o->sift, "Also time OpenCV SIFT at the same size");
+                    app.add_option("--image", o->image,
+                                   "Also print the detector's logit range and keypoint count "
+                                   "on this image");
+                    app.add_option("--max-keypoints", o->max_keypoints,
+                                   "Top-k for the --image keypoint count (default 4096)");
                     return [o]() { return Run(*o); };
                   });
 
