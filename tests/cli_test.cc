@@ -1,13 +1,21 @@
 // End-to-end tests of the `traqpoint` binary's command dispatch.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <string>
 
 #include "cli_runner.h"
 
 namespace {
 
+using traqpoint::testing::FreshTempDir;
 using traqpoint::testing::RunCli;
+
+size_t Count(const std::string& text, const std::string& what) {
+  size_t n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
 
 TEST(Cli, HelpListsCommands) {
   const auto r = RunCli("--help");
@@ -31,6 +39,21 @@ TEST(Cli, SubcommandHelp) {
   const auto r = RunCli("info --help");
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.output.find("--threads"), std::string::npos) << r.output;
+}
+
+TEST(Cli, QuietSilencesProgressBars) {
+  // .ci/run sets TRAQPOINT_QUIET for the whole suite; this test is about the flag alone.
+  ::unsetenv("TRAQPOINT_QUIET");
+  const auto dir = FreshTempDir("quiet");
+  const std::string args = " --scenes 1 --frames 3 --width 64 --height 48 --seed 1 --threads 1";
+  const auto loud = RunCli("make-scenes --out " + (dir / "a").string() + args);
+  ASSERT_EQ(loud.code, 0) << loud.output;
+  EXPECT_EQ(Count(loud.output, "100% 3/3"), 1u) << "the final line is printed once\n"
+                                                << loud.output;
+  const auto quiet = RunCli("make-scenes --out " + (dir / "b").string() + args + " --quiet");
+  ASSERT_EQ(quiet.code, 0) << quiet.output;
+  EXPECT_EQ(quiet.output.find("%"), std::string::npos) << quiet.output;
+  EXPECT_NE(quiet.output.find("wrote 1 scenes"), std::string::npos) << quiet.output;
 }
 
 }  // namespace

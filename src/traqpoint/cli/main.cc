@@ -7,6 +7,7 @@
 #include "traqpoint/cli/command.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/log.h"
+#include "traqpoint/util/progress.h"
 #include "traqpoint/util/runtime.h"
 
 namespace traqpoint::cli {
@@ -101,7 +102,10 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
-    if (g_quiet) SetLogLevel(LogLevel::kWarn);
+    if (g_quiet) {
+      SetLogLevel(LogLevel::kWarn);
+      SetProgressQuiet(true);
+    }
     SetNumThreads(g_threads);
     return run();
   } catch (const CLI::ParseError& e) {

@@ -3,11 +3,17 @@
 
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 
 namespace traqpoint {
+namespace {
+std::atomic<bool> g_progress_quiet{false};
+}  // namespace
+
+void SetProgressQuiet(bool quiet) { g_progress_quiet = quiet; }
 
 std::string FormatDuration(double s) {
   char buf[32];
@@ -25,7 +31,7 @@ std::string FormatDuration(double s) {
 ProgressBar::ProgressBar(std::string label, int64_t total, std::string unit)
     : label_(std::move(label)), unit_(std::move(unit)), total_(total) {
   tty_ = ::isatty(2);
-  quiet_ = std::getenv("TRAQPOINT_QUIET") != nullptr;
+  quiet_ = g_progress_quiet || std::getenv("TRAQPOINT_QUIET") != nullptr;
   start_ = last_draw_ = std::chrono::steady_clock::now();
   Draw(true);
 }
@@ -68,8 +74,11 @@ void ProgressBar::Draw(bool force) {
   } else {
     const int decile = int(frac * 10);
     if (!force && decile == last_decile_) return;
-    if (decile == last_decile_ && done_ != total_) return;
+    // A forced draw (Finish) repeats nothing: a line is printed once per decile, and the
+    // final one once.
+    if (decile == last_decile_ && (done_ != total_ || done_ == last_printed_)) return;
     last_decile_ = decile;
+    last_printed_ = done_;
     std::fprintf(stderr, "%s %3d%% %lld/%lld %.2f %s/s elapsed %s ETA %s %s\n", label_.c_str(),
                  int(frac * 100), (long long)done_, (long long)total_, rate, unit_.c_str(),
                  FormatDuration(elapsed).c_str(), FormatDuration(eta).c_str(),
