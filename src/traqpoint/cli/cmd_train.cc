@@ -86,10 +86,15 @@ TRAQPOINT_COMMAND(
                    "baseline: FAST-supervised detector, no RL");
       app.add_flag("--warmup-bce", o->warmup_bce, "BCE warm-up loss instead of MSE");
       app.add_option("--credit", o->credit,
-                     "REINFORCE credit: set (paper: R(A) x sum log p) | point (R_i minus the "
+                     "REINFORCE credit: set (paper: R(A) x sum log p) | set-loo (set reward, "
+                     "leave-one-out baseline over --set-samples action sets per sequence) | "
+                     "point (R_i minus the "
                      "batch mean, per sample) | point-mean (the same averaged over the samples) "
                      "| covisible (point-mean crediting only points that stay in some target's "
                      "view)")
+          ->capture_default_str();
+      app.add_option("--set-samples", o->set_samples,
+                     "action sets drawn per sequence with --credit set-loo (>= 2)")
           ->capture_default_str();
       app.add_option("--warmup-floor", o->warmup_floor,
                      "the FAST warm-up weight never drops below this (0 = the paper's 10 -> 0 "

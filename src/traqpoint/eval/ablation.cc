@@ -48,7 +48,8 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   if (!c.contains("seq_len"))
     THROW_USER_ERROR(run.string(), "/config.json: no seq_len (not a train-policy run)");
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
-                        "supervised_only", "credit", "grid_logp", "warmup_floor"})
+                        "supervised_only", "credit", "set_samples", "grid_logp",
+                        "warmup_floor"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -66,6 +67,9 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
               ", N " + std::to_string(get("num_samples", 256).get<int>());
     const Json credit = get("credit", nullptr);
     if (credit.is_string() && credit != "set") v.label += ", credit " + credit.get<std::string>();
+    const Json sets = get("set_samples", nullptr);
+    if (credit == "set-loo" && sets.is_number())
+      v.label += " x" + std::to_string(sets.get<int>());
     const Json logp = get("grid_logp", nullptr);
     if (logp.is_string() && logp != "global") v.label += ", " + logp.get<std::string>() + " grid log p";
     const Json floor = get("warmup_floor", nullptr);

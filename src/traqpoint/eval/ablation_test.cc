@@ -34,6 +34,9 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
   EXPECT_EQ(v.label,
             "2 frames, track (rank), N 256, credit covisible, local grid log p, warm-up floor 0.5");
   EXPECT_EQ(v.fields["grid_logp"], "local");
+  c = {{"seq_len", 5}, {"num_samples", 256}, {"credit", "set-loo"}, {"set_samples", 8}};
+  EXPECT_EQ(ReadAblationVariant(WriteRun("loo", c)).label,
+            "5 frames, track (rank+dist), N 256, credit set-loo x8");
   // Configs written before these options existed still read.
   const auto old = ReadAblationVariant(
       WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));

@@ -112,6 +112,18 @@ torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& lo
   return -(reward.detach().view({-1}) * log_probs.sum(1)).mean();
 }
 
+torch::Tensor LeaveOneOutReinforceLoss(const torch::Tensor& rewards,
+                                       const torch::Tensor& log_prob_sums) {
+  THROW_CHECK_EQ(rewards.dim(), 2, "set rewards must be [B,K]");
+  THROW_CHECK(rewards.sizes() == log_prob_sums.sizes(), "set rewards ", rewards.sizes(),
+              " and log-probability sums ", log_prob_sums.sizes(), " must match");
+  const int64_t k = rewards.size(1);
+  THROW_CHECK_GE(k, 2, "a leave-one-out baseline needs at least 2 sets per sequence");
+  const auto r = rewards.detach();
+  const auto others = (r.sum(1, true) - r) / double(k - 1);
+  return -((r - others) * log_prob_sums).mean();
+}
+
 torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Tensor& log_probs,
                                  bool mean_over_points, const torch::Tensor& mask) {
   THROW_CHECK_EQ(log_probs.dim(), 2, "log_probs must be [B,N]");

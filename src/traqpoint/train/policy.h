@@ -49,6 +49,13 @@ torch::Tensor SpatialEntropy(const torch::Tensor& policy, int grid = 16);
 // REINFORCE without baseline: -mean_b(R_b * sum_i log p_bi). reward [B] (no gradient),
 // log_probs [B,N].
 torch::Tensor ReinforceLoss(const torch::Tensor& reward, const torch::Tensor& log_probs);
+// Set credit with a leave-one-out baseline over K action sets drawn on the same sequence:
+// -mean_{b,k}((R_bk - mean_{k' != k} R_bk') * sum_i log p_bki). rewards [B,K] (no gradient),
+// log_prob_sums [B,K] (sum over the N samples of set k). The baseline removes what the K sets
+// share, the sequence's difficulty, so only the difference between sets drives the policy;
+// it is unbiased because a set's baseline does not depend on that set. K must be >= 2.
+torch::Tensor LeaveOneOutReinforceLoss(const torch::Tensor& rewards,
+                                       const torch::Tensor& log_prob_sums);
 // Per-sample credit: -mean_b sum_i (R_bi - mean(R)) log p_bi, R = per_point [B,N] (detached);
 // mean_over_points divides by N.
 // mask [B,N] bool (optional) keeps only the credited points: the baseline is the mean of R

@@ -129,6 +129,29 @@ TEST(Policy, ReinforceLossByHand) {
   EXPECT_NEAR(ReinforceLoss(reward, lp).item<double>(), 2.75, 1e-6);
 }
 
+TEST(Policy, LeaveOneOutReinforceLossByHand) {
+  // One sequence, three sets: R = [0.6, 0.4, 0.5]; baselines (mean of the others) [0.45,
+  // 0.55, 0.5] -> advantages [0.15, -0.15, 0].
+  const auto r = torch::tensor({0.6f, 0.4f, 0.5f}).view({1, 3});
+  auto s = torch::tensor({-10.f, -20.f, -30.f}).view({1, 3}).requires_grad_(true);
+  const auto loss = LeaveOneOutReinforceLoss(r, s);
+  EXPECT_NEAR(loss.item<double>(), -(0.15 * -10 + -0.15 * -20) / 3, 1e-5);
+  loss.backward();
+  EXPECT_NEAR(s.grad()[0][0].item<double>(), -0.05, 1e-6);
+  EXPECT_NEAR(s.grad()[0][1].item<double>(), 0.05, 1e-6);
+  EXPECT_NEAR(s.grad()[0][2].item<double>(), 0.0, 1e-6);
+  // What the sets of a sequence share (an easy and a hard sequence) gives no gradient; the
+  // baseline-free set loss would push every sample of the easy one up.
+  auto s2 = torch::tensor({-10.f, -20.f, -5.f, -7.f}).view({2, 2}).requires_grad_(true);
+  const auto shared = torch::tensor({0.9f, 0.9f, 0.1f, 0.1f}).view({2, 2});
+  LeaveOneOutReinforceLoss(shared, s2).backward();
+  EXPECT_EQ(s2.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_NE(ReinforceLoss(shared.select(1, 0), s2.detach()).item<double>(), 0.0);
+  EXPECT_THROW(LeaveOneOutReinforceLoss(r.narrow(1, 0, 1), s.detach().narrow(1, 0, 1)),
+               std::exception);
+  EXPECT_THROW(LeaveOneOutReinforceLoss(r, s.detach().view({3})), std::exception);
+}
+
 TEST(Policy, PointReinforceLossByHand) {
   // R = [[1, 0], [0.5, 0.5]], mean 0.5 -> advantages [[0.5, -0.5], [0, 0]].
   const auto r = torch::tensor({1.f, 0.f, 0.5f, 0.5f}).view({2, 2});

@@ -1,6 +1,8 @@
 // One stage-2 training step (see stage2.h).
 #include "traqpoint/train/stage2.h"
 
+#include <vector>
+
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/timer.h"
 
@@ -14,8 +16,10 @@ bool Stage2Options::Check() const {
               "--reward must be track or match, not ", reward_type);
   THROW_CHECK_GT(entropy_grid, 0, "entropy_grid");
   THROW_CHECK(credit == "set" || credit == "point" || credit == "point-mean" ||
-                  credit == "covisible",
-              "--credit must be set, point, point-mean or covisible, not ", credit);
+                  credit == "covisible" || credit == "set-loo",
+              "--credit must be set, set-loo, point, point-mean or covisible, not ", credit);
+  if (credit == "set-loo")
+    THROW_CHECK_GE(set_samples, 2, "--set-samples must be >= 2 with --credit set-loo");
   return true;
 }
 
@@ -42,21 +46,46 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
     res.seconds_reward = timer.Seconds();
     return res;
   }
-  const auto sample = HybridSample(ref_logits, o.sampler, gen);
   TrackRewardInputs in;
-  in.coords = sample.coords;
   in.depths = batch.depths;
   in.intrinsics = batch.intrinsics;
   in.target_from_ref = batch.target_from_ref;
   in.desc_maps = batch.desc_maps;
   in.logits = logits_all.detach();
-  const auto reward = o.reward_type == "match" ? ComputeMatchReward(in, o.reward)
-                                               : ComputeTrackReward(in, o.reward);
+  auto reward_of = [&](const PolicySample& s) {
+    in.coords = s.coords;
+    return o.reward_type == "match" ? ComputeMatchReward(in, o.reward)
+                                    : ComputeTrackReward(in, o.reward);
+  };
+  const auto sample = HybridSample(ref_logits, o.sampler, gen);
+  const auto reward = reward_of(sample);
+  // set-loo: further action sets on the same sequences (the network ran once; sampling and
+  // rewards are cheap), each credited against the mean of the others.
+  std::vector<torch::Tensor> set_rewards{reward.total.view({-1})};
+  std::vector<torch::Tensor> logp_sums{sample.log_probs.sum(1)};
+  double rank_sum = reward.mean_rank_part.mean().item<double>();
+  double dist_sum = reward.mean_dist_part.mean().item<double>();
+  double visible_sum = reward.visible_fraction;
+  if (o.credit == "set-loo") {
+    for (int k = 1; k < o.set_samples; ++k) {
+      const auto extra = HybridSample(ref_logits, o.sampler, gen);
+      const auto r = reward_of(extra);
+      set_rewards.push_back(r.total.view({-1}));
+      logp_sums.push_back(extra.log_probs.sum(1));
+      rank_sum += r.mean_rank_part.mean().item<double>();
+      dist_sum += r.mean_dist_part.mean().item<double>();
+      visible_sum += r.visible_fraction;
+    }
+  }
+  const auto all_rewards = torch::stack(set_rewards, 1);  // [B,K]
+  const double sets = double(set_rewards.size());
   res.seconds_reward = timer.Seconds();
   const auto policy = LogPolicy(ref_logits).exp();
   const auto ent = SpatialEntropy(policy, o.entropy_grid);
   torch::Tensor rl;
-  if (o.credit == "set") {
+  if (o.credit == "set-loo") {
+    rl = LeaveOneOutReinforceLoss(all_rewards, torch::stack(logp_sums, 1));
+  } else if (o.credit == "set") {
     rl = ReinforceLoss(reward.total, sample.log_probs);
   } else if (o.credit == "covisible") {
     // Only points that project into some target with consistent depth are credited: whether a
@@ -71,10 +100,10 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   res.loss = res.weights.rl * (rl - res.weights.entropy * ent) + res.weights.warmup * warm;
   res.rl_loss = rl.item<double>();
   res.entropy = ent.item<double>();
-  res.mean_reward = reward.total.mean().item<double>();
-  res.rank_part = reward.mean_rank_part.mean().item<double>();
-  res.dist_part = reward.mean_dist_part.mean().item<double>();
-  res.visible_fraction = reward.visible_fraction;
+  res.mean_reward = all_rewards.mean().item<double>();
+  res.rank_part = rank_sum / sets;
+  res.dist_part = dist_sum / sets;
+  res.visible_fraction = visible_sum / sets;
   return res;
 }
 

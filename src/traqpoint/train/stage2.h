@@ -27,7 +27,12 @@ struct Stage2Options {
   // N points instead of summed, so the entropy term keeps its weight whatever N is.
   // "covisible": point-mean over the points that project into at least one target inside the
   // image with consistent depth (baseline = their mean reward); the others get no credit.
+  // "set-loo": the paper's set reward, but `set_samples` action sets are drawn per sequence and
+  // each is credited with its R(A) minus the mean R of the other sets (leave-one-out
+  // baseline). Same objective as "set", far lower variance: without a baseline every sampled
+  // point is pushed up by R(A) ~ 0.5 while the signal is the small difference between sets.
   std::string credit = "set";
+  int set_samples = 4;             // action sets per sequence for "set-loo" (>= 2)
   int entropy_grid = 16;           // spatial entropy pooling grid
   bool Check() const;
 };

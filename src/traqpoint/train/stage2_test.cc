@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 
 #include "traqpoint/train/checkpoint.h"
@@ -97,6 +98,33 @@ TEST(Stage2, TwentyStepsRaiseTheMeanReward) {
   torch::optim::AdamW opt(det->parameters(), torch::optim::AdamWOptions(1e-2).weight_decay(1e-4));
   auto o = ToyOptions();
   o.schedule.warmup_fraction = 0;  // pure RL: the warm-up would pull towards FAST corners
+  const auto r = Train(det, opt, 0, 20, 20, o);
+  const double first = (r[0] + r[1] + r[2] + r[3]) / 4;
+  const double last = (r[16] + r[17] + r[18] + r[19]) / 4;
+  EXPECT_GT(last, first) << "mean reward did not rise: " << first << " -> " << last;
+}
+
+TEST(Stage2, LeaveOneOutSetCreditDrawsSeveralSetsAndRaisesTheMeanReward) {
+  torch::manual_seed(0);
+  TinyDetector det;
+  auto o = ToyOptions();
+  o.schedule.warmup_fraction = 0;
+  o.credit = "set-loo";
+  o.set_samples = 1;
+  EXPECT_THROW(o.Check(), std::exception);
+  o.set_samples = 4;
+  const auto batch = ToyBatch();
+  auto fn = [&](const torch::Tensor& x) { return det->forward(x); };
+  const auto one = Stage2Loss(fn, batch, 1, 20, o, StepGenerator(1, 1));
+  EXPECT_TRUE(std::isfinite(one.rl_loss));
+  one.loss.backward();
+  EXPECT_GT(det->c1->weight.grad().abs().sum().item<double>(), 0.0);
+  // Same generator state, different number of sets: the extra sets change the loss.
+  auto two = o;
+  two.set_samples = 2;
+  const auto other = Stage2Loss(fn, batch, 1, 20, two, StepGenerator(1, 1));
+  EXPECT_NE(other.rl_loss, one.rl_loss);
+  torch::optim::AdamW opt(det->parameters(), torch::optim::AdamWOptions(1e-2).weight_decay(1e-4));
   const auto r = Train(det, opt, 0, 20, 20, o);
   const double first = (r[0] + r[1] + r[2] + r[3]) / 4;
   const double last = (r[16] + r[17] + r[18] + r[19]) / 4;

@@ -506,6 +506,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.reward_type = o.reward;
   s.supervised_only = o.supervised_only;
   s.credit = o.credit;
+  s.set_samples = o.set_samples;
   s.warmup_bce = o.warmup_bce;
   s.schedule.warmup_floor = o.warmup_floor;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
@@ -578,6 +579,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"rank_patch", s2.reward.RankPatch(c.height)},
                  {"supervised_only", o.supervised_only},
                  {"credit", o.credit},
+                 {"set_samples", o.credit == "set-loo" ? o.set_samples : 1},
                  {"warmup", o.warmup_bce ? "bce" : "mse"},
                  {"warmup_floor", o.warmup_floor},
                  {"grid_logp", o.grid_logp},

@@ -57,7 +57,10 @@ struct TrainPolicyOptions {
   // generated validation scenes the policy collapses onto few points and pose AUC and AKTL
   // fall; docs/training.md), "point-mean" or "covisible" (point-mean over the points that
   // project into some target with consistent depth; the others get no credit).
+  // "set-loo": set credit with a leave-one-out baseline over `set_samples` action sets drawn
+  // per sequence (stage2.h).
   std::string credit = "set";
+  int set_samples = 4;
   bool warmup_bce = false;      // BCE warm-up instead of MSE
   double warmup_floor = 0.0;    // the warm-up weight never drops below this (0 = paper)
   // "global" (paper): every sample's log-probability from the global log-softmax; "local":
