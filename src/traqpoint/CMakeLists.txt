@@ -48,7 +48,8 @@ if(TRAQPOINT_BUILD_TESTS)
     add_dependencies(e2e_tests traqpoint)
     # The e2e tests share scratch folders under /tmp (e.g. a generated scene several training
     # tests reuse): one lock keeps them from running concurrently under ctest -j.
+    # Listing the tests loads libtorch; on a loaded machine that exceeds CMake's default 5 s.
     gtest_discover_tests(e2e_tests TEST_PREFIX "e2e/" DISCOVERY_MODE PRE_TEST
-                         PROPERTIES RESOURCE_LOCK traqpoint_e2e_tmp)
+                         DISCOVERY_TIMEOUT 60 PROPERTIES RESOURCE_LOCK traqpoint_e2e_tmp)
   endif()
 endif()
