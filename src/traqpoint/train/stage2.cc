@@ -57,28 +57,27 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
     return o.reward_type == "match" ? ComputeMatchReward(in, o.reward)
                                     : ComputeTrackReward(in, o.reward);
   };
-  const auto sample = HybridSample(ref_logits, o.sampler, gen);
-  const auto reward = reward_of(sample);
-  // set-loo: further action sets on the same sequences (the network ran once; sampling and
-  // rewards are cheap), each credited against the mean of the others.
-  std::vector<torch::Tensor> set_rewards{reward.total.view({-1})};
-  std::vector<torch::Tensor> logp_sums{sample.log_probs.sum(1)};
-  double rank_sum = reward.mean_rank_part.mean().item<double>();
-  double dist_sum = reward.mean_dist_part.mean().item<double>();
-  double visible_sum = reward.visible_fraction;
-  if (o.credit == "set-loo") {
-    for (int k = 1; k < o.set_samples; ++k) {
-      const auto extra = HybridSample(ref_logits, o.sampler, gen);
-      const auto r = reward_of(extra);
-      set_rewards.push_back(r.total.view({-1}));
-      logp_sums.push_back(extra.log_probs.sum(1));
-      rank_sum += r.mean_rank_part.mean().item<double>();
-      dist_sum += r.mean_dist_part.mean().item<double>();
-      visible_sum += r.visible_fraction;
-    }
+  // One action set per sequence; set-loo draws further sets on the same sequences (the
+  // network ran once; sampling and rewards are cheap), each credited against the others.
+  const int sets = o.credit == "set-loo" ? o.set_samples : 1;
+  std::vector<PolicySample> samples;
+  std::vector<TrackRewardResult> rewards;
+  for (int k = 0; k < sets; ++k) {
+    samples.push_back(HybridSample(ref_logits, o.sampler, gen));
+    rewards.push_back(reward_of(samples.back()));
+  }
+  const auto& sample = samples.front();
+  const auto& reward = rewards.front();
+  std::vector<torch::Tensor> set_rewards, logp_sums;
+  double rank_sum = 0, dist_sum = 0, visible_sum = 0;
+  for (int k = 0; k < sets; ++k) {
+    set_rewards.push_back(rewards[k].total.view({-1}));
+    logp_sums.push_back(samples[k].log_probs.sum(1));
+    rank_sum += rewards[k].mean_rank_part.mean().item<double>();
+    dist_sum += rewards[k].mean_dist_part.mean().item<double>();
+    visible_sum += rewards[k].visible_fraction;
   }
   const auto all_rewards = torch::stack(set_rewards, 1);  // [B,K]
-  const double sets = double(set_rewards.size());
   res.seconds_reward = timer.Seconds();
   const auto policy = LogPolicy(ref_logits).exp();
   const auto ent = SpatialEntropy(policy, o.entropy_grid);
