@@ -110,6 +110,19 @@ TRAQPOINT_COMMAND(
       app.add_option("--rank-patch", o->rank_patch,
                      "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")
           ->capture_default_str();
+      app.add_option("--reward-aggregation", o->reward_aggregation,
+                     "reference (R_i over the frames where the point is in view, a failed "
+                     "frame counting 0: the track term) | paper (R_i over the frames where it "
+                     "is visible)")
+          ->capture_default_str();
+      app.add_option("--bn", o->bn,
+                     "detector BatchNorm: sequence (train mode over each sequence's frames) | "
+                     "frozen (running statistics after the warm-up: RL sees the extraction map)")
+          ->capture_default_str();
+      app.add_option("--pretrain-steps", o->pretrain_steps,
+                     "steps of FAST supervision alone before the paper's schedule (which then "
+                     "runs over the remaining steps)")
+          ->capture_default_str();
       app.add_option("--desc-cache", o->desc_cache,
                      "folder caching the frozen descriptors on disk (per model and size)");
       return [o]() { return Report(TrainPolicy(*o), o->common, o->common.max_nan_steps); };

@@ -112,6 +112,38 @@ TEST(RlParity, RewardIntermediatesMatchFixture) {
   ExpectClose("total_reward", r.total, f.at("total_reward"), 1e-5);
 }
 
+TEST(RlParity, DefaultModeAggregatesAsTheReference) {
+  // The default mode (no parity quirks) must compute R_i and R(A) as the reference does.
+  // It differs from the reference only where a quirk applies: points without reference depth
+  // (the reference projects them from the camera centre; we count them as failing), depth
+  // read at round() instead of trunc(), and projections in the last half pixel. On every
+  // point with reference depth where those leave the in-view and visibility masks unchanged,
+  // R_i must be the fixture's.
+  SKIP_WITHOUT_FIXTURE();
+  const auto& f = Fixture();
+  RewardOptions o;
+  o.rank_patch = 64;
+  ASSERT_EQ(o.aggregation, "reference");
+  const auto r = ComputeTrackReward(FixtureInputs(f), o);
+  const auto fx_inb = f.at("frame_mask_boundary").to(torch::kBool);
+  const auto fx_vis = f.at("frame_rank_check_mask").to(torch::kBool);
+  const auto same = (r.in_bounds == fx_inb).all(1) & (r.visible == fx_vis).all(1) &
+                    r.ref_depth_valid;  // [B,N]
+  const int64_t n_same = same.sum().item<int64_t>();
+  // The fixture's depth maps have holes: 213 of its 512 points have reference depth, and 201
+  // of those keep their masks (the rest read depth at another pixel).
+  const int64_t n_valid = r.ref_depth_valid.sum().item<int64_t>();
+  EXPECT_GE(n_same, static_cast<int64_t>(0.9 * n_valid)) << n_same << " of " << n_valid;
+  ExpectClose("covisibility_count", r.count, f.at("covisibility_count"), 0, same);
+  ExpectClose("masked_R", r.per_point, f.at("masked_R"), 3.1e-4, same);
+  // R(A) over the same points: mean of R_i over those in view at least once.
+  const auto counted = same & (f.at("covisibility_count") > 0);
+  const auto n = counted.sum(1).to(torch::kDouble);
+  const auto ours = (r.per_point.to(torch::kDouble) * counted).sum(1) / n;
+  const auto theirs = (f.at("masked_R").to(torch::kDouble) * counted).sum(1) / n;
+  ExpectClose("R(A) over the shared points", ours, theirs, 3.1e-4);
+}
+
 TEST(RlParity, SamplerOutputsAreConsistent) {
   SKIP_WITHOUT_FIXTURE();
   const auto& f = Fixture();

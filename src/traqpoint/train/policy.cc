@@ -189,6 +189,7 @@ bool Stage2ScheduleOptions::Check() const {
   THROW_CHECK_GE(lambda0, 0.0);
   THROW_CHECK_GE(lambda1, 0.0);
   THROW_CHECK_GE(warmup_floor, 0.0);
+  THROW_CHECK_GE(pretrain_steps, 0, "pretrain_steps");
   return true;
 }
 
@@ -196,8 +197,16 @@ Stage2Weights Stage2WeightsAt(int64_t step, int64_t total_steps,
                               const Stage2ScheduleOptions& o) {
   o.Check();
   Stage2Weights wt;
+  if (step < o.pretrain_steps) {
+    wt.rl = 0.0;
+    wt.entropy = 0.0;
+    wt.warmup = o.warmup_weight0;
+    return wt;
+  }
+  step -= o.pretrain_steps;
+  total_steps = std::max<int64_t>(total_steps - o.pretrain_steps, 1);
   const double t = static_cast<double>(step);
-  const double total = std::max<int64_t>(total_steps, 1);
+  const double total = static_cast<double>(total_steps);
   wt.entropy = o.lambda0 - (o.lambda0 - o.lambda1) * std::min(1.0, t / total);
   const int64_t cutoff = static_cast<int64_t>(total_steps * o.warmup_fraction + 1e-9);
   if (step < cutoff) {
@@ -210,6 +219,12 @@ Stage2Weights Stage2WeightsAt(int64_t step, int64_t total_steps,
   }
   wt.warmup = std::max(wt.warmup, o.warmup_floor);
   return wt;
+}
+
+int64_t Stage2WarmupEnd(int64_t total_steps, const Stage2ScheduleOptions& o) {
+  o.Check();
+  const int64_t rest = std::max<int64_t>(total_steps - o.pretrain_steps, 1);
+  return o.pretrain_steps + static_cast<int64_t>(rest * o.warmup_fraction + 1e-9);
 }
 
 }  // namespace traqpoint

@@ -90,11 +90,19 @@ struct Stage2ScheduleOptions {
   // Warm-up weight never below this (0 = the paper's schedule). A floor keeps the detector
   // anchored to the FAST map while RL re-ranks it (a regulariser for short CPU runs).
   double warmup_floor = 0.0;
+  // Steps of FAST supervision alone (RL and entropy weights 0, warm-up weight warmup_weight0)
+  // before the paper's schedule starts; the schedule then runs over the remaining steps. The
+  // paper's warm-up alone does not take hold on a small batch: the RL gradient (norm 8-29)
+  // is clipped together with the warm-up's and drowns it.
+  int64_t pretrain_steps = 0;
   bool Check() const;
 };
 
 // warmup cutoff = floor(total_steps * warmup_fraction) (55000 -> 5500 as in the reference).
 Stage2Weights Stage2WeightsAt(int64_t step, int64_t total_steps,
                               const Stage2ScheduleOptions& options = {});
+// First step after the warm-up (pretrain steps + the decaying warm-up): from here on the
+// warm-up weight is the floor and the RL weight 1.
+int64_t Stage2WarmupEnd(int64_t total_steps, const Stage2ScheduleOptions& options = {});
 
 }  // namespace traqpoint

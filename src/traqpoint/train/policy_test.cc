@@ -259,5 +259,26 @@ TEST(Policy, WarmupFloorHoldsTheWarmupWeightAfterTheWarmup) {
   EXPECT_THROW(Stage2WeightsAt(50, 100, o), std::exception);
 }
 
+TEST(Policy, PretrainStepsRunTheWarmupAloneThenTheScheduleOnTheRest) {
+  Stage2ScheduleOptions o;
+  o.pretrain_steps = 20;
+  for (int64_t t : {0, 19}) {
+    const auto w = Stage2WeightsAt(t, 120, o);
+    EXPECT_DOUBLE_EQ(w.rl, 0.0);
+    EXPECT_DOUBLE_EQ(w.entropy, 0.0);
+    EXPECT_DOUBLE_EQ(w.warmup, 10.0);
+  }
+  // Then the paper's schedule over the remaining 100 steps: step 25 is its step 5.
+  EXPECT_NEAR(Stage2WeightsAt(25, 120, o).rl, 0.55, 1e-12);
+  EXPECT_NEAR(Stage2WeightsAt(25, 120, o).warmup, 5.0, 1e-12);
+  EXPECT_DOUBLE_EQ(Stage2WeightsAt(20, 120, o).entropy, 0.015);
+  EXPECT_NEAR(Stage2WeightsAt(70, 120, o).entropy, 0.010, 1e-12);
+  EXPECT_DOUBLE_EQ(Stage2WeightsAt(30, 120, o).warmup, 0.0);
+  EXPECT_EQ(Stage2WarmupEnd(120, o), 30);
+  EXPECT_EQ(Stage2WarmupEnd(100), 10);
+  o.pretrain_steps = -1;
+  EXPECT_THROW(Stage2WeightsAt(0, 100, o), std::exception);
+}
+
 }  // namespace
 }  // namespace traqpoint

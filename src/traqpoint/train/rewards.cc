@@ -17,6 +17,8 @@ bool RewardOptions::Check() const {
   THROW_CHECK(rank_floor >= 0 && rank_floor < 1, "rank_floor ", rank_floor);
   THROW_CHECK_GT(ratio_max, 0.0, "ratio_max");
   THROW_CHECK(use_rank || use_dist, "at least one of the rank and distinctiveness rewards");
+  THROW_CHECK(aggregation == "reference" || aggregation == "paper",
+              "--reward-aggregation must be reference or paper, not ", aggregation);
   return true;
 }
 
@@ -188,6 +190,8 @@ TargetPieces ComputeTarget(const TrackRewardInputs& in, const Shapes& s, int64_t
   p.depth_ok = (rel < o.depth_rel_thresh) | (p.target_depth <= 0) | ~ref_valid;
   p.tgt_n = F::normalize(SampleBilinear(in.desc_maps.select(1, t), p.uv, s.h, s.w),
                          F::NormalizeFuncOptions().dim(2));
+  // Without reference depth the projection is meaningless: a zero vector, like off-image.
+  if (!o.parity) p.tgt_n = p.tgt_n * ref_valid.unsqueeze(2).to(p.tgt_n.dtype());
   p.similarity = (ref_n * p.tgt_n).sum(2);
   p.desc_ok = p.similarity > o.desc_cos_thresh;
   p.visible = p.in_bounds & p.depth_ok & p.desc_ok;
@@ -195,19 +199,20 @@ TargetPieces ComputeTarget(const TrackRewardInputs& in, const Shapes& s, int64_t
   return p;
 }
 
+bool ReferenceAggregation(const RewardOptions& o) {
+  return o.parity || o.aggregation == "reference";
+}
+
 void Aggregate(const RewardOptions& o, TrackRewardResult* r) {
-  // R_i averages over the frames where the point is visible; the reference divides by the
-  // frames where it merely projects inside the image (its "covisibility count").
-  r->count = (o.parity ? r->in_bounds : r->visible).to(torch::kFloat).sum(1);
+  torch::Tensor in_view = r->in_bounds;
+  // Outside parity mode a point without reference depth has no real projection; it is a
+  // point the policy should not pick, so it is in view and failing in every target.
+  if (!o.parity) in_view = in_view | ~r->ref_depth_valid.unsqueeze(1);
+  r->count = (ReferenceAggregation(o) ? in_view : r->visible).to(torch::kFloat).sum(1);
   r->accumulated = r->frame_reward.sum(1);
-  const auto covis = r->count > 0;
-  r->per_point = (r->accumulated / r->count.clamp_min(1)) * covis;
-  torch::Tensor total;
-  if (o.mean_over_covisible) {
-    total = r->per_point.sum(1) / covis.sum(1).clamp_min(1).to(torch::kFloat);
-  } else {
-    total = r->per_point.mean(1);
-  }
+  r->counted = r->count > 0;
+  r->per_point = (r->accumulated / r->count.clamp_min(1)) * r->counted;
+  const auto total = r->per_point.sum(1) / r->counted.sum(1).clamp_min(1).to(torch::kFloat);
   r->total = total * o.w_track;
   const auto vis = r->visible.to(torch::kFloat);
   const auto nvis = vis.sum({1, 2}).clamp_min(1);
@@ -240,8 +245,11 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
     const auto p = ComputeTarget(fin, s, t, r.ref_points, r.ref_depth_valid, ref_n, o);
     const auto rk = RankReward(in.logits.select(1, t).to(torch::kFloat), p.uv, patch,
                                o.rank_floor, o.parity);
+    // Reference aggregation: all N projections are distractors (off-image and depth-less ones
+    // as zero vectors, distance 1); paper: the in-image ones only.
     const auto ra = DistinctivenessRatio(ref_n, p.tgt_n,
-                                         o.parity ? torch::Tensor() : p.in_bounds, !o.parity);
+                                         ReferenceAggregation(o) ? torch::Tensor() : p.in_bounds,
+                                         !o.parity);
     const auto visf = p.visible.to(torch::kFloat);
     torch::Tensor rank_score = rk.score * visf;
     torch::Tensor ratio_score = DistinctivenessScore(ra, o.ratio_max) * visf;

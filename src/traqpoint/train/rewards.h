@@ -20,14 +20,23 @@ struct RewardOptions {
   bool use_rank = true;           // ablation --no-rank-reward
   bool use_dist = true;           // ablation --no-dist-reward
   bool average_parts = false;     // paper: per-frame reward = mean of the parts; reference: sum
-  // Reference: R(A) = mean of R_i over points visible in at least one frame. false = mean over
-  // all N points (DESIGN.md wording).
-  bool mean_over_covisible = true;
+  // How the per-frame rewards become R_i and R(A).
+  // "reference" (default; the authors' calculate_advanced_rewardv2): R_i = sum of the frame
+  //   rewards / number of target frames where the point projects INSIDE the image, a frame
+  //   failing the depth or descriptor check contributing 0; R(A) = mean of R_i over the points
+  //   inside the image in at least one target; every one of the N projected target descriptors
+  //   is a ratio-test distractor (off-image ones sample to zero vectors). A point that stays in
+  //   view but stops matching is penalised: the track term. A point without reference depth
+  //   (sky) cannot be followed: it counts as in view and failing in every target.
+  // "paper" (the paper's formula): R_i = mean over the frames where the point is visible;
+  //   R(A) = mean over the points visible in at least one frame; only in-image projections
+  //   are distractors. A point matched in 1 of 4 frames scores like one matched in all 4.
+  std::string aggregation = "reference";
   double w_track = 1.0;           // scales R(A)
   // Reference quirks (parity mode only): points without reference depth are kept (they
   // project from the camera centre); out-of-image points stay ratio-test distractors; depth is
-  // read at trunc(u), trunc(v); the rank cell index is not clamped (wraps / throws); R_i divides
-  // by the number of frames where the point projects inside the image, not where it is visible.
+  // read at trunc(u), trunc(v); the rank cell index is not clamped (wraps / throws); in bounds
+  // means u < W rather than u <= W - 1. Parity mode always aggregates as "reference".
   bool parity = false;
 
   bool Check() const;  // throws naming the bad field
@@ -99,9 +108,10 @@ struct TrackRewardResult {
   torch::Tensor in_bounds, target_depth, depth_ok, similarity, desc_ok, visible;
   torch::Tensor proj_logit, cell, rank_count, rank, rank_score, ratio, ratio_score;
   torch::Tensor frame_reward;     // [B,T,N]
-  torch::Tensor count;            // [B,N] frames in which the point is visible (parity: in bounds)
+  torch::Tensor count;            // [B,N] frames R_i divides by (reference: in view; paper: visible)
   torch::Tensor accumulated;      // [B,N] sum of frame rewards
-  torch::Tensor per_point;        // [B,N] R_i (0 if never visible)
+  torch::Tensor per_point;        // [B,N] R_i (0 where count is 0)
+  torch::Tensor counted;          // [B,N] bool: the point enters R(A) (count > 0)
   torch::Tensor total;            // [B] R(A) * w_track
   torch::Tensor mean_rank_part;   // [B] mean rank score over visible (point, frame)
   torch::Tensor mean_dist_part;   // [B] mean distinctiveness score over visible (point, frame)

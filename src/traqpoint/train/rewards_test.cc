@@ -112,21 +112,72 @@ TEST(Rewards, TrackAggregationByHand) {
   EXPECT_NEAR(r.frame_reward[0][1][0].item<double>(), 1.0, 1e-6);
   EXPECT_NEAR(r.per_point[0][0].item<double>(), 1.1875, 1e-6);
   EXPECT_NEAR(r.per_point[0][2].item<double>(), 1.375, 1e-6);
+  // Default (reference) aggregation: point 1 is in view in both targets and fails both, point
+  // 3 has no reference depth; both enter R(A) with 0.
   EXPECT_EQ(r.per_point[0][1].item<double>(), 0.0);
-  EXPECT_NEAR(r.total.item<double>(), (1.1875 + 1.375) / 2, 1e-6);
-  o.mean_over_covisible = false;
-  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), 2.5625 / 4, 1e-6);
-  o.mean_over_covisible = true;
+  EXPECT_TRUE(r.counted.all().item<bool>());
+  EXPECT_NEAR(r.count[0][2].item<double>(), 1.0, 1e-9);  // in view in target 2 only
+  EXPECT_NEAR(r.total.item<double>(), (1.1875 + 1.375) / 4, 1e-6);
   o.use_rank = false;
-  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), 2.0 / 4, 1e-6);
   o.use_rank = true;
   o.use_dist = false;
-  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), (0.1875 + 0.375) / 2,
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), (0.1875 + 0.375) / 4,
               1e-6);
   o.use_dist = true;
   o.average_parts = true;
-  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), (1.1875 + 1.375) / 4,
+  EXPECT_NEAR(ComputeTrackReward(ToyInputs(), o).total.item<double>(), (1.1875 + 1.375) / 8,
               1e-6);
+  // The paper's formula: R(A) over the points visible at least once (0 and 2).
+  o.average_parts = false;
+  o.aggregation = "paper";
+  r = ComputeTrackReward(ToyInputs(), o);
+  EXPECT_NEAR(r.total.item<double>(), (1.1875 + 1.375) / 2, 1e-6);
+  EXPECT_FALSE(r.counted[0][1].item<bool>());
+  o.aggregation = "mean";
+  EXPECT_THROW(ComputeTrackReward(ToyInputs(), o), std::exception);
+}
+
+// Reference + 4 targets on a 5x5 image, every target shifted by one pixel (t = (0.2,0,0) at
+// depth 2, f = 10). Point A (1,1) passes in all 4 targets; point B (1,3) is in view in all 4
+// but its target depth is wrong in targets 2-4; point C (4,2) leaves the image in all 4.
+// Constant logits give rank 0 and identical descriptors ratio 0, so a visible frame earns 1.
+TrackRewardInputs TrackTermInputs() {
+  TrackRewardInputs in;
+  in.coords = Uv({1, 1, 1, 3, 4, 2});
+  auto depths = torch::full({1, 5, 5, 5}, 2.f);
+  for (int t = 2; t <= 4; ++t) depths[0][t][3][2] = 3.f;
+  in.depths = depths;
+  auto K = torch::tensor({10.f, 0.f, 2.f, 0.f, 10.f, 2.f, 0.f, 0.f, 1.f}).view({1, 1, 3, 3});
+  in.intrinsics = K.expand({1, 5, 3, 3}).contiguous();
+  auto T = torch::eye(4).view({1, 1, 4, 4}).repeat({1, 4, 1, 1});
+  T.select(3, 3).select(2, 0).fill_(0.2f);
+  in.target_from_ref = T;
+  auto desc = torch::zeros({1, 5, 2, 5, 5});
+  desc.select(2, 0).fill_(1.f);
+  in.desc_maps = desc;
+  in.logits = torch::zeros({1, 5, 1, 5, 5});
+  return in;
+}
+
+TEST(Rewards, ReferenceAggregationPenalisesAPointThatStopsMatching) {
+  RewardOptions o;
+  o.rank_patch = 2;
+  const auto r = ComputeTrackReward(TrackTermInputs(), o);
+  ASSERT_TRUE(r.in_bounds.select(2, 1).all().item<bool>());
+  ASSERT_FALSE(r.in_bounds.select(2, 2).any().item<bool>());
+  EXPECT_EQ(r.visible.select(2, 1).sum().item<int64_t>(), 1);
+  EXPECT_NEAR(r.per_point[0][0].item<double>(), 1.0, 1e-6);
+  // In view in 4 frames, passing in 1: a quarter of A's reward.
+  EXPECT_NEAR(r.per_point[0][1].item<double>(), 0.25, 1e-6);
+  // Never in view: left out of R(A).
+  EXPECT_FALSE(r.counted[0][2].item<bool>());
+  EXPECT_NEAR(r.total.item<double>(), (1.0 + 0.25) / 2, 1e-6);
+  // The paper's formula cannot tell B from A.
+  o.aggregation = "paper";
+  const auto p = ComputeTrackReward(TrackTermInputs(), o);
+  EXPECT_NEAR(p.per_point[0][1].item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(p.total.item<double>(), 1.0, 1e-6);
 }
 
 TEST(Rewards, ParityModeKeepsPointsWithoutReferenceDepth) {
@@ -153,7 +204,10 @@ TEST(Rewards, MatchRewardUsesTheFirstTargetOnly) {
   const auto r = ComputeMatchReward(ToyInputs(), o);
   ASSERT_EQ(r.frame_reward.size(1), 1);
   EXPECT_NEAR(r.per_point[0][0].item<double>(), 1.0, 1e-6);
-  EXPECT_NEAR(r.total.item<double>(), 1.0, 1e-6);
+  // In view in target 1: point 0 (matches), point 1 (fails depth), point 3 (no depth).
+  EXPECT_NEAR(r.total.item<double>(), 1.0 / 3, 1e-6);
+  o.aggregation = "paper";
+  EXPECT_NEAR(ComputeMatchReward(ToyInputs(), o).total.item<double>(), 1.0, 1e-6);
 }
 
 TEST(Rewards, RankPatchScalesWithResolution) {

@@ -70,6 +70,10 @@ void RunLog::Plot() const {
       {"curves_reward.png", "reward", {"mean_reward", "rank_part", "dist_part",
                                        "visible_fraction", "positive_prob"}, false},
       {"curves_entropy.png", "policy entropy", {"entropy"}, false},
+      {"curves_detector.png", "detector map (reference frame, eval mode)",
+       {"logit_range", "bn_train_eval_rank_corr"}, false},
+      {"curves_keypoints.png", "keypoints kept (top-4096)", {"keypoints", "keypoints_score_0.5"},
+       false},
       {"curves_lr.png", "learning rate", {"lr"}, true},
       {"curves_step_time.png", "step time (s)", {"step_time"}, false},
   };

@@ -32,8 +32,20 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   const int64_t h = batch.images.size(3), w = batch.images.size(4);
   Stage2StepResult res;
   Timer timer;
-  const auto logits_all = logits_fn(batch.images.reshape({b * f, 3, h, w})).view({b, f, 1, h, w});
-  const auto ref_logits = logits_all.select(1, 0);  // [B,1,H,W], carries the gradient
+  torch::Tensor logits_all, ref_logits;  // [B,F,1,H,W] and [B,1,H,W] (with gradient)
+  if (o.frozen_bn) {
+    ref_logits = logits_fn(batch.images.select(1, 0));
+    torch::Tensor targets;
+    {
+      torch::NoGradGuard no_grad;
+      targets = logits_fn(batch.images.slice(1, 1).reshape({b * (f - 1), 3, h, w}));
+    }
+    logits_all = torch::cat({ref_logits.detach().unsqueeze(1), targets.view({b, f - 1, 1, h, w})},
+                            1);
+  } else {
+    logits_all = logits_fn(batch.images.reshape({b * f, 3, h, w})).view({b, f, 1, h, w});
+    ref_logits = logits_all.select(1, 0);
+  }
   res.seconds_forward = timer.Seconds();
   timer.Reset();
   res.weights = Stage2WeightsAt(step, total_steps, o.schedule);

@@ -34,6 +34,11 @@ struct Stage2Options {
   std::string credit = "set";
   int set_samples = 4;             // action sets per sequence for "set-loo" (>= 2)
   int entropy_grid = 16;           // spatial entropy pooling grid
+  // The detector's BatchNorm uses its running statistics (eval mode), so a frame's logits do
+  // not depend on the other frames of the forward: the reference frame is run with gradient
+  // and the targets without (the map RL optimises is the map extraction uses; 1/5 of the
+  // backward). false: all frames in one train-mode forward, as the reference.
+  bool frozen_bn = false;
   bool Check() const;
 };
 

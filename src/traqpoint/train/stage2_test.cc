@@ -76,6 +76,35 @@ TEST(Stage2, LossCombinesTheTermsWithTheSchedule) {
   EXPECT_NEAR(s.loss.item<double>(), 10.0 * s.warmup_loss, 1e-6);
 }
 
+TEST(Stage2, FrozenBatchNormRunsTheTargetsWithoutGradientAndChangesNothingElse) {
+  // With a detector whose output does not depend on the other images of the batch, running
+  // the reference with gradient and the targets without gives the same loss and gradient.
+  torch::manual_seed(0);
+  TinyDetector det;
+  const auto batch = ToyBatch();
+  auto o = ToyOptions();
+  std::vector<int64_t> grad_frames;
+  auto fn = [&](const torch::Tensor& x) {
+    if (torch::GradMode::is_enabled()) grad_frames.push_back(x.size(0));
+    return det->forward(x);
+  };
+  const auto joint = Stage2Loss(fn, batch, 5, 20, o, StepGenerator(1, 1));
+  joint.loss.backward();
+  const auto g_joint = det->c1->weight.grad().clone();
+  det->zero_grad();
+  EXPECT_EQ(grad_frames, std::vector<int64_t>({6}));  // 2 sequences x 3 frames
+  grad_frames.clear();
+  o.frozen_bn = true;
+  const auto split = Stage2Loss(fn, batch, 5, 20, o, StepGenerator(1, 1));
+  split.loss.backward();
+  EXPECT_EQ(grad_frames, std::vector<int64_t>({2}));  // the reference frames only
+  EXPECT_NEAR(split.loss.item<double>(), joint.loss.item<double>(),
+              1e-5 * std::abs(joint.loss.item<double>()));
+  EXPECT_NEAR(split.mean_reward, joint.mean_reward, 1e-6);
+  EXPECT_LT((det->c1->weight.grad() - g_joint).abs().max().item<double>(),
+            1e-4 * g_joint.abs().max().item<double>() + 1e-7);
+}
+
 std::vector<double> Train(TinyDetector det, torch::optim::Optimizer& opt, int64_t from,
                           int64_t to, int64_t total, const Stage2Options& o) {
   const auto batch = ToyBatch();

@@ -15,6 +15,7 @@
 
 #include "traqpoint/data/loader.h"
 #include "traqpoint/data/sequences.h"
+#include "traqpoint/features/detect.h"
 #include "traqpoint/geometry/camera.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/train/checkpoint.h"
@@ -78,6 +79,16 @@ bool TrainPolicyOptions::Check() const {
   if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
   if (grid_logp != "global" && grid_logp != "local") {
     THROW_USER_ERROR("--grid-logp must be global or local, got ", grid_logp);
+  }
+  if (reward_aggregation != "reference" && reward_aggregation != "paper") {
+    THROW_USER_ERROR("--reward-aggregation must be reference or paper, got ",
+                     reward_aggregation);
+  }
+  if (bn != "sequence" && bn != "frozen") {
+    THROW_USER_ERROR("--bn must be sequence or frozen, got ", bn);
+  }
+  if (pretrain_steps < 0 || pretrain_steps >= common.steps) {
+    THROW_USER_ERROR("--pretrain-steps must be in [0, --steps), got ", pretrain_steps);
   }
   return true;
 }
@@ -275,6 +286,8 @@ class Loop {
 
   int64_t start() const { return start_; }
   void BeginStep() { optimizer_->zero_grad(); }
+  // Values measured at this step only (not averaged over the interval), for the next row.
+  void SetSnapshot(std::map<std::string, double> values) { snapshot_ = std::move(values); }
   TraqPoint& model() { return model_; }
 
   // After the local backward passes: agree on skipping, sum gradients, clip, update.
@@ -367,6 +380,8 @@ class Loop {
     row["step_time"] = interval_seconds_ / std::max<int64_t>(interval_steps_, 1);
     row["nan_steps"] = nan_total_;
     row["skipped_in_interval"] = interval_nan_;
+    for (const auto& [k, v] : snapshot_) row[k] = v;
+    snapshot_.clear();
     last_row_ = row;
     log_->AddRow(row);
     sums_.clear();
@@ -382,7 +397,7 @@ class Loop {
   std::unique_ptr<RunLog> log_;
   int64_t start_ = 0, nan_total_ = 0, nan_in_row_ = 0;
   double lr_ = 0;
-  std::map<std::string, double> sums_;
+  std::map<std::string, double> sums_, snapshot_;
   int64_t interval_ok_ = 0, interval_steps_ = 0, interval_nan_ = 0;
   double interval_seconds_ = 0, grad_norm_sum_ = 0;
   Json last_row_ = Json::object();
@@ -503,6 +518,8 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.reward.use_rank = !o.no_rank_reward;
   s.reward.use_dist = !o.no_dist_reward;
   s.reward.rank_patch = o.rank_patch;
+  s.reward.aggregation = o.reward_aggregation;
+  s.schedule.pretrain_steps = o.pretrain_steps;
   s.reward_type = o.reward;
   s.supervised_only = o.supervised_only;
   s.credit = o.credit;
@@ -515,6 +532,65 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.entropy_grid = g;
   s.Check();
   return s;
+}
+
+void SetBatchNormTraining(torch::nn::Module& module, bool training) {
+  for (auto& sub : module.modules(/*include_self=*/false)) {
+    if (auto* bn = sub->as<torch::nn::BatchNorm2dImpl>()) bn->train(training);
+  }
+}
+
+// Spearman rank correlation of two tensors with the same number of values.
+double RankCorrelation(const torch::Tensor& a, const torch::Tensor& b) {
+  auto ranks = [](const torch::Tensor& x) {
+    const auto order = x.flatten().argsort();
+    auto r = torch::empty_like(order);
+    r.index_put_({order}, torch::arange(order.numel(), order.options()));
+    auto d = r.to(torch::kDouble);
+    return d - d.mean();
+  };
+  const auto ra = ranks(a), rb = ranks(b);
+  return ((ra * rb).sum() / (ra.norm() * rb.norm()).clamp_min(1e-12)).item<double>();
+}
+
+// The detector map on a sequence's reference frame, as `model-info --image` reports it: logit
+// range and keypoints kept (top-k, threshold 0, and above score 0.5), and the rank correlation
+// between its logits with train-mode BatchNorm over the sequence and with the running
+// statistics that extraction uses. frames [F,3,H,W].
+std::map<std::string, double> DetectorDiagnostics(TraqPoint model, const torch::Tensor& frames,
+                                                  int max_keypoints = 4096) {
+  THROW_CHECK(frames.dim() == 4 && frames.size(1) == 3, "frames must be [F,3,H,W]");
+  torch::NoGradGuard no_grad;
+  auto& det = *model->detector();
+  const bool was_training = det.is_training();
+  const int64_t h = frames.size(2), w = frames.size(3);
+  auto logits = [&](const torch::Tensor& x) {
+    return CropTo(model->DetectorLogits(PadTo32(x)), h, w);
+  };
+  // Train-mode BatchNorm over the sequence, as RL sees the map without frozen statistics;
+  // the running statistics it updates are put back.
+  std::vector<torch::Tensor> saved;
+  for (auto& b : det.buffers()) saved.push_back(b.clone());
+  det.train();
+  const auto train_logits = logits(frames).select(0, 0);
+  size_t j = 0;
+  for (auto& b : det.buffers()) b.copy_(saved[j++]);
+  det.eval();
+  const auto eval_logits = logits(frames.slice(0, 0, 1));  // [1,1,H,W], as extraction runs
+  det.train(was_training);
+  const auto flat = eval_logits.flatten();
+  DetectOptions d;
+  d.top_k = max_keypoints;
+  const Detections k = SoftDetect(torch::sigmoid(eval_logits), d);
+  std::map<std::string, double> m;
+  m["logit_min"] = flat.min().item<double>();
+  m["logit_median"] = flat.median().item<double>();
+  m["logit_max"] = flat.max().item<double>();
+  m["logit_range"] = m["logit_max"] - m["logit_min"];
+  m["keypoints"] = k.valid.sum().item<double>();
+  m["keypoints_score_0.5"] = (k.valid & (k.scores > 0.5)).sum().item<double>();
+  m["bn_train_eval_rank_corr"] = RankCorrelation(train_logits, eval_logits);
+  return m;
 }
 
 void CheckIndexFits(const TrainingIndex& index, bool sequences, int seq_len,
@@ -566,6 +642,9 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   }
   model->FreezeDescriptor(true);
   const Stage2Options s2 = MakeStage2Options(o, c.height, c.width);
+  Stage2Options s2_frozen = s2;
+  s2_frozen.frozen_bn = true;
+  const int64_t warmup_end = Stage2WarmupEnd(c.steps, s2.schedule);
   Json config = {{"stage", "policy"},
                  {"common", CommonJson(c)},
                  {"seq_len", o.seq_len},
@@ -584,6 +663,9 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"warmup_floor", o.warmup_floor},
                  {"grid_logp", o.grid_logp},
                  {"reset_detector", o.reset_detector},
+                 {"reward_aggregation", o.reward_aggregation},
+                 {"bn", o.bn},
+                 {"pretrain_steps", o.pretrain_steps},
                  {"model", model->config().ToJson()}};
   Loop loop(c, config, model, model->detector()->parameters(), &dist);
   DescriptorCache cache(model, &clean, o.desc_cache, c.height, c.width);
@@ -601,18 +683,22 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
     loop.BeginStep();
     model->train();
     model->descriptor()->eval();  // frozen: no dropout, no BatchNorm statistics updates
+    const bool frozen_bn = o.bn == "frozen" && step >= warmup_end;
+    if (frozen_bn) SetBatchNormTraining(*model->detector(), false);
     // Keep the detector's BatchNorm statistics so a skipped step leaves no trace.
     std::vector<torch::Tensor> saved;
     for (auto& b : model->detector()->buffers()) saved.push_back(b.clone());
     std::map<std::string, double> m;
     bool bad = false;
+    torch::Tensor first_frames;  // [F,3,H,W] of this rank's first sequence, for diagnostics
     for (int i = 0; i < local; ++i) {
       const int g = dist.rank() * local + i;  // index in the global batch
       Stage2Batch sb = SequenceBatch(batch.samples[g], c.height, c.width);
       sb.desc_maps = cache.Get(batch.samples[g]).unsqueeze(0);
+      if (i == 0) first_frames = sb.images.select(0, 0);
       // One sequence per forward pass: BatchNorm sees the same frames whatever the number
       // of ranks, so 1 x batch 2 equals 2 x batch 1.
-      Stage2StepResult r = Stage2Loss(logits_fn, sb, step, c.steps, s2,
+      Stage2StepResult r = Stage2Loss(logits_fn, sb, step, c.steps, frozen_bn ? s2_frozen : s2,
                                       StepGenerator(Mix(c.seed, g), step));
       torch::Tensor loss = r.loss / c.batch;
       if (DebugNan(c, step)) loss = loss * std::numeric_limits<float>::quiet_NaN();
@@ -658,6 +744,11 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
         if (k == "forward_s" || k == "reward_s") v /= dist.world_size();
         if (k == "w_rl" || k == "w_warmup" || k == "entropy_weight") v /= dist.world_size();
       }
+    }
+    const bool log_step = (step + 1) % c.log_every == 0 || step + 1 == c.steps;
+    if (log_step && dist.is_main() && first_frames.defined()) {
+      // The detector as extraction sees it (model-info --image): flat or collapsed maps show.
+      loop.SetSnapshot(DetectorDiagnostics(model, first_frames));
     }
     loop.EndStep(step, m, ok, timer.Seconds());
     if (c.debug_exit_at_step == step + 1) std::_Exit(137);

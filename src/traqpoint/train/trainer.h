@@ -70,6 +70,14 @@ struct TrainPolicyOptions {
   // of keeping the --init model's: a new policy on top of a trained descriptor.
   bool reset_detector = false;
   int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
+  // "reference" (R_i over the frames where the point is in view, failures 0) | "paper"
+  // (R_i over the frames where it is visible); RewardOptions::aggregation.
+  std::string reward_aggregation = "reference";
+  // "sequence": train-mode BatchNorm over the 5 frames of each sequence for the whole run;
+  // "frozen": train mode during the warm-up, then the running statistics (eval mode), so RL
+  // optimises the map extraction computes.
+  std::string bn = "sequence";
+  int64_t pretrain_steps = 0;   // FAST supervision alone before the paper's schedule
   std::string desc_cache;       // optional folder caching the frozen descriptors on disk
   bool Check() const;
 };
