@@ -1,28 +1,33 @@
 #!/usr/bin/env bash
-# Trains the shipped CPU model and the paper's Table 6 at small scale, then evaluates every
-# variant beside SIFT and ORB. Every step resumes: rerun the script after a kill and it
-# continues where it stopped (finished runs are skipped, killed ones --resume).
+# Trains the paper's Table 6 at small scale, several seeds per variant, then evaluates every
+# run beside SIFT and ORB and reports the mean ± standard deviation over seeds. Every step
+# resumes: rerun the script after a kill and it continues where it stopped (finished runs
+# are skipped, killed ones --resume).
 #
 #   scripts/ablation.sh WORK_DIR [SHARED_DATA_DIR]
 #
-# WORK_DIR receives scenes/, runs/ and eval/ (gigabytes of frames: keep it out of the repo).
-# SHARED_DATA_DIR (e.g. ../shared/data) adds KITTI and ScanNet-sample evaluations.
-# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (800),
-# S2_FLAGS (stage-2 flags shared by every variant: the recipe), PARALLEL (2 stage-2 runs at
-# once, 1 thread each), VARIANTS (default: all below), S1_MODEL (a model whose descriptor is
-# used instead of training stage 1, e.g. models/traqpoint-s.tqp: stage 2 freezes the
-# descriptor and --reset-detector restores the detector stage 1 started from, so this is the
-# same as the runs/s1 that trained it).
+# WORK_DIR receives scenes/, runs/<variant>_s<seed>/ and eval/ (gigabytes of frames: keep it
+# out of the repo). SHARED_DATA_DIR (e.g. ../shared/data) adds KITTI and ScanNet-sample
+# evaluations. The tables: WORK_DIR/eval/seeds_{heldout,kitti,scannet}/summary.md.
+# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (600),
+# S2_BATCH (16 sequences per update), S2_FLAGS (stage-2 flags shared by every variant: the
+# recipe; default "--bn frozen --pretrain-steps 120"), SEEDS (default "0 1 2"), PARALLEL
+# (2 stage-2 runs at once, 1 thread each), VARIANTS (default "full no_rl pairwise match"),
+# S1_MODEL (a model whose descriptor is used instead of training stage 1, e.g.
+# models/traqpoint-s.tqp: stage 2 freezes the descriptor and --reset-detector gives every
+# seed its own fresh detector).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
 shared="${2:-}"
 bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 s1_steps="${S1_STEPS:-2000}"
-s2_steps="${S2_STEPS:-800}"
+s2_steps="${S2_STEPS:-600}"
+s2_batch="${S2_BATCH:-16}"
+seeds="${SEEDS:-0 1 2}"
 parallel="${PARALLEL:-2}"
-variants="${VARIANTS:-full no_rl pairwise match no_rank no_dist credit_point}"
-s2_flags="${S2_FLAGS:-}"
+variants="${VARIANTS:-full no_rl pairwise match}"
+s2_flags="${S2_FLAGS:---bn frozen --pretrain-steps 120}"
 s1_model="${S1_MODEL:-$work/runs/s1/model.tqp}"
 
 # 1. Data: training scenes (seed 0), held-out scenes (seed 1000) for the evaluation.
@@ -66,40 +71,52 @@ flags_of() {
   esac
 }
 running=0
+names=()
 for v in $variants; do
   flags="$(flags_of "$v")"
   # "paper" and "credit_point" are the paper's estimator and plain per-point credit: they
   # do not take the shared recipe.
   recipe="$s2_flags"
   case "$v" in paper|credit_point) recipe="" ;; esac
-  # shellcheck disable=SC2086
-  train "$work/runs/$v" train-policy --data "$work/scenes/train" --init "$s1_model" \
-    --reset-detector --steps "$s2_steps" --batch 2 --lr 5e-4 --lr-min 1e-5 --log-every 20 \
-    --ckpt-every 50 --desc-cache "$work/desc_cache" --seed 0 --threads 1 --workers 1 --quiet \
-    $recipe $flags \
-    > "$work/runs/$v.log" 2>&1 &
-  running=$((running + 1))
-  if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi
+  for seed in $seeds; do
+    name="${v}_s${seed}"
+    names+=("$name")
+    mkdir -p "$work/runs"
+    # shellcheck disable=SC2086
+    train "$work/runs/$name" train-policy --data "$work/scenes/train" --init "$s1_model" \
+      --reset-detector --steps "$s2_steps" --batch "$s2_batch" --lr 5e-4 --lr-min 1e-5 \
+      --log-every 20 --ckpt-every 50 --desc-cache "$work/desc_cache" --seed "$seed" \
+      --threads 1 --workers 1 --quiet $recipe $flags \
+      > "$work/runs/$name.log" 2>&1 &
+    running=$((running + 1))
+    if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi
+  done
 done
 wait
 
-# 4. The table: held-out generated sequences (AKTL, ATE/MTE) and pairs (pose AUC).
+# 4. Held-out generated sequences (AKTL, ATE/MTE) and pairs (pose AUC), every run at once.
 runs=()
-for v in $variants; do runs+=("$work/runs/$v"); done
+for n in "${names[@]}"; do runs+=("$work/runs/$n"); done
 "$bin" eval ablation --runs "${runs[@]}" --scenes "$work/scenes/heldout" \
   --out "$work/eval/ablation" --quiet
+"$bin" eval seeds "$work/eval/ablation" --metrics aktl,ate,mte,auc@5,auc@10,auc@20 \
+  --out "$work/eval/seeds_heldout" --quiet
 
 # 5. Data nobody here made: KITTI 00 frames 100-119 and the ScanNet sample.
 if [ -n "$shared" ]; then
   methods="sift,orb"
-  for v in $variants; do methods="$methods,$v=$work/runs/$v/model.tqp"; done
+  for n in "${names[@]}"; do methods="$methods,$n=$work/runs/$n/model.tqp"; done
   kitti="$shared/kitti_00_100-119"
   "$bin" eval vo --layout kitti --images "$kitti/images" --poses "$kitti/KITTI_00_gt.txt" \
     --fx 718.856 --fy 718.856 --cx 607.1928 --cy 185.2157 --methods "$methods" \
     --score-threshold 0 --out "$work/eval/kitti_vo" --quiet
+  "$bin" eval seeds "$work/eval/kitti_vo" --metrics aktl,ate,mte \
+    --out "$work/eval/seeds_kitti" --quiet
   scannet="$shared/scannet_sample"
   "$bin" eval pose --pairs "$scannet/scannet_sample_pairs_with_gt.txt" \
     --images "$scannet/scannet_sample_images" --dataset scannet --methods "$methods" \
     --out "$work/eval/scannet" --quiet
+  "$bin" eval seeds "$work/eval/scannet" --metrics auc@5,auc@10,auc@20 \
+    --out "$work/eval/seeds_scannet" --quiet
 fi
 echo "done: $work/eval"

@@ -4,6 +4,7 @@
 
 #include "traqpoint/cli/command.h"
 #include "traqpoint/eval/ablation.h"
+#include "traqpoint/eval/seeds.h"
 #include "traqpoint/eval/homography_benchmark.h"
 #include "traqpoint/eval/localize_benchmark.h"
 #include "traqpoint/eval/pose_benchmark.h"
@@ -205,6 +206,21 @@ std::function<int()> SetupAblation(CLI::App& app) {
   };
 }
 
+std::function<int()> SetupSeeds(CLI::App& app) {
+  auto o = std::make_shared<SeedsOptions>();
+  auto metrics = std::make_shared<std::string>("");
+  app.add_option("summaries", o->summaries,
+                 "summary.json files (or their folders) of eval ablation / vo / pose / ...")
+      ->required();
+  app.add_option("--metrics", *metrics, "Comma-separated table columns (default: all)");
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, metrics]() {
+    if (!metrics->empty()) o->metrics = SplitMethods(*metrics);
+    RunSeeds(*o);
+    return PrintSummary(o->out);
+  };
+}
+
 TRAQPOINT_COMMAND("eval pose", "Relative-pose benchmark (AUC@5/10/20) for several methods",
                   SetupPose);
 TRAQPOINT_COMMAND("eval homography", "Homography benchmark (HPatches layout or one pair + H file)",
@@ -219,6 +235,9 @@ TRAQPOINT_COMMAND("eval ablation",
                   "Paper Table 6 at small scale: stage-2 run folders vs baselines on held-out "
                   "scenes (AKTL, ATE, pose AUC)",
                   SetupAblation);
+TRAQPOINT_COMMAND("eval seeds",
+                  "Mean ± std over seeds: merges summary.json files, runs NAME_sK grouped as NAME",
+                  SetupSeeds);
 
 }  // namespace
 }  // namespace traqpoint::cli

@@ -49,7 +49,8 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     THROW_USER_ERROR(run.string(), "/config.json: no seq_len (not a train-policy run)");
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
                         "supervised_only", "credit", "set_samples", "grid_logp",
-                        "warmup_floor"})
+                        "warmup_floor", "reward_aggregation", "bn", "pretrain_steps",
+                        "rank_patch"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -78,7 +79,15 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
       f << floor.get<double>();
       v.label += ", warm-up floor " + f.str();
     }
+    const Json agg = get("reward_aggregation", nullptr);
+    if (agg.is_string() && agg != "reference") v.label += ", " + agg.get<std::string>() + " R_i";
   }
+  // Shared by the RL variants and the supervised baseline.
+  const Json bn = get("bn", nullptr);
+  if (bn.is_string() && bn != "sequence") v.label += ", " + bn.get<std::string>() + " BN";
+  const Json pre = get("pretrain_steps", nullptr);
+  if (pre.is_number() && pre.get<int64_t>() > 0)
+    v.label += ", pretrain " + std::to_string(pre.get<int64_t>());
   return v;
 }
 

@@ -37,6 +37,14 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
   c = {{"seq_len", 5}, {"num_samples", 256}, {"credit", "set-loo"}, {"set_samples", 8}};
   EXPECT_EQ(ReadAblationVariant(WriteRun("loo", c)).label,
             "5 frames, track (rank+dist), N 256, credit set-loo x8");
+  c = {{"seq_len", 5}, {"num_samples", 256}, {"reward_aggregation", "paper"}, {"bn", "frozen"},
+       {"pretrain_steps", 120}};
+  EXPECT_EQ(ReadAblationVariant(WriteRun("agg", c)).label,
+            "5 frames, track (rank+dist), N 256, paper R_i, frozen BN, pretrain 120");
+  c = {{"seq_len", 5}, {"supervised_only", true}, {"bn", "frozen"}, {"pretrain_steps", 120},
+       {"reward_aggregation", "reference"}};
+  EXPECT_EQ(ReadAblationVariant(WriteRun("sup", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120");
   // Configs written before these options existed still read.
   const auto old = ReadAblationVariant(
       WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));
