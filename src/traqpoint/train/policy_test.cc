@@ -80,6 +80,36 @@ TEST(Policy, LocalGridLogProbsAreThoseOfTheCellDraw) {
   EXPECT_EQ(g.slice(1, 4, 12).abs().sum().item<double>(), 0.0);
 }
 
+TEST(Policy, GlobalGridLogProbsPullEveryCellToEqualMassUnderAConstantReward) {
+  // The paper's estimator reads a grid sample's log-probability from the global softmax, but
+  // draws it from its cell's softmax. With a constant reward R (no baseline) the gradient of
+  // R * sum log p over a cell is then R * (1 - N_grid * P(cell)) for every draw: a textured
+  // cell holding more than 1/N_grid of the mass is pushed down and a flat one (sky) up, until
+  // all cells hold equal mass. This is the flat map. With the cell's log-softmax the cell sums
+  // are 0 (the score function of the distribution actually sampled), and a baseline that
+  // removes the constant part of R removes the pull as well.
+  const auto logits = torch::zeros({1, 1, 8, 16});
+  logits.slice(3, 0, 8).fill_(2.0);  // left cell: 64 e^2 / (64 e^2 + 64) = 0.881 of the mass
+  const double p_left = std::exp(2.0) / (std::exp(2.0) + 1.0);
+  HybridSamplerOptions o;
+  o.grid_cell = 8;
+  o.num_global = 0;
+  for (bool local : {false, true}) {
+    o.local_grid_logp = local;
+    for (int draw = 0; draw < 3; ++draw) {
+      const auto l = logits.clone().set_requires_grad(true);
+      const auto s = HybridSample(l, o, at::detail::createCPUGenerator(11 + draw));
+      ReinforceLoss(torch::ones({1}), s.log_probs).backward();  // -R sum log p, R = 1
+      const auto g = l.grad()[0][0];
+      const double left = g.slice(1, 0, 8).sum().item<double>();
+      const double right = g.slice(1, 8, 16).sum().item<double>();
+      // Descent moves mass from the left cell to the right one (global), or not at all.
+      EXPECT_NEAR(left, local ? 0.0 : 2 * p_left - 1, 1e-5) << "draw " << draw;
+      EXPECT_NEAR(right, local ? 0.0 : 1 - 2 * p_left, 1e-5) << "draw " << draw;
+    }
+  }
+}
+
 TEST(Policy, HybridSamplerPicksThePeakOfEachCell) {
   auto logits = torch::zeros({1, 1, 4, 4});
   logits[0][0][1][0] = 60;  // cell 0
