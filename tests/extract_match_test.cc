@@ -172,4 +172,20 @@ TEST(ModelInfo, ImageReportsTheLogitRangeAndKeypointCount) {
   EXPECT_TRUE(Contains(bad.output, "nope.png")) << bad.output;
 }
 
+TEST(ModelInfo, BnFramesReportTheTrainEvalRankCorrelation) {
+  const fs::path dir = MakeImages("model_info_bn");
+  const std::string one = (dir / "imgs" / "one.png").string();
+  const std::string two = (dir / "imgs" / "b" / "two.jpg").string();
+  const auto r = RunCli("model-info --model traqpoint-t --runs 0 --bn-frames " + one + " " + two);
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto at = r.output.find("eval-mode logits ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  const double corr = std::stod(r.output.substr(at + 17));
+  EXPECT_GE(corr, -1.0);
+  EXPECT_LE(corr, 1.0);
+  const auto single = RunCli("model-info --model traqpoint-t --runs 0 --bn-frames " + one);
+  EXPECT_NE(single.code, 0);
+  EXPECT_TRUE(Contains(single.output, "--bn-frames")) << single.output;
+}
+
 }  // namespace

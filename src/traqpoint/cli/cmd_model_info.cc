@@ -11,6 +11,7 @@
 #include "traqpoint/cli/command.h"
 #include "traqpoint/features/traqpoint_extractor.h"
 #include "traqpoint/model/model_io.h"
+#include "traqpoint/train/stage2.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/runtime.h"
 #include "traqpoint/util/timer.h"
@@ -24,6 +25,7 @@ struct ModelInfoOptions {
   int runs = 3;                       // timed runs after one warm-up (0 = no timing)
   bool sift = false;                  // also time OpenCV SIFT on a same-size image
   std::string image;                  // report the detector's map on this image
+  std::vector<std::string> bn_frames; // a sequence: train- vs eval-mode BatchNorm correlation
   int max_keypoints = 4096;           // top-k for the --image keypoint count
 };
 
@@ -55,6 +57,44 @@ void ReportImage(TraqPoint model, const ModelInfoOptions& o) {
               f.size());
 }
 
+torch::Tensor ReadRgb(const std::string& path, int w, int h, const char* flag) {
+  const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
+  if (bgr.empty()) THROW_USER_ERROR(flag, ": cannot read '", path, "'");
+  cv::Mat rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  if (w > 0) cv::resize(rgb, rgb, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  return torch::from_blob(rgb.data, {1, rgb.rows, rgb.cols, 3}, torch::kUInt8)
+      .permute({0, 3, 1, 2})
+      .to(torch::kFloat)
+      .div(255);
+}
+
+// The reference frame's logits with train-mode BatchNorm over the whole sequence (what stage 2
+// with --bn sequence optimises) against eval mode (what extraction computes).
+void ReportBatchNorm(TraqPoint model, const ModelInfoOptions& o) {
+  if (o.bn_frames.size() < 2) THROW_USER_ERROR("--bn-frames needs at least 2 images");
+  const cv::Mat first = cv::imread(o.bn_frames[0], cv::IMREAD_COLOR);
+  if (first.empty()) THROW_USER_ERROR("--bn-frames: cannot read '", o.bn_frames[0], "'");
+  const int w = first.cols / 32 * 32, h = first.rows / 32 * 32;
+  if (w == 0 || h == 0) THROW_USER_ERROR("--bn-frames: '", o.bn_frames[0], "' is below 32x32");
+  std::vector<torch::Tensor> frames;
+  for (const auto& f : o.bn_frames) frames.push_back(ReadRgb(f, w, h, "--bn-frames"));
+  const auto batch = torch::cat(frames);
+  torch::NoGradGuard no_grad;
+  auto& det = *model->detector();
+  std::vector<torch::Tensor> saved;
+  for (auto& b : det.buffers()) saved.push_back(b.clone());
+  det.train();
+  const auto train_logits = model->DetectorLogits(batch).select(0, 0);
+  size_t j = 0;
+  for (auto& b : det.buffers()) b.copy_(saved[j++]);
+  det.eval();
+  const auto eval_logits = model->DetectorLogits(batch.slice(0, 0, 1)).select(0, 0);
+  std::printf("BatchNorm over %zu frames (%dx%d): Spearman rank correlation of the reference "
+              "frame's train- and eval-mode logits %.4f\n",
+              o.bn_frames.size(), w, h, RankCorrelation(train_logits, eval_logits));
+}
+
 // A textured grey image so that SIFT finds a realistic number of keypoints.
 cv::Mat TexturedImage(int w, int h) {
   cv::Mat img(h, w, CV_8UC1);
@@ -84,6 +124,7 @@ int Run(const ModelInfoOptions& o) {
   std::printf("    matchability    %12lld\n",
               (long long)CountParameters(*desc->matchibility_head));
   if (!o.image.empty()) ReportImage(model, o);
+  if (!o.bn_frames.empty()) ReportBatchNorm(model, o);
   if (o.runs <= 0) return 0;
   torch::NoGradGuard no_grad;
   auto img = torch::rand({1, 3, h, w});
@@ -134,6 +175,10 @@ TRAQPOINT_COMMAND("model-info", "Print a model's config, parameter counts and fo
                     app.add_option("--image", o->image,
                                    "Also print the detector's logit range and keypoint count "
                                    "on this image");
+                    app.add_option("--bn-frames", o->bn_frames,
+                                   "Frames of a sequence (reference first): rank correlation "
+                                   "of the reference's logits with train-mode BatchNorm over "
+                                   "them vs eval mode");
                     app.add_option("--max-keypoints", o->max_keypoints,
                                    "Top-k for the --image keypoint count (default 4096)");
                     return [o]() { return Run(*o); };

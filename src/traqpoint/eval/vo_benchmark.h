@@ -24,7 +24,12 @@ struct VoBenchmarkOptions {
   std::vector<std::string> methods{"sift"};
   std::string matcher;  // VO matches: "" = each method's default matcher
   int max_keypoints = 4096;
-  float score_threshold = 0.5f;  // TraqPoint detection threshold for VO (reference value)
+  // TraqPoint detection threshold. 0 = top-k only, as every other command. The reference's VO
+  // uses 0.5, but a policy's logits are shift-invariant under its softmax, so the absolute
+  // sigmoid level is not trained: the shipped model's scores stay below 0.5 (its FAST warm-up
+  // regresses a blurred corner map and under-fits the peaks), and 0.5 left 2.75 keypoints
+  // per KITTI frame.
+  float score_threshold = 0.0f;
   TrackerOptions tracker;
   VoOptions vo;
   std::filesystem::path out;

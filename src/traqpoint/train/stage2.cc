@@ -23,6 +23,19 @@ bool Stage2Options::Check() const {
   return true;
 }
 
+double RankCorrelation(const torch::Tensor& a, const torch::Tensor& b) {
+  THROW_CHECK_EQ(a.numel(), b.numel(), "RankCorrelation: sizes differ");
+  auto ranks = [](const torch::Tensor& x) {
+    const auto order = x.flatten().argsort();
+    auto r = torch::empty_like(order);
+    r.index_put_({order}, torch::arange(order.numel(), order.options()));
+    auto d = r.to(torch::kDouble);
+    return d - d.mean();
+  };
+  const auto ra = ranks(a), rb = ranks(b);
+  return ((ra * rb).sum() / (ra.norm() * rb.norm()).clamp_min(1e-12)).item<double>();
+}
+
 Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch, int64_t step,
                             int64_t total_steps, const Stage2Options& o,
                             c10::optional<at::Generator> gen) {

@@ -68,6 +68,10 @@ struct Stage2StepResult {
 // training-mode BatchNorm sees them together, as in the reference).
 using LogitsFn = std::function<torch::Tensor(const torch::Tensor&)>;
 
+// Spearman rank correlation of two tensors with the same number of values (ties broken by
+// position): how far train-mode BatchNorm reorders a detector map against eval mode.
+double RankCorrelation(const torch::Tensor& a, const torch::Tensor& b);
+
 Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch, int64_t step,
                             int64_t total_steps, const Stage2Options& options,
                             c10::optional<at::Generator> gen = c10::nullopt);

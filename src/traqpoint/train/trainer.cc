@@ -540,19 +540,6 @@ void SetBatchNormTraining(torch::nn::Module& module, bool training) {
   }
 }
 
-// Spearman rank correlation of two tensors with the same number of values.
-double RankCorrelation(const torch::Tensor& a, const torch::Tensor& b) {
-  auto ranks = [](const torch::Tensor& x) {
-    const auto order = x.flatten().argsort();
-    auto r = torch::empty_like(order);
-    r.index_put_({order}, torch::arange(order.numel(), order.options()));
-    auto d = r.to(torch::kDouble);
-    return d - d.mean();
-  };
-  const auto ra = ranks(a), rb = ranks(b);
-  return ((ra * rb).sum() / (ra.norm() * rb.norm()).clamp_min(1e-12)).item<double>();
-}
-
 // The detector map on a sequence's reference frame, as `model-info --image` reports it: logit
 // range and keypoints kept (top-k, threshold 0, and above score 0.5), and the rank correlation
 // between its logits with train-mode BatchNorm over the sequence and with the running
