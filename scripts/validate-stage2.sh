@@ -4,19 +4,23 @@
 # the ablation's budget, then evaluates them side by side (AKTL, ATE/MTE, pose AUC).
 #
 #   scripts/validate-stage2.sh WORK_DIR NAME="FLAGS" [NAME="FLAGS" ...]
-#   e.g. scripts/validate-stage2.sh /work set="" covisible_local="--credit covisible --grid-logp local"
+#   e.g. scripts/validate-stage2.sh /work no_rl="--supervised-only" loo4="--credit set-loo --set-samples 4"
 #
 # WORK_DIR receives scenes/{train,val}, val_runs/NAME and val_eval/. Every run resumes.
 # Environment: TRAQPOINT_BIN, S1_MODEL (default models/traqpoint-s.tqp: its descriptor is
-# stage 1's and --reset-detector restores stage 1's initial detector), S2_STEPS (800),
-# PARALLEL (2 runs at once, 1 thread each), VAL_OUT (default WORK_DIR/val_eval/candidates).
+# stage 1's and --reset-detector restores stage 1's initial detector), S2_STEPS (600),
+# S2_BATCH (16), S2_FLAGS (flags every candidate shares; default the session-5 recipe
+# "--bn frozen --pretrain-steps 120"), PARALLEL (2 runs at once, 1 thread each), VAL_OUT
+# (default WORK_DIR/val_eval/candidates).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
 shift
 bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 s1_model="${S1_MODEL:-$root/models/traqpoint-s.tqp}"
-s2_steps="${S2_STEPS:-800}"
+s2_steps="${S2_STEPS:-600}"
+s2_batch="${S2_BATCH:-16}"
+s2_flags="${S2_FLAGS:---bn frozen --pretrain-steps 120}"
 parallel="${PARALLEL:-2}"
 
 [ -f "$work/scenes/train/manifest.json" ] ||
@@ -39,9 +43,9 @@ for spec in "$@"; do
   mkdir -p "$work/val_runs"
   # shellcheck disable=SC2086
   "$bin" train-policy --data "$work/scenes/train" --init "$s1_model" --reset-detector \
-    --out "$out" --steps "$s2_steps" --batch 2 --lr 5e-4 --lr-min 1e-5 --log-every 20 \
-    --ckpt-every 50 --desc-cache "$work/desc_cache" --seed 0 --threads 1 --workers 1 --quiet \
-    $resume $flags > "$out.log" 2>&1 &
+    --out "$out" --steps "$s2_steps" --batch "$s2_batch" --lr 5e-4 --lr-min 1e-5 \
+    --log-every 20 --ckpt-every 50 --desc-cache "$work/desc_cache" --seed 0 --threads 1 \
+    --workers 1 --quiet $resume $s2_flags $flags > "$out.log" 2>&1 &
   running=$((running + 1))
   if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi
 done

@@ -79,6 +79,12 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
       f << floor.get<double>();
       v.label += ", warm-up floor " + f.str();
     }
+    // The rank patch is recorded in px; the default is 60 px at 480 px scaled with the height.
+    const Json patch = get("rank_patch", nullptr);
+    if (patch.is_number() && c.contains("common") && c["common"].contains("height")) {
+      const long def = std::lround(60.0 * c["common"]["height"].get<double>() / 480.0);
+      if (patch.get<long>() != def) v.label += ", rank patch " + std::to_string(patch.get<long>());
+    }
     const Json agg = get("reward_aggregation", nullptr);
     if (agg.is_string() && agg != "reference") v.label += ", " + agg.get<std::string>() + " R_i";
   }

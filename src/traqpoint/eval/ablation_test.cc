@@ -41,6 +41,11 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
        {"pretrain_steps", 120}};
   EXPECT_EQ(ReadAblationVariant(WriteRun("agg", c)).label,
             "5 frames, track (rank+dist), N 256, paper R_i, frozen BN, pretrain 120");
+  c = {{"seq_len", 5}, {"num_samples", 256}, {"rank_patch", 5}, {"common", {{"height", 240}}}};
+  EXPECT_EQ(ReadAblationVariant(WriteRun("p5", c)).label,
+            "5 frames, track (rank+dist), N 256, rank patch 5");
+  c["rank_patch"] = 30;  // the default at 240 px
+  EXPECT_EQ(ReadAblationVariant(WriteRun("p30", c)).label, "5 frames, track (rank+dist), N 256");
   c = {{"seq_len", 5}, {"supervised_only", true}, {"bn", "frozen"}, {"pretrain_steps", 120},
        {"reward_aggregation", "reference"}};
   EXPECT_EQ(ReadAblationVariant(WriteRun("sup", c)).label,
