@@ -10,6 +10,7 @@
 
 #include "traqpoint/cli/command.h"
 #include "traqpoint/features/traqpoint_extractor.h"
+#include "traqpoint/model/bn_check.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/train/stage2.h"
 #include "traqpoint/util/check.h"
@@ -79,20 +80,10 @@ void ReportBatchNorm(TraqPoint model, const ModelInfoOptions& o) {
   if (w == 0 || h == 0) THROW_USER_ERROR("--bn-frames: '", o.bn_frames[0], "' is below 32x32");
   std::vector<torch::Tensor> frames;
   for (const auto& f : o.bn_frames) frames.push_back(ReadRgb(f, w, h, "--bn-frames"));
-  const auto batch = torch::cat(frames);
-  torch::NoGradGuard no_grad;
-  auto& det = *model->detector();
-  std::vector<torch::Tensor> saved;
-  for (auto& b : det.buffers()) saved.push_back(b.clone());
-  det.train();
-  const auto train_logits = model->DetectorLogits(batch).select(0, 0);
-  size_t j = 0;
-  for (auto& b : det.buffers()) b.copy_(saved[j++]);
-  det.eval();
-  const auto eval_logits = model->DetectorLogits(batch.slice(0, 0, 1)).select(0, 0);
+  const TrainEvalLogits l = DetectorLogitsTrainAndEval(model, torch::cat(frames));
   std::printf("BatchNorm over %zu frames (%dx%d): Spearman rank correlation of the reference "
               "frame's train- and eval-mode logits %.4f\n",
-              o.bn_frames.size(), w, h, RankCorrelation(train_logits, eval_logits));
+              o.bn_frames.size(), w, h, RankCorrelation(l.train, l.eval));
 }
 
 // A textured grey image so that SIFT finds a realistic number of keypoints.

@@ -17,6 +17,7 @@
 #include "traqpoint/data/sequences.h"
 #include "traqpoint/features/detect.h"
 #include "traqpoint/geometry/camera.h"
+#include "traqpoint/model/bn_check.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/train/checkpoint.h"
 #include "traqpoint/train/descriptor_loss.h"
@@ -548,23 +549,10 @@ std::map<std::string, double> DetectorDiagnostics(TraqPoint model, const torch::
                                                   int max_keypoints = 4096) {
   THROW_CHECK(frames.dim() == 4 && frames.size(1) == 3, "frames must be [F,3,H,W]");
   torch::NoGradGuard no_grad;
-  auto& det = *model->detector();
-  const bool was_training = det.is_training();
   const int64_t h = frames.size(2), w = frames.size(3);
-  auto logits = [&](const torch::Tensor& x) {
-    return CropTo(model->DetectorLogits(PadTo32(x)), h, w);
-  };
-  // Train-mode BatchNorm over the sequence, as RL sees the map without frozen statistics;
-  // the running statistics it updates are put back.
-  std::vector<torch::Tensor> saved;
-  for (auto& b : det.buffers()) saved.push_back(b.clone());
-  det.train();
-  const auto train_logits = logits(frames).select(0, 0);
-  size_t j = 0;
-  for (auto& b : det.buffers()) b.copy_(saved[j++]);
-  det.eval();
-  const auto eval_logits = logits(frames.slice(0, 0, 1));  // [1,1,H,W], as extraction runs
-  det.train(was_training);
+  const TrainEvalLogits l = DetectorLogitsTrainAndEval(model, PadTo32(frames));
+  const auto train_logits = CropTo(l.train, h, w);
+  const auto eval_logits = CropTo(l.eval, h, w);  // [1,1,H,W], as extraction runs
   const auto flat = eval_logits.flatten();
   DetectOptions d;
   d.top_k = max_keypoints;
