@@ -82,6 +82,40 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
   return f;
 }
 
+cv::Mat TraqPointExtractor::DescribeAt(const cv::Mat& image, const cv::Mat& keypoints) {
+  if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
+  if (keypoints.empty()) return cv::Mat(0, descriptor_dim(), CV_32F);
+  if (keypoints.type() != CV_32F || keypoints.cols != 2)
+    THROW_USER_ERROR("keypoints must be [N,2] float32, got ", keypoints.rows, "x",
+                     keypoints.cols, " of type ", keypoints.type());
+  c10::InferenceMode inference;
+  float sx = 1, sy = 1;
+  const cv::Mat resized = ResizeLongSide(image, options_.resize, &sx, &sy);
+  torch::Tensor x = ImageToTensor(resized);
+  const int w = resized.cols, h = resized.rows;
+  int nw = 0, nh = 0;
+  RoundedSize(w, h, 32, &nw, &nh);
+  if (nw != w || nh != h) x = torch::upsample_bilinear2d(x, {nh, nw}, false);
+  const DenseOutput dense = model_->Describe(x, /*with_matchability=*/false);
+  // Inverse of Extract's mapping: original -> resized -> network pixels.
+  torch::Tensor p =
+      torch::from_blob(const_cast<float*>(keypoints.ptr<float>()), {keypoints.rows, 2},
+                       torch::kFloat)
+          .clone();
+  if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
+  torch::Tensor sample_at;
+  if (options_.reference_coordinate_quirk) {
+    const auto net = p / torch::tensor({float(nw) / float(nw - 1) * (float(w) / float(nw)),
+                                        float(nh) / float(nh - 1) * (float(h) / float(nh))});
+    sample_at = net * torch::tensor({float(nw) / float(nw - 1), float(nh) / float(nh - 1)});
+  } else {
+    sample_at = (p + 0.5f) * torch::tensor({float(nw) / float(w), float(nh) / float(h)}) - 0.5f;
+  }
+  const torch::Tensor d =
+      SampleDescriptors(dense.descriptors, sample_at.unsqueeze(0), nw, nh)[0].contiguous();
+  return cv::Mat(int(d.size(0)), int(d.size(1)), CV_32F, d.data_ptr<float>()).clone();
+}
+
 std::unique_ptr<Extractor> CreateTraqPointExtractor(const ExtractorOptions& options) {
   options.Check();
   return std::make_unique<TraqPointExtractor>(ResolveModel(options.model), options);
