@@ -9,6 +9,7 @@
 #include <string>
 
 #include "cli_runner.h"
+#include "traqpoint/features/test_images.h"
 
 namespace {
 
@@ -16,19 +17,7 @@ namespace fs = std::filesystem;
 using traqpoint::testing::FreshTempDir;
 using traqpoint::testing::RunCli;
 
-cv::Mat Textured(int w, int h, int seed) {
-  cv::Mat img(h, w, CV_8UC3, cv::Scalar(90, 120, 150));
-  cv::RNG rng(seed);
-  for (int i = 0; i < 120; ++i) {
-    const cv::Point p(rng.uniform(0, w), rng.uniform(0, h));
-    const cv::Scalar c(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256));
-    if (i % 2)
-      cv::circle(img, p, rng.uniform(3, 15), c, -1);
-    else
-      cv::rectangle(img, p, p + cv::Point(rng.uniform(4, 25), rng.uniform(4, 25)), c, -1);
-  }
-  return img;
-}
+cv::Mat Textured(int w, int h, int seed) { return traqpoint::testing::ShapesImage(w, h, seed); }
 
 // Writes a small image folder: a/one.png, a/b/two.jpg.
 fs::path MakeImages(const std::string& name) {

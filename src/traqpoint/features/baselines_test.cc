@@ -5,6 +5,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "traqpoint/features/test_images.h"
+
 namespace traqpoint {
 namespace {
 
@@ -13,15 +15,7 @@ cv::Mat TestImage(int w, int h) {
   cv::Mat img(h, w, CV_8UC3);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) img.at<cv::Vec3b>(y, x) = cv::Vec3b(x % 256, y % 256, 128);
-  cv::RNG rng(7);
-  for (int i = 0; i < 150; ++i) {
-    const cv::Point p(rng.uniform(0, w), rng.uniform(0, h));
-    const cv::Scalar c(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256));
-    if (i % 2)
-      cv::circle(img, p, rng.uniform(3, 20), c, -1);
-    else
-      cv::rectangle(img, p, p + cv::Point(rng.uniform(4, 30), rng.uniform(4, 30)), c, -1);
-  }
+  testing::DrawRandomShapes(img, 150, 20, 30, 7);
   return img;
 }
 

@@ -9,22 +9,14 @@
 #include <set>
 
 #include "traqpoint/features/matcher.h"
+#include "traqpoint/features/test_images.h"
 
 namespace traqpoint {
 namespace {
 
 // Shapes on a coloured background, blurred a little so corners are not single pixels.
 cv::Mat Textured(int w, int h, int seed) {
-  cv::Mat img(h, w, CV_8UC3, cv::Scalar(90, 120, 150));
-  cv::RNG rng(seed);
-  for (int i = 0; i < 260; ++i) {
-    const cv::Point p(rng.uniform(0, w), rng.uniform(0, h));
-    const cv::Scalar c(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256));
-    if (i % 2)
-      cv::circle(img, p, rng.uniform(3, 15), c, -1);
-    else
-      cv::rectangle(img, p, p + cv::Point(rng.uniform(4, 25), rng.uniform(4, 25)), c, -1);
-  }
+  cv::Mat img = testing::ShapesImage(w, h, seed, 260);
   cv::GaussianBlur(img, img, cv::Size(3, 3), 0.8);
   return img;
 }
