@@ -4,8 +4,9 @@
 #
 #   scripts/eval-sfm.sh WORK_DIR [SHARED_DATA_DIR]
 #
-# WORK_DIR is the one of scripts/ablation.sh (runs/<variant>/model.tqp must exist).
-# Environment: TRAQPOINT_BIN, SFM_VARIANTS (default "full no_rl pairwise"), SFM_THREADS
+# WORK_DIR is the one of scripts/ablation.sh (runs/<name>/model.tqp must exist).
+# Environment: TRAQPOINT_BIN, SFM_VARIANTS (run folder names under WORK_DIR/runs; default
+# "full_s0 no_rl_s0 pairwise_s0", the names scripts/ablation.sh gives), SFM_THREADS
 # (default 0 = all cores; the README's KITTI table used 1), SFM_DATASETS (default "generated
 # kitti"; kitti needs SHARED_DATA_DIR).
 set -euo pipefail
@@ -16,7 +17,7 @@ bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 threads="${SFM_THREADS:-0}"
 datasets="${SFM_DATASETS:-generated kitti}"
 methods="sift,orb"
-for v in ${SFM_VARIANTS:-full no_rl pairwise}; do methods="$methods,$v=$work/runs/$v/model.tqp"; done
+for v in ${SFM_VARIANTS:-full_s0 no_rl_s0 pairwise_s0}; do methods="$methods,$v=$work/runs/$v/model.tqp"; done
 
 if [[ " $datasets " == *" generated "* ]]; then
   [ -f "$work/scenes/sfm/manifest.json" ] ||
