@@ -334,9 +334,14 @@ class Loop {
       ++interval_ok_;
       for (const auto& [k, v] : metrics) sums_[k] += v;
     }
+    if (WritesRowAt(step)) WriteRow(step);
     const bool last = step + 1 == c_.steps || TooManyNans();
-    if ((step + 1) % c_.log_every == 0 || last) WriteRow(step);
     if (((step + 1) % c_.ckpt_every == 0 || last) && !TooManyNans()) Checkpoint(step + 1);
+  }
+
+  // Whether EndStep(step, ...) writes a metrics row: every log_every steps and at the end.
+  bool WritesRowAt(int64_t step) const {
+    return (step + 1) % c_.log_every == 0 || step + 1 == c_.steps || TooManyNans();
   }
 
   void Checkpoint(int64_t steps_done) {
@@ -720,8 +725,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
         if (k == "w_rl" || k == "w_warmup" || k == "entropy_weight") v /= dist.world_size();
       }
     }
-    const bool log_step = (step + 1) % c.log_every == 0 || step + 1 == c.steps;
-    if (log_step && dist.is_main() && first_frames.defined()) {
+    if (loop.WritesRowAt(step) && dist.is_main() && first_frames.defined()) {
       // The detector as extraction sees it (model-info --image): flat or collapsed maps show.
       loop.SetSnapshot(DetectorDiagnostics(model, first_frames));
     }
