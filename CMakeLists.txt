@@ -1,18 +1,21 @@
-cmake_minimum_required(VERSION 3.18)
+cmake_minimum_required(VERSION 3.24)
 project(traqpoint LANGUAGES C CXX VERSION 0.1.0)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# Every layer also goes into libtraqpoint.so and the Python module.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
 
 option(TRAQPOINT_BUILD_TESTS "Build the unit tests" ON)
+option(TRAQPOINT_BUILD_PYTHON "Build the Python module (needs pybind11-dev, python3-dev)" ON)
 option(TRAQPOINT_USE_PCH "Precompile torch headers (faster builds)" ON)
 
 find_package(Torch REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann videoio)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -23,6 +26,7 @@ find_package(ZLIB REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
 
+include(GNUInstallDirs)
 include(cmake/traqpoint_layer.cmake)
 
 if(TRAQPOINT_BUILD_TESTS)
@@ -32,3 +36,7 @@ if(TRAQPOINT_BUILD_TESTS)
 endif()
 
 add_subdirectory(src/traqpoint)
+if(TRAQPOINT_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+include(cmake/traqpoint_install.cmake)

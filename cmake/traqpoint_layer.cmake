@@ -39,6 +39,10 @@ function(traqpoint_layer layer)
         TRAQPOINT_BIN="${PROJECT_BINARY_DIR}/bin/traqpoint")
     if(ARG_TORCH AND TRAQPOINT_USE_PCH AND TARGET traqpoint_torch_pch)
       target_precompile_headers(${layer}_tests REUSE_FROM traqpoint_torch_pch)
+      # The shared PCH is built -fPIC (it serves the libraries); GCC ignores a PCH built with
+      # other code-model flags, so the test objects are -fPIC too rather than -fPIE.
+      set_target_properties(${layer}_tests PROPERTIES POSITION_INDEPENDENT_CODE OFF)
+      target_compile_options(${layer}_tests PRIVATE -fPIC)
     endif()
     gtest_discover_tests(${layer}_tests TEST_PREFIX "${layer}/" DISCOVERY_MODE PRE_TEST
                          DISCOVERY_TIMEOUT 60)

@@ -10,6 +10,7 @@ PKGS=(
   libhdf5-dev libzip-dev zlib1g-dev libsqlite3-dev
   libgloo-dev
   libgtest-dev libgmock-dev googletest libbenchmark-dev
+  pybind11-dev python3-dev python3-numpy
   colmap
   lomiri-wallpapers-16.04 mate-backgrounds
 )

@@ -29,6 +29,30 @@ TEST(Cli, UnknownCommandFails) {
   EXPECT_NE(r.output.find("unknown command"), std::string::npos) << r.output;
 }
 
+// --device on the commands that run the network; Debian's libtorch has no CUDA, so cuda is
+// refused at once, naming the flag (with a CUDA libtorch and a GPU these commands would run).
+TEST(Cli, DeviceFlagIsOnNetworkCommandsAndCudaWithoutCudaIsAClearError) {
+  for (const char* cmd : {"extract", "demo", "track", "colmap", "eval vo", "eval pose",
+                          "eval sfm", "bench extract", "model-info", "train-policy",
+                          "train-descriptor", "bench train"}) {
+    const auto help = RunCli(std::string(cmd) + " --help");
+    EXPECT_NE(help.output.find("--device"), std::string::npos) << cmd;
+  }
+  const auto info = RunCli("info");
+  if (info.output.find("cuda: available") != std::string::npos) GTEST_SKIP() << "CUDA present";
+  for (const char* args : {"bench train --device cuda --iters 1",
+                           "model-info --model traqpoint-t --device cuda --runs 1"}) {
+    const auto r = RunCli(args);
+    EXPECT_NE(r.code, 0) << args;
+    EXPECT_NE(r.output.find("--device cuda: this libtorch has no CUDA"), std::string::npos)
+        << args << "\n" << r.output;
+  }
+  const auto bad = RunCli("model-info --model traqpoint-t --device tpu --runs 1");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--device must be cpu, cuda or cuda:N"), std::string::npos)
+      << bad.output;
+}
+
 TEST(Cli, ThreadsFlagIsApplied) {
   const auto r = RunCli("info --threads 1");
   EXPECT_EQ(r.code, 0);

@@ -18,6 +18,7 @@ TRAQPOINT_COMMAND(
     "bench extract", "Median extraction time per image: TraqPoint presets vs SIFT and ORB",
     [](CLI::App& app) {
       auto a = std::make_shared<BenchExtractArgs>();
+      AddDeviceOption(app);
       app.add_flag("--include-base", a->include_base, "Also time traqpoint-b (slow)");
       app.add_option("--width", a->options.width, "Image width")->capture_default_str();
       app.add_option("--height", a->options.height, "Image height")->capture_default_str();

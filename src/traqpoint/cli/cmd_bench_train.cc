@@ -13,6 +13,7 @@ TRAQPOINT_COMMAND(
     "bench train", "Time a stage-2 step (cached descriptors) and a stage-1 step",
     [](CLI::App& app) {
       auto o = std::make_shared<BenchTrainOptions>();
+      AddDeviceOption(app);
       auto json_out = std::make_shared<std::string>();
       app.add_option("--model", o->model, "preset or model file")->capture_default_str();
       app.add_option("--height", o->height, "image height")->capture_default_str();

@@ -12,6 +12,7 @@ TRAQPOINT_COMMAND(
     "demo", "Extract and match warped image pairs with TraqPoint and SIFT (main job)",
     [](CLI::App& app) {
       auto o = std::make_shared<DemoOptions>();
+      AddDeviceOption(app);
       app.add_option("--out", o->out, "Output folder")->required();
       app.add_option("--model", o->model,
                      "auto (a model file under models/, else traqpoint-s) or any --model spec")

@@ -25,6 +25,7 @@ int PrintSummary(const std::filesystem::path& out) {
 
 std::function<int()> SetupPose(CLI::App& app) {
   auto o = std::make_shared<PoseBenchmarkOptions>();
+  AddDeviceOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--pairs", o->pairs,
                  "Pairs: text file (name0 name1 rot0 rot1 K0 K1 T_0to1), ScanNet-1500 test.npz "
@@ -60,6 +61,7 @@ std::function<int()> SetupPose(CLI::App& app) {
 
 std::function<int()> SetupHomography(CLI::App& app) {
   auto o = std::make_shared<HomographyBenchmarkOptions>();
+  AddDeviceOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--hpatches", o->hpatches, "HPatches root or one sequence folder");
   app.add_option("--image0", o->image0, "Single pair: first image");
@@ -81,6 +83,7 @@ std::function<int()> SetupHomography(CLI::App& app) {
 
 std::function<int()> SetupVo(CLI::App& app) {
   auto o = std::make_shared<VoBenchmarkOptions>();
+  AddDeviceOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--layout", o->layout, "kitti | tum | frames")->capture_default_str();
   app.add_option("--images", o->images, "KITTI: folder of <index>.png frames");
@@ -114,6 +117,7 @@ std::function<int()> SetupVo(CLI::App& app) {
 
 std::function<int()> SetupSfm(CLI::App& app) {
   auto o = std::make_shared<SfmBenchmarkOptions>();
+  AddDeviceOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--images", o->images, "Folder of images")->required();
   app.add_option("--pairs", o->pairs, "Pairs list 'name0 name1' per line (default: all pairs)");
@@ -146,6 +150,7 @@ std::function<int()> SetupSfm(CLI::App& app) {
 
 std::function<int()> SetupLocalize(CLI::App& app) {
   auto o = std::make_shared<LocalizeBenchmarkOptions>();
+  AddDeviceOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--layout", o->layout, "kitti | tum | frames (sequence with GT poses)")
       ->capture_default_str();
@@ -182,6 +187,7 @@ std::function<int()> SetupLocalize(CLI::App& app) {
 
 std::function<int()> SetupAblation(CLI::App& app) {
   auto o = std::make_shared<AblationOptions>();
+  AddDeviceOption(app);
   auto baselines = std::make_shared<std::string>("sift,orb");
   app.add_option("--runs", o->runs, "train-policy run folders, one per variant (in table order)")
       ->required();

@@ -17,6 +17,7 @@ struct ExtractArgs {
 TRAQPOINT_COMMAND(
     "extract", "Detect and describe keypoints of images into features.h5", [](CLI::App& app) {
       auto a = std::make_shared<ExtractArgs>();
+      AddDeviceOption(app);
       app.add_option("input", a->input,
                      "An image, a folder of images (recursive), or a list file (one image "
                      "per line)")

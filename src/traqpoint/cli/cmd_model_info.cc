@@ -41,11 +41,12 @@ void ReportImage(TraqPoint model, const ModelInfoOptions& o) {
   const auto x = torch::from_blob(rgb.data, {1, h, w, 3}, torch::kUInt8)
                      .permute({0, 3, 1, 2})
                      .to(torch::kFloat)
-                     .div(255);
+                     .div(255)
+                     .to(model->parameters().front().device());
   torch::Tensor l;
   {
     torch::NoGradGuard no_grad;
-    l = model->DetectorLogits(x).flatten();
+    l = model->DetectorLogits(x).flatten().cpu();
   }
   std::printf("detector on %s (top-left %dx%d): logits min %.4g median %.4g max %.4g (range %.4g)\n",
               o.image.c_str(), w, h, l.min().item<double>(), l.median().item<double>(),
@@ -80,10 +81,11 @@ void ReportBatchNorm(TraqPoint model, const ModelInfoOptions& o) {
   if (w == 0 || h == 0) THROW_USER_ERROR("--bn-frames: '", o.bn_frames[0], "' is below 32x32");
   std::vector<torch::Tensor> frames;
   for (const auto& f : o.bn_frames) frames.push_back(ReadRgb(f, w, h, "--bn-frames"));
-  const TrainEvalLogits l = DetectorLogitsTrainAndEval(model, torch::cat(frames));
+  const TrainEvalLogits l = DetectorLogitsTrainAndEval(
+      model, torch::cat(frames).to(model->parameters().front().device()));
   std::printf("BatchNorm over %zu frames (%dx%d): Spearman rank correlation of the reference "
               "frame's train- and eval-mode logits %.4f\n",
-              o.bn_frames.size(), w, h, RankCorrelation(l.train, l.eval));
+              o.bn_frames.size(), w, h, RankCorrelation(l.train.cpu(), l.eval.cpu()));
 }
 
 // A textured grey image so that SIFT finds a realistic number of keypoints.
@@ -103,6 +105,8 @@ int Run(const ModelInfoOptions& o) {
   w = w / 32 * 32;
   h = h / 32 * 32;
   TraqPoint model = ResolveModel(o.model);
+  const torch::Device device = ParseDevice(DefaultDevice());
+  model->to(device);
   model->eval();
   std::printf("config: %s\n", model->config().ToJson().dump(2).c_str());
   auto desc = model->descriptor();
@@ -118,14 +122,20 @@ int Run(const ModelInfoOptions& o) {
   if (!o.bn_frames.empty()) ReportBatchNorm(model, o);
   if (o.runs <= 0) return 0;
   torch::NoGradGuard no_grad;
-  auto img = torch::rand({1, 3, h, w});
+  auto img = torch::rand({1, 3, h, w}).to(device);
+  // A CUDA forward returns before it ends: reading one value back waits for it.
+  const auto wait = [&](const torch::Tensor& t) {
+    if (device.is_cuda()) t.flatten()[0].item<float>();
+  };
   std::vector<double> t_desc, t_det;
   for (int i = 0; i <= o.runs; ++i) {
     Timer t;
     auto d = model->Describe(img);
+    wait(d.descriptors);
     const double a = t.Millis();
     t.Reset();
     auto l = model->DetectorLogits(img);
+    wait(l);
     const double b = t.Millis();
     if (i > 0) {  // the first run warms up allocators and kernels
       t_desc.push_back(a);
@@ -133,9 +143,9 @@ int Run(const ModelInfoOptions& o) {
     }
   }
   const double md = Median(t_desc), mk = Median(t_det);
-  std::printf("forward %dx%d, %d threads, median of %d: descriptor %.1f ms, detector %.1f ms, "
+  std::printf("forward on %s, %dx%d, %d threads, median of %d: descriptor %.1f ms, detector %.1f ms, "
               "total %.1f ms\n",
-              w, h, NumThreads(), o.runs, md, mk, md + mk);
+              device.str().c_str(), w, h, NumThreads(), o.runs, md, mk, md + mk);
   if (o.sift) {
     cv::Mat gray = TexturedImage(w, h);
     auto sift = cv::SIFT::create();
@@ -157,6 +167,7 @@ int Run(const ModelInfoOptions& o) {
 TRAQPOINT_COMMAND("model-info", "Print a model's config, parameter counts and forward time",
                   [](CLI::App& app) {
                     auto o = std::make_shared<ModelInfoOptions>();
+                    AddDeviceOption(app);
                     app.add_option("--model", o->model,
                                    "Preset name, model file, or PRESET:FILE (default "
                                    "traqpoint-s)");

@@ -11,6 +11,7 @@ namespace traqpoint::cli {
 namespace {
 
 void AddCommon(CLI::App& app, TrainCommonOptions* c) {
+  AddDeviceOption(app);  // the forward and backward passes; the rest stays on the CPU
   app.add_option("--data", c->data, "generated scenes root (make-scenes output)");
   app.add_option("--index", c->index, "training index JSON (make-sequences output)");
   app.add_option("--init", c->init, "initial model: model file, preset name or PRESET:FILE")

@@ -25,6 +25,10 @@ struct Registrar {
 // Options every command has (--threads, --quiet); applied before the command runs.
 void AddCommonOptions(CLI::App& app);
 
+// --device cpu|cuda|cuda:N for a command that runs the network: sets DefaultDevice()
+// (util/runtime.h) before the command runs, so every extractor it creates uses it.
+void AddDeviceOption(CLI::App& app);
+
 }  // namespace traqpoint::cli
 
 #define TRAQPOINT_CONCAT_INNER_(a, b) a##b

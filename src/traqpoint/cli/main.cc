@@ -20,7 +20,14 @@ std::vector<Command>& Registry() {
 namespace {
 int g_threads = 0;
 bool g_quiet = false;
+std::string g_device = "cpu";
 }  // namespace
+
+void AddDeviceOption(CLI::App& app) {
+  app.add_option("--device", g_device,
+                 "Where the network runs: cpu, cuda or cuda:N (needs a CUDA libtorch)")
+      ->capture_default_str();
+}
 
 void AddCommonOptions(CLI::App& app) {
   app.add_option("--threads", g_threads,
@@ -107,6 +114,7 @@ int main(int argc, char** argv) {
       SetProgressQuiet(true);
     }
     SetNumThreads(g_threads);
+    SetDefaultDevice(g_device);
     return run();
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

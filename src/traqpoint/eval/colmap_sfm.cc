@@ -125,7 +125,7 @@ void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& imag
   sqlite3_stmt* kp =
       db.Prepare("INSERT INTO keypoints (image_id, rows, cols, data) VALUES (?, ?, ?, ?);");
   sqlite3_stmt* desc =
-      db.Prepare("INSERT INTO descriptors (image_id, rows, cols, data) VALUES (?, 0, 128, x'');");
+      db.Prepare("INSERT INTO descriptors (image_id, rows, cols, data) VALUES (?, ?, ?, ?);");
   const bool shared = camera.fx > 0;
   for (size_t i = 0; i < images.size(); ++i) {
     const SfmImage& im = images[i];
@@ -166,7 +166,21 @@ void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& imag
     sqlite3_bind_int(kp, 3, 2);
     sqlite3_bind_blob(kp, 4, xy.data(), int(xy.size() * sizeof(float)), SQLITE_TRANSIENT);
     db.Step(kp);
+    cv::Mat d8(0, 128, CV_8U);
+    if (!im.descriptors.empty()) {
+      THROW_CHECK(im.descriptors.rows == im.keypoints.rows &&
+                      (im.descriptors.type() == CV_8U || im.descriptors.type() == CV_32F),
+                  "descriptors of ", im.name, " must be [N,D] uint8 or float32");
+      if (im.descriptors.type() == CV_8U)
+        d8 = im.descriptors.clone();
+      else
+        im.descriptors.convertTo(d8, CV_8U, 127.5, 127.5);  // saturating round
+    }
     sqlite3_bind_int64(desc, 1, image_id);
+    sqlite3_bind_int(desc, 2, d8.rows);
+    sqlite3_bind_int(desc, 3, d8.cols);
+    sqlite3_bind_blob(desc, 4, d8.rows ? d8.ptr() : nullptr, int(d8.total() * d8.elemSize()),
+                      SQLITE_TRANSIENT);
     db.Step(desc);
   }
   sqlite3_stmt* mt =
@@ -225,64 +239,104 @@ bool ColmapAvailable(const std::string& executable) {
   return WIFEXITED(rc) && WEXITSTATUS(rc) == 0;
 }
 
-SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
-                      const std::vector<SfmImage>& images, const std::vector<SfmPairMatches>& pairs,
-                      const ColmapCameraOptions& camera, const ColmapRunOptions& options) {
+namespace {
+
+void CheckColmap(const ColmapRunOptions& options) {
   options.Check();
-  const std::string exe = Quote(options.executable);
   if (!ColmapAvailable(options.executable))
     THROW_USER_ERROR("colmap not found or not runnable ('", options.executable,
                      " help' failed); install it (apt-get install colmap) or pass --colmap");
+}
+
+// Runs `colmap <step> <args>` with its output in work_dir/logs/<step>.log; throws naming the
+// step and the kept log on failure. Returns the log.
+fs::path RunColmapStep(const fs::path& work_dir, const ColmapRunOptions& options,
+                       const std::string& step, const std::string& args) {
+  const fs::path log = work_dir / "logs" / (step + ".log");
+  const int rc = RunLogged(Quote(options.executable) + " " + step + " " + args, log);
+  // colmap 3.8's mapper exits with 1 when it finds no initial pair: that is a result (no
+  // model, 0 registered images), not a failure of the tool.
+  if (rc != 0 && step == "mapper" &&
+      ReadFile(log).find("No good initial image pair found") != std::string::npos)
+    return log;
+  if (rc != 0)
+    THROW_USER_ERROR("colmap ", step, " failed (exit ", rc, "); log kept in ", log.string(), ":",
+                     LastLines(log, 8));
+  return log;
+}
+
+}  // namespace
+
+int CountVerifiedPairs(const fs::path& database) {
+  Db db(database);
+  sqlite3_stmt* st = db.Prepare("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0;");
+  int n = 0;
+  if (sqlite3_step(st) == SQLITE_ROW) n = sqlite3_column_int(st, 0);
+  sqlite3_finalize(st);
+  return n;
+}
+
+int ImportAndVerifyMatches(const fs::path& work_dir, const std::vector<SfmImage>& images,
+                           const std::vector<SfmPairMatches>& pairs,
+                           const ColmapCameraOptions& camera, const ColmapRunOptions& options) {
+  CheckColmap(options);
   fs::create_directories(work_dir);
   const fs::path db = work_dir / "database.db", pairs_txt = work_dir / "pairs.txt";
-  const fs::path logs = work_dir / "logs", sparse = work_dir / "sparse";
   WriteColmapDatabase(db, images, pairs, camera);
   std::string list;
   for (const auto& p : pairs) list += images[p.image0].name + " " + images[p.image1].name + "\n";
   WriteTextAtomically(pairs_txt, list);
+  const std::string threads = std::to_string(options.num_threads);
+  RunColmapStep(work_dir, options, "matches_importer",
+                "--database_path " + Quote(db) + " --match_list_path " + Quote(pairs_txt) +
+                    " --match_type pairs --SiftMatching.use_gpu 0 --SiftMatching.num_threads " +
+                    threads + " --SiftMatching.max_num_trials " +
+                    std::to_string(options.max_num_trials) + " --SiftMatching.min_inlier_ratio " +
+                    std::to_string(options.min_inlier_ratio));
+  return CountVerifiedPairs(db);
+}
+
+SfmStats RunColmapMapper(const fs::path& work_dir, const fs::path& image_dir, int num_images,
+                         const ColmapRunOptions& options) {
+  CheckColmap(options);
+  const fs::path db = work_dir / "database.db", logs = work_dir / "logs",
+                 sparse = work_dir / "sparse";
+  CheckFileExists(db, "COLMAP database");
   fs::remove_all(sparse);
   fs::create_directories(sparse);
   const std::string threads = std::to_string(options.num_threads);
-  auto run = [&](const std::string& step, const std::string& args) {
-    const fs::path log = logs / (step + ".log");
-    const int rc = RunLogged(exe + " " + step + " " + args, log);
-    // colmap 3.8's mapper exits with 1 when it finds no initial pair: that is a result (no
-    // model, 0 registered images), not a failure of the tool.
-    if (rc != 0 && step == "mapper" &&
-        ReadFile(log).find("No good initial image pair found") != std::string::npos)
-      return log;
-    if (rc != 0)
-      THROW_USER_ERROR("colmap ", step, " failed (exit ", rc, "); log kept in ", log.string(), ":",
-                       LastLines(log, 8));
-    return log;
-  };
-  run("matches_importer",
-      "--database_path " + Quote(db) + " --match_list_path " + Quote(pairs_txt) +
-          " --match_type pairs --SiftMatching.use_gpu 0 --SiftMatching.num_threads " + threads +
-          " --SiftMatching.max_num_trials " + std::to_string(options.max_num_trials) +
-          " --SiftMatching.min_inlier_ratio " + std::to_string(options.min_inlier_ratio));
-  const fs::path mapper_log =
-      run("mapper", "--database_path " + Quote(db) + " --image_path " + Quote(image_dir) +
-                        " --output_path " + Quote(sparse) + " --Mapper.num_threads " + threads +
-                        " --Mapper.init_min_num_inliers " +
-                        std::to_string(options.init_min_num_inliers));
+  const fs::path mapper_log = RunColmapStep(
+      work_dir, options, "mapper",
+      "--database_path " + Quote(db) + " --image_path " + Quote(image_dir) + " --output_path " +
+          Quote(sparse) + " --Mapper.num_threads " + threads + " --Mapper.init_min_num_inliers " +
+          std::to_string(options.init_min_num_inliers));
   SfmStats best;
   int num_models = 0;
-  for (const auto& e : fs::directory_iterator(sparse)) {
-    if (!e.is_directory()) continue;
+  std::vector<fs::path> models;
+  for (const auto& e : fs::directory_iterator(sparse))
+    if (e.is_directory()) models.push_back(e.path());
+  std::sort(models.begin(), models.end());
+  for (const auto& m : models) {
     ++num_models;
-    const fs::path log = run("model_analyzer", "--path " + Quote(e.path()));
-    fs::rename(log, logs / ("model_analyzer_" + e.path().filename().string() + ".log"));
-    SfmStats s = ParseModelAnalyzer(
-        ReadFile(logs / ("model_analyzer_" + e.path().filename().string() + ".log")));
+    const fs::path log = RunColmapStep(work_dir, options, "model_analyzer", "--path " + Quote(m));
+    const fs::path kept = logs / ("model_analyzer_" + m.filename().string() + ".log");
+    fs::rename(log, kept);
+    SfmStats s = ParseModelAnalyzer(ReadFile(kept));
     if (s.registered_images > best.registered_images ||
         (s.registered_images == best.registered_images && s.num_points > best.num_points))
       best = s;
   }
-  best.num_images = int(images.size());
+  best.num_images = num_images;
   best.num_models = num_models;
   if (num_models == 0) LogWarn("colmap mapper produced no model; see " + mapper_log.string());
   return best;
+}
+
+SfmStats RunColmapSfm(const fs::path& work_dir, const fs::path& image_dir,
+                      const std::vector<SfmImage>& images, const std::vector<SfmPairMatches>& pairs,
+                      const ColmapCameraOptions& camera, const ColmapRunOptions& options) {
+  ImportAndVerifyMatches(work_dir, images, pairs, camera, options);
+  return RunColmapMapper(work_dir, image_dir, int(images.size()), options);
 }
 
 }  // namespace traqpoint

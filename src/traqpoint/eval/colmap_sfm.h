@@ -14,6 +14,9 @@ struct SfmImage {
   std::string name;   // path relative to the image folder, as COLMAP stores it
   cv::Size size;      // width, height
   cv::Mat keypoints;  // [N,2] CV_32F, OpenCV pixel convention (top-left centre at (0, 0))
+  // Optional [N,D]: CV_8U rows are stored as they are; CV_32F rows (L2-normalised) as
+  // uint8 round(127.5 * (v + 1)), COLMAP's descriptor type. Empty: an empty descriptor blob.
+  cv::Mat descriptors;
 };
 
 struct SfmPairMatches {
@@ -34,7 +37,7 @@ int64_t ColmapPairId(int64_t image_id1, int64_t image_id2);
 
 // Writes a new database (an existing file is replaced) with the 3.8 schema: cameras,
 // images (ids 1..N in list order), keypoints (float32 [N,2], COLMAP pixel convention = OpenCV
-// + 0.5), empty descriptors, matches (uint32 [M,2], ordered so that column 0 belongs to the
+// + 0.5), descriptors (uint8 [N,D], see SfmImage; empty when not given), matches (uint32 [M,2], ordered so that column 0 belongs to the
 // smaller image id) and an empty two_view_geometries table.
 void WriteColmapDatabase(const std::filesystem::path& path, const std::vector<SfmImage>& images,
                          const std::vector<SfmPairMatches>& pairs,
@@ -73,6 +76,22 @@ bool ColmapAvailable(const std::string& executable = "colmap");
 // imported matches, --SiftMatching.use_gpu 0), `mapper` and `model_analyzer` on the model with
 // most registered images. Throws a user error naming the step and its kept log when colmap is
 // missing or fails.
+// The two halves of RunColmapSfm. ImportAndVerifyMatches writes database.db and pairs.txt
+// and runs matches_importer; it returns the number of pairs COLMAP verified (two-view
+// geometries with inliers). RunColmapMapper runs mapper into sparse/ and model_analyzer on
+// every model; it returns the statistics of the model with most registered images.
+int ImportAndVerifyMatches(const std::filesystem::path& work_dir,
+                           const std::vector<SfmImage>& images,
+                           const std::vector<SfmPairMatches>& pairs,
+                           const ColmapCameraOptions& camera = {},
+                           const ColmapRunOptions& options = {});
+SfmStats RunColmapMapper(const std::filesystem::path& work_dir,
+                         const std::filesystem::path& image_dir, int num_images,
+                         const ColmapRunOptions& options = {});
+
+// Number of rows of two_view_geometries with at least one inlier match.
+int CountVerifiedPairs(const std::filesystem::path& database);
+
 SfmStats RunColmapSfm(const std::filesystem::path& work_dir, const std::filesystem::path& image_dir,
                       const std::vector<SfmImage>& images, const std::vector<SfmPairMatches>& pairs,
                       const ColmapCameraOptions& camera = {}, const ColmapRunOptions& options = {});

@@ -1,10 +1,12 @@
 // Tests of the COLMAP database writer and of a real colmap run on a small generated scene.
 #include "traqpoint/eval/colmap_sfm.h"
+#include "traqpoint/eval/sfm_benchmark.h"
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
 #include <filesystem>
+#include <fstream>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
@@ -107,8 +109,43 @@ TEST(ColmapSfm, DatabaseContents) {
   const auto* xy = static_cast<const float*>(sqlite3_column_blob(st, 0));
   EXPECT_FLOAT_EQ(xy[0], images[0].keypoints.at<float>(0, 0) + 0.5f);
   sqlite3_finalize(st);
+  EXPECT_EQ(count("SELECT rows FROM descriptors WHERE image_id = 1"), 0);
   sqlite3_close(h);
   fs::remove(db);
+}
+
+TEST(ColmapSfm, DescriptorsAreStoredAsUint8) {
+  std::vector<SfmImage> images;
+  std::vector<SfmPairMatches> pairs;
+  MakeScene(2, &images, &pairs);
+  const int n = images[0].keypoints.rows;
+  images[0].descriptors = cv::Mat(n, 4, CV_32F, cv::Scalar(0.0f));
+  images[0].descriptors.at<float>(0, 0) = 1.0f;
+  images[0].descriptors.at<float>(0, 1) = -1.0f;
+  images[1].descriptors = cv::Mat(images[1].keypoints.rows, 32, CV_8U, cv::Scalar(200));
+  const fs::path db = fs::temp_directory_path() / "traqpoint_colmap_desc_test.db";
+  WriteColmapDatabase(db, images, pairs);
+  sqlite3* h = nullptr;
+  ASSERT_EQ(sqlite3_open(db.c_str(), &h), SQLITE_OK);
+  sqlite3_stmt* st;
+  sqlite3_prepare_v2(h, "SELECT rows, cols, data FROM descriptors ORDER BY image_id", -1, &st,
+                     nullptr);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int(st, 0), n);
+  EXPECT_EQ(sqlite3_column_int(st, 1), 4);
+  const auto* d = static_cast<const uint8_t*>(sqlite3_column_blob(st, 2));
+  EXPECT_EQ(d[0], 255);  //  1 -> 255
+  EXPECT_EQ(d[1], 0);    // -1 -> 0
+  EXPECT_EQ(d[2], 128);  //  0 -> 127.5 rounded
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int(st, 1), 32);
+  EXPECT_EQ(static_cast<const uint8_t*>(sqlite3_column_blob(st, 2))[5], 200);
+  sqlite3_finalize(st);
+  sqlite3_close(h);
+  fs::remove(db);
+  // Descriptors with another row count than the keypoints are refused.
+  images[0].descriptors = cv::Mat(n + 1, 4, CV_32F);
+  EXPECT_THROW(WriteColmapDatabase(db, images, pairs), std::exception);
 }
 
 TEST(ColmapSfm, GeneratedSceneRegistersAllImages) {
@@ -159,6 +196,29 @@ TEST(ColmapSfm, NoInitialPairGivesAnEmptyResult) {
   ro.init_min_num_inliers = 2;
   EXPECT_THROW(ro.Check(), std::exception);
   fs::remove_all(work);
+}
+
+TEST(SfmPairList, AllSequentialOrFromAFile) {
+  const std::vector<std::string> names{"a.png", "b.png", "c.png", "d.png"};
+  EXPECT_EQ(SfmPairList(names, {}).size(), 6u);
+  const auto seq = SfmPairList(names, {}, 1);
+  ASSERT_EQ(seq.size(), 3u);
+  EXPECT_EQ(seq[2], std::make_pair(2, 3));
+  EXPECT_EQ(SfmPairList(names, {}, 2).size(), 5u);
+  const fs::path f = fs::temp_directory_path() / "traqpoint_sfm_pairs_test.txt";
+  std::ofstream(f) << "# comment\nd.png a.png\n\nb.png b.png\n";
+  const auto from_file = SfmPairList(names, f);
+  ASSERT_EQ(from_file.size(), 1u);  // a self-pair is skipped
+  EXPECT_EQ(from_file[0], std::make_pair(3, 0));
+  std::ofstream(f) << "a.png e.png\n";
+  try {
+    SfmPairList(names, f);
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("traqpoint_sfm_pairs_test.txt:1"), std::string::npos)
+        << e.what();
+  }
+  fs::remove(f);
 }
 
 }  // namespace

@@ -57,6 +57,74 @@ Json SfmBenchmarkOptions::ToJson() const {
               {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
 }
 
+std::vector<std::pair<int, int>> SfmPairList(const std::vector<std::string>& names,
+                                             const fs::path& pairs_file, int sequential) {
+  std::map<std::string, int> index;
+  for (size_t i = 0; i < names.size(); ++i) index[names[i]] = int(i);
+  std::vector<std::pair<int, int>> pair_list;
+  if (!pairs_file.empty()) {
+    std::ifstream in(pairs_file);
+    if (!in) THROW_USER_ERROR("cannot read pair list ", pairs_file.string());
+    std::string line;
+    int ln = 0;
+    while (std::getline(in, line)) {
+      ++ln;
+      std::istringstream ss(line);
+      std::string a, b;
+      if (!(ss >> a) || a[0] == '#') continue;
+      if (!(ss >> b) || !index.count(a) || !index.count(b))
+        THROW_USER_ERROR(pairs_file.string(), ":", ln, ": expected two names of the images");
+      if (a != b) pair_list.emplace_back(index[a], index[b]);
+    }
+  } else {
+    const int n = int(names.size());
+    for (int i = 0; i < n; ++i)
+      for (int j = i + 1; j < n && (sequential <= 0 || j <= i + sequential); ++j)
+        pair_list.emplace_back(i, j);
+  }
+  return pair_list;
+}
+
+SfmInputs ExtractAndMatchForSfm(const fs::path& image_dir, const std::vector<std::string>& names,
+                                const std::vector<std::pair<int, int>>& pair_list,
+                                Method& method, int min_matches, bool keep_descriptors) {
+  SfmInputs out;
+  std::vector<Features> feats;
+  const std::string label = method.extractor->name();
+  {
+    ProgressBar bar("sfm extract " + label, int64_t(names.size()), "images");
+    for (const auto& n : names) {
+      const cv::Mat img = cv::imread((image_dir / n).string(), cv::IMREAD_COLOR);
+      if (img.empty()) THROW_USER_ERROR("cannot read image ", (image_dir / n).string());
+      feats.push_back(method.extractor->Extract(img));
+      SfmImage im{n, img.size(), feats.back().keypoints, {}};
+      if (keep_descriptors) im.descriptors = feats.back().descriptors;
+      out.images.push_back(std::move(im));
+      out.mean_keypoints += feats.back().size();
+      bar.Tick();
+    }
+  }
+  if (!names.empty()) out.mean_keypoints /= names.size();
+  double nmatch = 0;
+  {
+    ProgressBar bar("sfm match " + label, int64_t(pair_list.size()), "pairs");
+    for (const auto& [i, j] : pair_list) {
+      const Matches m = MatchDescriptors(feats[i].descriptors, feats[j].descriptors,
+                                         method.matcher);
+      SfmPairMatches pm{i, j, {}};
+      for (size_t k = 0; k < m.matches0.size(); ++k)
+        if (m.matches0[k] >= 0) pm.matches.emplace_back(int(k), m.matches0[k]);
+      if (int(pm.matches.size()) >= min_matches) {
+        nmatch += pm.matches.size();
+        out.pairs.push_back(std::move(pm));
+      }
+      bar.Tick();
+    }
+  }
+  out.mean_matches = out.pairs.empty() ? 0.0 : nmatch / out.pairs.size();
+  return out;
+}
+
 Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
   options.Check();
   const Json config = options.ToJson();
@@ -64,27 +132,7 @@ Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
   std::vector<std::string> names = ListImages(options.images);
   if (options.max_images > 0 && int(names.size()) > options.max_images)
     names.resize(options.max_images);
-  std::map<std::string, int> index;
-  for (size_t i = 0; i < names.size(); ++i) index[names[i]] = int(i);
-  std::vector<std::pair<int, int>> pair_list;
-  if (options.pairs.empty()) {
-    for (int i = 0; i < int(names.size()); ++i)
-      for (int j = i + 1; j < int(names.size()); ++j) pair_list.emplace_back(i, j);
-  } else {
-    std::ifstream in(options.pairs);
-    std::string line;
-    int ln = 0;
-    while (std::getline(in, line)) {
-      ++ln;
-      std::istringstream ss(line);
-      std::string a, b;
-      if (!(ss >> a)) continue;
-      if (!(ss >> b) || !index.count(a) || !index.count(b))
-        THROW_USER_ERROR(options.pairs.string(), ":", ln, ": expected two image names of ",
-                         options.images.string());
-      if (a != b) pair_list.emplace_back(index[a], index[b]);
-    }
-  }
+  const std::vector<std::pair<int, int>> pair_list = SfmPairList(names, options.pairs);
   std::map<std::string, MetricRow> rows;
   for (const auto& spec : options.methods) {
     const std::string name = MethodName(spec);
@@ -97,37 +145,10 @@ Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
       eo.score_threshold = options.score_threshold;
       eo.resize = options.resize;
       Method method = CreateMethod(spec, eo, options.matcher);
-      std::vector<Features> feats;
-      std::vector<SfmImage> images;
-      double kpts = 0;
-      {
-        ProgressBar bar("sfm extract " + name, int64_t(names.size()), "images");
-        for (const auto& n : names) {
-          const cv::Mat img = cv::imread((options.images / n).string(), cv::IMREAD_COLOR);
-          if (img.empty()) THROW_USER_ERROR("cannot read image ", (options.images / n).string());
-          feats.push_back(method.extractor->Extract(img));
-          images.push_back({n, img.size(), feats.back().keypoints});
-          kpts += feats.back().size();
-          bar.Tick();
-        }
-      }
-      std::vector<SfmPairMatches> pairs;
-      double nmatch = 0;
-      {
-        ProgressBar bar("sfm match " + name, int64_t(pair_list.size()), "pairs");
-        for (const auto& [i, j] : pair_list) {
-          const Matches m =
-              MatchDescriptors(feats[i].descriptors, feats[j].descriptors, method.matcher);
-          SfmPairMatches pm{i, j, {}};
-          for (size_t k = 0; k < m.matches0.size(); ++k)
-            if (m.matches0[k] >= 0) pm.matches.emplace_back(int(k), m.matches0[k]);
-          if (int(pm.matches.size()) >= options.min_matches) {
-            nmatch += pm.matches.size();
-            pairs.push_back(std::move(pm));
-          }
-          bar.Tick();
-        }
-      }
+      SfmInputs in = ExtractAndMatchForSfm(options.images, names, pair_list, method,
+                                           options.min_matches, /*keep_descriptors=*/false);
+      const auto& images = in.images;
+      const auto& pairs = in.pairs;
       LogInfo("sfm " + name + ": running colmap on " + std::to_string(pairs.size()) + " pairs");
       const SfmStats s = RunColmapSfm(options.out / name, options.images, images, pairs,
                                       options.camera, options.colmap);
@@ -138,8 +159,8 @@ Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
              {"mean_reproj_error", s.mean_reprojection_error},
              {"num_observations", s.num_observations},
              {"num_models", s.num_models},
-             {"num_keypoints", kpts / names.size()},
-             {"num_matches", pairs.empty() ? 0.0 : nmatch / pairs.size()},
+             {"num_keypoints", in.mean_keypoints},
+             {"num_matches", in.mean_matches},
              {"num_pairs", int(pairs.size())}};
       SaveCachedResults(options.out, name, method_config, res);
     } else {

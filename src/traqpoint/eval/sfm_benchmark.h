@@ -30,6 +30,27 @@ struct SfmBenchmarkOptions {
 // Image names (relative to `dir`) of the supported extensions, sorted.
 std::vector<std::string> ListImages(const std::filesystem::path& dir);
 
+// Image pairs to match, as indices into `names`: those of `pairs_file` ("name0 name1" per
+// line; throws naming the file and line for an unknown name), else each image with the next
+// `sequential` ones (> 0; for video-like sequences), else all pairs.
+std::vector<std::pair<int, int>> SfmPairList(const std::vector<std::string>& names,
+                                             const std::filesystem::path& pairs_file,
+                                             int sequential = 0);
+
+struct SfmInputs {
+  std::vector<SfmImage> images;        // with keypoints (and descriptors when asked for)
+  std::vector<SfmPairMatches> pairs;   // those with >= min_matches matches
+  double mean_keypoints = 0;           // per image
+  double mean_matches = 0;             // per kept pair
+};
+
+// Extracts every image of image_dir/names with method.extractor (progress bar) and matches
+// every pair of the list with method.matcher. Shared by `eval sfm` and `traqpoint colmap`.
+SfmInputs ExtractAndMatchForSfm(const std::filesystem::path& image_dir,
+                                const std::vector<std::string>& names,
+                                const std::vector<std::pair<int, int>>& pair_list,
+                                Method& method, int min_matches, bool keep_descriptors);
+
 // Metrics per method: registered_images, num_images, num_points, mean_track_length,
 // mean_reproj_error (px), num_observations, num_keypoints (mean per image), num_matches (mean
 // per imported pair), num_pairs. COLMAP's files and logs stay in out/<method>/.

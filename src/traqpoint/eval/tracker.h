@@ -41,6 +41,8 @@ class Tracker {
   std::vector<int> AddFrame(const cv::Mat& keypoints, const cv::Mat& descriptors);
 
   const std::vector<Track>& tracks() const { return tracks_; }
+  // The descriptor a track is compared with: that of its last observation (one row).
+  const cv::Mat& last_descriptor(int track) const { return head_desc_.at(track); }
   int num_frames() const { return num_frames_; }
 
   // For frame t >= 1: the mean length (frames observed up to and including t) of the tracks

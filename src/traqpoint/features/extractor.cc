@@ -17,6 +17,8 @@ bool ExtractorOptions::Check() const {
     THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
   if (resize < 0) THROW_USER_ERROR("--resize must be >= 0 (0 = keep size), got ", resize);
   if (resize > 0 && resize < 32) THROW_USER_ERROR("--resize must be >= 32, got ", resize);
+  if (!device.empty() && device != "cpu" && device != "cuda" && device.rfind("cuda:", 0) != 0)
+    THROW_USER_ERROR("--device must be cpu, cuda or cuda:N, got '", device, "'");
   return true;
 }
 

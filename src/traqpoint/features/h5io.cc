@@ -315,4 +315,144 @@ void WriteFeaturesFile(const fs::path& path,
   });
 }
 
+namespace {
+
+void WriteStringAttribute(hid_t obj, const char* name, const std::string& value) {
+  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(type.get(), std::max<size_t>(1, value.size()));
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle attr(H5Acreate2(obj, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+              H5Aclose);
+  const std::string padded = value.empty() ? std::string(1, '\0') : value;
+  if (!attr.ok() || H5Awrite(attr.get(), type.get(), padded.data()) < 0)
+    THROW_USER_ERROR("cannot write attribute '", name, "'");
+}
+
+void WriteScalarAttribute(hid_t obj, const char* name, hid_t type, const void* value) {
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle attr(H5Acreate2(obj, name, type, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  if (!attr.ok() || H5Awrite(attr.get(), type, value) < 0)
+    THROW_USER_ERROR("cannot write attribute '", name, "'");
+}
+
+bool ReadStringAttribute(hid_t obj, const char* name, std::string* value) {
+  if (H5Aexists(obj, name) <= 0) return false;
+  Handle attr(H5Aopen(obj, name, H5P_DEFAULT), H5Aclose);
+  Handle type(H5Aget_type(attr.get()), H5Tclose);
+  if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0) return false;
+  const size_t n = H5Tget_size(type.get());
+  if (n > (1u << 20)) return false;
+  std::string buf(n, '\0');
+  if (H5Aread(attr.get(), type.get(), buf.data()) < 0) return false;
+  buf.resize(std::strlen(buf.c_str()));
+  *value = buf;
+  return true;
+}
+
+}  // namespace
+
+void WriteTracksFile(const fs::path& path, const TrackSet& t) {
+  const int64_t n_tracks = t.num_tracks();
+  const int64_t n_obs = int64_t(t.frames.size());
+  THROW_CHECK(n_tracks >= 0 && t.offsets.front() == 0 && t.offsets.back() == n_obs,
+              "track offsets do not cover the observations");
+  THROW_CHECK(t.keypoints.rows == n_obs && (n_obs == 0 || t.keypoints.cols == 2),
+              "track keypoints must be [M,2]");
+  THROW_CHECK(t.descriptors.rows == n_tracks, "track descriptors must have one row per track");
+  const bool binary = t.descriptors.type() == CV_8U;
+  THROW_CHECK(binary || t.descriptors.empty() || t.descriptors.type() == CV_32F,
+              "track descriptors must be float32 or uint8");
+  Handle f(CreateFile(path), H5Fclose);
+  // Frame names: fixed-length strings (the longest name), readable by h5py as bytes.
+  size_t longest = 1;
+  for (const auto& n : t.frame_names) longest = std::max(longest, n.size());
+  std::string names(longest * t.frame_names.size(), '\0');
+  for (size_t i = 0; i < t.frame_names.size(); ++i)
+    std::memcpy(&names[i * longest], t.frame_names[i].data(), t.frame_names[i].size());
+  Handle str(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(str.get(), longest);
+  WriteDataset(f.get(), "frame_names", str.get(), str.get(), {hsize_t(t.frame_names.size())},
+               names.data(), path);
+  WriteDataset(f.get(), "track_offsets", H5T_STD_I64LE, H5T_NATIVE_INT64,
+               {hsize_t(t.offsets.size())}, t.offsets.data(), path);
+  WriteDataset(f.get(), "track_frames", H5T_STD_I32LE, H5T_NATIVE_INT32, {hsize_t(n_obs)},
+               t.frames.data(), path);
+  const cv::Mat kp = n_obs ? cv::Mat(t.keypoints.clone()) : cv::Mat(0, 2, CV_32F);
+  WriteDataset(f.get(), "track_keypoints", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT,
+               {hsize_t(n_obs), 2}, kp.ptr(), path);
+  const cv::Mat desc = t.descriptors.clone();
+  WriteDataset(f.get(), "track_descriptors", binary ? H5T_STD_U8LE : H5T_IEEE_F32LE,
+               binary ? H5T_NATIVE_UINT8 : H5T_NATIVE_FLOAT,
+               {hsize_t(n_tracks), hsize_t(desc.cols)}, desc.ptr(), path);
+  std::vector<int32_t> lengths(n_tracks);
+  for (int64_t i = 0; i < n_tracks; ++i) lengths[i] = int32_t(t.offsets[i + 1] - t.offsets[i]);
+  WriteDataset(f.get(), "track_lengths", H5T_STD_I32LE, H5T_NATIVE_INT32, {hsize_t(n_tracks)},
+               lengths.data(), path);
+  WriteStringAttribute(f.get(), "method", t.method);
+  WriteScalarAttribute(f.get(), "aktl", H5T_NATIVE_DOUBLE, &t.aktl);
+  const int64_t nf = int64_t(t.frame_names.size());
+  WriteScalarAttribute(f.get(), "num_frames", H5T_NATIVE_INT64, &nf);
+  if (H5Fflush(f.get(), H5F_SCOPE_GLOBAL) < 0) THROW_USER_ERROR("cannot write ", path.string());
+}
+
+TrackSet ReadTracksFile(const fs::path& path) {
+  Handle f(OpenFile(path), H5Fclose);
+  const std::string where = path.string();
+  TrackSet t;
+  const Dataset nd = InspectDataset(f.get(), where, "frame_names");
+  {
+    Handle ds(H5Dopen2(f.get(), "frame_names", H5P_DEFAULT), H5Dclose);
+    Handle type(H5Dget_type(ds.get()), H5Tclose);
+    if (nd.dims.size() != 1 || H5Tget_class(type.get()) != H5T_STRING ||
+        H5Tis_variable_str(type.get()) > 0)
+      THROW_USER_ERROR("frame_names must be fixed-length strings [F] in ", where);
+    const size_t len = H5Tget_size(type.get());
+    const size_t count = nd.dims[0];
+    if (len == 0 || len > 4096 || count > (size_t(1) << 24))
+      THROW_USER_ERROR("frame_names has an implausible size in ", where);
+    std::string buf(len * count, '\0');
+    if (count && H5Dread(ds.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) < 0)
+      THROW_USER_ERROR("cannot read dataset 'frame_names' in ", where);
+    for (size_t i = 0; i < count; ++i) {
+      const std::string s = buf.substr(i * len, len);
+      t.frame_names.push_back(s.substr(0, s.find('\0')));
+    }
+  }
+  const Dataset od = InspectDataset(f.get(), where, "track_offsets");
+  if (od.dims.size() != 1 || od.dims[0] < 1)
+    THROW_USER_ERROR("track_offsets must be [T+1] in ", where);
+  t.offsets.resize(od.dims[0]);
+  ReadDataset(f.get(), where, "track_offsets", H5T_NATIVE_INT64, t.offsets.data(),
+              t.offsets.size());
+  const Dataset fd = InspectDataset(f.get(), where, "track_frames");
+  if (fd.dims.size() != 1) THROW_USER_ERROR("track_frames must be [M] in ", where);
+  const size_t m = fd.dims[0];
+  for (size_t i = 0; i < t.offsets.size(); ++i) {
+    if (t.offsets[i] < 0 || uint64_t(t.offsets[i]) > m || (i && t.offsets[i] < t.offsets[i - 1]) ||
+        (i == 0 && t.offsets[0] != 0) || (i + 1 == t.offsets.size() && uint64_t(t.offsets[i]) != m))
+      THROW_USER_ERROR("track_offsets are not increasing from 0 to M=", m, " in ", where);
+  }
+  t.frames.resize(m);
+  ReadDataset(f.get(), where, "track_frames", H5T_NATIVE_INT32, t.frames.data(), m);
+  const Dataset kd = InspectDataset(f.get(), where, "track_keypoints");
+  if (kd.dims.size() != 2 || kd.dims[0] != m || kd.dims[1] != 2)
+    THROW_USER_ERROR("track_keypoints must be [M,2] with M=", m, " in ", where);
+  t.keypoints.create(int(m), 2, CV_32F);
+  ReadDataset(f.get(), where, "track_keypoints", H5T_NATIVE_FLOAT, t.keypoints.ptr(), 2 * m);
+  const Dataset dd = InspectDataset(f.get(), where, "track_descriptors");
+  const size_t n_tracks = t.offsets.size() - 1;
+  if (dd.dims.size() != 2 || dd.dims[0] != n_tracks || dd.dims[1] > 65536)
+    THROW_USER_ERROR("track_descriptors must be [T,D] with T=", n_tracks, " in ", where);
+  t.descriptors.create(int(n_tracks), int(dd.dims[1]), dd.integer_u8 ? CV_8U : CV_32F);
+  ReadDataset(f.get(), where, "track_descriptors",
+              dd.integer_u8 ? H5T_NATIVE_UINT8 : H5T_NATIVE_FLOAT, t.descriptors.ptr(),
+              n_tracks * dd.dims[1]);
+  ReadStringAttribute(f.get(), "method", &t.method);
+  if (H5Aexists(f.get(), "aktl") > 0) {
+    Handle attr(H5Aopen(f.get(), "aktl", H5P_DEFAULT), H5Aclose);
+    H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &t.aktl);
+  }
+  return t;
+}
+
 }  // namespace traqpoint

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -59,6 +60,32 @@ Features ReadFeatures(const std::filesystem::path& path, const std::string& name
 // Reads the matches of a pair; throws naming the file and pair key when absent.
 Matches ReadMatches(const std::filesystem::path& path, const std::string& name0,
                     const std::string& name1);
+
+// Keypoint tracks over a sequence (`traqpoint track`), flat: the observations of track t are
+// rows offsets[t] .. offsets[t+1]-1 of frames / keypoints. tracks.h5 holds
+//   frame_names     string [F]         the frames in order
+//   track_offsets   int64 [T+1]
+//   track_frames    int32 [M]          frame index of each observation
+//   track_keypoints float32 [M,2]      (x, y) pixels
+//   track_descriptors float32 [T,D]    the track's last descriptor (uint8 for binary ones)
+//   track_lengths   int32 [T]
+// and the attributes method, aktl, num_frames.
+struct TrackSet {
+  std::vector<std::string> frame_names;
+  std::vector<int64_t> offsets{0};
+  std::vector<int32_t> frames;
+  cv::Mat keypoints;    // [M,2] CV_32F
+  cv::Mat descriptors;  // [T,D] CV_32F or CV_8U
+  std::string method;
+  double aktl = 0;
+  int num_tracks() const { return int(offsets.size()) - 1; }
+};
+
+// Writes `path` directly (wrap in WriteFileAtomically for an atomic file); throws naming the
+// file. Checks that the arrays agree.
+void WriteTracksFile(const std::filesystem::path& path, const TrackSet& tracks);
+// Throws naming the file and dataset when one is missing or the arrays disagree.
+TrackSet ReadTracksFile(const std::filesystem::path& path);
 
 // Convenience: atomically writes a whole features file.
 void WriteFeaturesFile(const std::filesystem::path& path,

@@ -105,5 +105,49 @@ TEST(H5io, ErrorsNameTheFile) {
   EXPECT_FALSE(fs::exists(dir / "g.h5"));
 }
 
+TEST(H5io, TracksRoundTripAndMalformedFilesAreNamed) {
+  const fs::path dir = TempDir("tracks");
+  TrackSet t;
+  t.frame_names = {"seq/000000.png", "seq/000001.png", "a_much_longer_frame_name.png"};
+  t.offsets = {0, 3, 4, 6};
+  t.frames = {0, 1, 2, 1, 0, 2};
+  t.keypoints = (cv::Mat_<float>(6, 2) << 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12);
+  t.descriptors = cv::Mat(3, 8, CV_32F);
+  cv::randu(t.descriptors, -1, 1);
+  t.method = "traqpoint-s";
+  t.aktl = 2.25;
+  WriteTracksFile(dir / "t.h5", t);
+  const TrackSet r = ReadTracksFile(dir / "t.h5");
+  EXPECT_EQ(r.frame_names, t.frame_names);
+  EXPECT_EQ(r.offsets, t.offsets);
+  EXPECT_EQ(r.frames, t.frames);
+  EXPECT_EQ(cv::norm(r.keypoints, t.keypoints, cv::NORM_INF), 0);
+  EXPECT_EQ(cv::norm(r.descriptors, t.descriptors, cv::NORM_INF), 0);
+  EXPECT_EQ(r.method, "traqpoint-s");
+  EXPECT_DOUBLE_EQ(r.aktl, 2.25);
+  EXPECT_EQ(r.num_tracks(), 3);
+  // Binary descriptors stay uint8; an empty set round-trips.
+  t.descriptors = cv::Mat(3, 32, CV_8U, cv::Scalar(7));
+  WriteTracksFile(dir / "b.h5", t);
+  EXPECT_EQ(ReadTracksFile(dir / "b.h5").descriptors.type(), CV_8U);
+  TrackSet empty;
+  empty.frame_names = {"a", "b"};
+  empty.keypoints = cv::Mat(0, 2, CV_32F);
+  empty.descriptors = cv::Mat(0, 4, CV_32F);
+  WriteTracksFile(dir / "e.h5", empty);
+  EXPECT_EQ(ReadTracksFile(dir / "e.h5").num_tracks(), 0);
+  // Inconsistent arrays are refused when writing, and a features file is not a tracks file.
+  t.offsets = {0, 3, 4, 7};
+  EXPECT_THROW(WriteTracksFile(dir / "bad.h5", t), std::exception);
+  WriteFeaturesFile(dir / "f.h5", {{"a", MakeFeatures(2, 4, false, 1)}});
+  try {
+    ReadTracksFile(dir / "f.h5");
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("frame_names"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("f.h5"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace traqpoint

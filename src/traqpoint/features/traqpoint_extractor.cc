@@ -8,6 +8,7 @@
 #include "traqpoint/features/baselines.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/runtime.h"
 
 namespace traqpoint {
 
@@ -33,6 +34,8 @@ TraqPointExtractor::TraqPointExtractor(TraqPoint model, const ExtractorOptions& 
   detect_.top_k = options_.max_keypoints;
   detect_.score_threshold = options_.score_threshold;
   detect_.Check();
+  device_ = ParseDevice(options_.device.empty() ? DefaultDevice() : options_.device);
+  model_->to(device_);
   model_->eval();
 }
 
@@ -43,13 +46,14 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
   c10::InferenceMode inference;
   float sx = 1, sy = 1;  // --resize step (original -> resized)
   const cv::Mat resized = ResizeLongSide(image, options_.resize, &sx, &sy);
-  torch::Tensor x = ImageToTensor(resized);
+  torch::Tensor x = ImageToTensor(resized).to(device_);
   const int w = resized.cols, h = resized.rows;
   int nw = 0, nh = 0;
   RoundedSize(w, h, 32, &nw, &nh);
   if (nw != w || nh != h) {
     x = torch::upsample_bilinear2d(x, {nh, nw}, /*align_corners=*/false);
   }
+  const auto on_device = torch::TensorOptions().dtype(torch::kFloat).device(device_);
   const torch::Tensor scores = torch::sigmoid(model_->DetectorLogits(x));
   const Detections det = SoftDetect(scores, detect_);
   const DenseOutput dense = model_->Describe(x, /*with_matchability=*/false);
@@ -61,18 +65,19 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
   // samples at the refined point itself.
   torch::Tensor sample_at = kpts;
   if (options_.reference_coordinate_quirk) {
-    sample_at = kpts * torch::tensor({float(nw) / float(nw - 1), float(nh) / float(nh - 1)});
+    sample_at =
+        kpts * torch::tensor({float(nw) / float(nw - 1), float(nh) / float(nh - 1)}, on_device);
   }
   const torch::Tensor desc =
       SampleDescriptors(dense.descriptors, sample_at.unsqueeze(0), nw, nh)[0];  // [N,D]
   torch::Tensor out_kpts =
       MapToOriginal(kpts, nw, nh, w, h, options_.reference_coordinate_quirk);
   if (sx != 1.0f || sy != 1.0f) {
-    out_kpts = (out_kpts + 0.5f) * torch::tensor({sx, sy}) - 0.5f;
+    out_kpts = (out_kpts + 0.5f) * torch::tensor({sx, sy}, on_device) - 0.5f;
   }
-  out_kpts = out_kpts.contiguous();
-  const torch::Tensor d = desc.contiguous();
-  const torch::Tensor s = kscores.contiguous();
+  out_kpts = out_kpts.to(torch::kCPU).contiguous();
+  const torch::Tensor d = desc.to(torch::kCPU).contiguous();
+  const torch::Tensor s = kscores.to(torch::kCPU).contiguous();
   const int n = int(out_kpts.size(0)), dim = int(d.size(1));
   Features f;
   f.image_size = image.size();
@@ -91,7 +96,7 @@ cv::Mat TraqPointExtractor::DescribeAt(const cv::Mat& image, const cv::Mat& keyp
   c10::InferenceMode inference;
   float sx = 1, sy = 1;
   const cv::Mat resized = ResizeLongSide(image, options_.resize, &sx, &sy);
-  torch::Tensor x = ImageToTensor(resized);
+  torch::Tensor x = ImageToTensor(resized).to(device_);
   const int w = resized.cols, h = resized.rows;
   int nw = 0, nh = 0;
   RoundedSize(w, h, 32, &nw, &nh);
@@ -101,7 +106,7 @@ cv::Mat TraqPointExtractor::DescribeAt(const cv::Mat& image, const cv::Mat& keyp
   torch::Tensor p =
       torch::from_blob(const_cast<float*>(keypoints.ptr<float>()), {keypoints.rows, 2},
                        torch::kFloat)
-          .clone();
+          .clone();  // on the CPU: the mapping below runs there, sampling on device_
   if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
   torch::Tensor sample_at;
   if (options_.reference_coordinate_quirk) {
@@ -112,7 +117,9 @@ cv::Mat TraqPointExtractor::DescribeAt(const cv::Mat& image, const cv::Mat& keyp
     sample_at = (p + 0.5f) * torch::tensor({float(nw) / float(w), float(nh) / float(h)}) - 0.5f;
   }
   const torch::Tensor d =
-      SampleDescriptors(dense.descriptors, sample_at.unsqueeze(0), nw, nh)[0].contiguous();
+      SampleDescriptors(dense.descriptors, sample_at.to(device_).unsqueeze(0), nw, nh)[0]
+          .to(torch::kCPU)
+          .contiguous();
   return cv::Mat(int(d.size(0)), int(d.size(1)), CV_32F, d.data_ptr<float>()).clone();
 }
 

@@ -29,6 +29,7 @@ class TraqPointExtractor : public Extractor {
  private:
   TraqPoint model_;
   ExtractorOptions options_;
+  torch::Device device_{torch::kCPU};
   DetectOptions detect_;
 };
 

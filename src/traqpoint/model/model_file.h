@@ -33,9 +33,15 @@ struct ModelFileHeader {
 // True when the file starts with the model-file magic.
 bool IsModelFile(const std::filesystem::path& path);
 
-// The shipped trained model (`models/traqpoint-s.tqp`), searched in $TRAQPOINT_MODEL_DIR,
-// ./models and <exe>/../../models (the source tree of a build/bin binary). Empty when none.
+// The shipped trained model (`traqpoint-s.tqp`), searched in ShippedModelDirs() order.
+// Empty when none.
 std::filesystem::path FindShippedModel();
+
+// Where FindShippedModel looks, in order: $TRAQPOINT_MODEL_DIR; ./models; next to the file
+// this code was loaded from (libtraqpoint.so, the Python module or the executable):
+// ../share/traqpoint/models and ../../share/traqpoint/models (an install prefix),
+// ../../models (build/bin in a source checkout); the build's source checkout's models/.
+std::vector<std::filesystem::path> ShippedModelDirs();
 
 // "auto" -> FindShippedModel(), or "traqpoint-s" (random weights, warns) without one; any
 // other spec unchanged.

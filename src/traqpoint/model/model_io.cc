@@ -2,6 +2,7 @@
 // with shape checks, and `--model` spec resolution.
 #include "traqpoint/model/model_io.h"
 
+#include <dlfcn.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -304,14 +305,40 @@ TraqPoint LoadModel(const fs::path& path) {
   return model;
 }
 
-fs::path FindShippedModel() {
+// The file this code was loaded from: libtraqpoint.so, a Python module, or the executable
+// (a static link).
+fs::path ThisModuleFile() {
+  Dl_info info{};
+  if (::dladdr(reinterpret_cast<void*>(&ThisModuleFile), &info) && info.dli_fname &&
+      info.dli_fname[0] != '\0') {
+    std::error_code ec;
+    const fs::path p = fs::weakly_canonical(info.dli_fname, ec);
+    if (!ec) return p;
+  }
+  char exe[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", exe, sizeof(exe) - 1);
+  return n > 0 ? fs::path(std::string(exe, n)) : fs::path();
+}
+
+std::vector<fs::path> ShippedModelDirs() {
   std::vector<fs::path> dirs;
   if (const char* env = std::getenv("TRAQPOINT_MODEL_DIR")) dirs.emplace_back(env);
   dirs.emplace_back("models");
-  char exe[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", exe, sizeof(exe) - 1);
-  if (n > 0) dirs.push_back(fs::path(std::string(exe, n)).parent_path() / ".." / ".." / "models");
-  for (const auto& dir : dirs) {
+  const fs::path module = ThisModuleFile();
+  if (!module.empty()) {
+    const fs::path d = module.parent_path();
+    dirs.push_back(d / ".." / "share" / "traqpoint" / "models");  // <prefix>/{bin,lib}
+    dirs.push_back(d / ".." / ".." / "share" / "traqpoint" / "models");  // lib/<arch>, python
+    dirs.push_back(d / ".." / ".." / "models");  // build/bin/traqpoint in the source tree
+  }
+#ifdef TRAQPOINT_SOURCE_MODEL_DIR
+  dirs.emplace_back(TRAQPOINT_SOURCE_MODEL_DIR);  // build tree: the source checkout's models/
+#endif
+  return dirs;
+}
+
+fs::path FindShippedModel() {
+  for (const auto& dir : ShippedModelDirs()) {
     std::error_code ec;
     const fs::path f = dir / "traqpoint-s.tqp";
     if (fs::is_regular_file(f, ec)) return fs::weakly_canonical(f, ec);
@@ -366,6 +393,26 @@ TraqPoint ResolveModel(const std::string& spec_in) {
   for (size_t i = 0; i < presets.size(); ++i) known << (i ? ", " : "") << presets[i];
   THROW_USER_ERROR("--model '", spec, "': no such file and not a preset (presets: ",
                    known.str(), "; or PRESET:FILE)");
+}
+
+torch::Device ParseDevice(const std::string& spec) {
+  if (spec == "cpu") return torch::Device(torch::kCPU);
+  if (spec != "cuda" && spec.rfind("cuda:", 0) != 0)
+    THROW_USER_ERROR("--device must be cpu, cuda or cuda:N, got '", spec, "'");
+  int index = 0;
+  if (spec.size() > 5) {
+    const std::string n = spec.substr(5);
+    if (n.empty() || n.find_first_not_of("0123456789") != std::string::npos || n.size() > 3)
+      THROW_USER_ERROR("--device ", spec, ": the device index must be a number");
+    index = std::stoi(n);
+  }
+  if (!torch::cuda::is_available())
+    THROW_USER_ERROR("--device ", spec, ": this libtorch has no CUDA support (or no GPU is "
+                     "visible); Debian's libtorch is CPU-only, use --device cpu");
+  const int count = int(torch::cuda::device_count());
+  if (index >= count)
+    THROW_USER_ERROR("--device ", spec, ": only ", count, " CUDA device(s) are visible");
+  return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
 }
 
 }  // namespace traqpoint

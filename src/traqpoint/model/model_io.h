@@ -57,4 +57,9 @@ void RegisterStateDictReader(const std::string& extension, StateDictReader reade
 // architecture with random weights.
 TraqPoint ResolveModel(const std::string& spec);
 
+// `--device`: "cpu", "cuda" or "cuda:N". Throws a user error naming the flag for any other
+// text, for "cuda" when this libtorch has no CUDA (torch::cuda::is_available() is false) and
+// for a device index beyond torch::cuda::device_count().
+torch::Device ParseDevice(const std::string& spec);
+
 }  // namespace traqpoint

@@ -92,6 +92,37 @@ TEST_F(ModelIoTest, AutoResolvesTheShippedModelAndJsonConfigsBuildTheirArchitect
   EXPECT_NE(ErrorOf([&] { ResolveModel(cfg.string()); }).find("bypass_levels"), std::string::npos);
 }
 
+TEST_F(ModelIoTest, ShippedModelSearchPathHasTheInstallAndBuildTreeFolders) {
+  ::unsetenv("TRAQPOINT_MODEL_DIR");
+  const auto dirs = ShippedModelDirs();
+  bool install = false, source = false;
+  for (const auto& d : dirs) {
+    install = install || d.generic_string().find("share/traqpoint/models") != std::string::npos;
+    source = source || fs::weakly_canonical(d) == fs::weakly_canonical(
+                                                     fs::path(TRAQPOINT_SOURCE_DIR) / "models");
+  }
+  EXPECT_TRUE(install);
+  EXPECT_TRUE(source);
+  // This test binary lives in the build tree: auto finds the checkout's model.
+  EXPECT_EQ(FindShippedModel(),
+            fs::weakly_canonical(fs::path(TRAQPOINT_SOURCE_DIR) / "models" / "traqpoint-s.tqp"));
+}
+
+TEST_F(ModelIoTest, ParseDeviceAcceptsCpuAndRefusesCudaWithoutCudaClearly) {
+  EXPECT_EQ(ParseDevice("cpu"), torch::Device(torch::kCPU));
+  EXPECT_NE(ErrorOf([] { ParseDevice("gpu"); }).find("--device must be cpu, cuda or cuda:N"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] { ParseDevice("cuda:x"); }).find("index"), std::string::npos);
+  if (!torch::cuda::is_available()) {
+    const std::string msg = ErrorOf([] { ParseDevice("cuda"); });
+    EXPECT_NE(msg.find("--device cuda: this libtorch has no CUDA"), std::string::npos) << msg;
+    EXPECT_NE(ErrorOf([] { ParseDevice("cuda:1"); }).find("--device cuda:1"), std::string::npos);
+  } else {
+    EXPECT_TRUE(ParseDevice("cuda").is_cuda());
+    EXPECT_NE(ErrorOf([] { ParseDevice("cuda:99"); }).find("visible"), std::string::npos);
+  }
+}
+
 TEST_F(ModelIoTest, LoadingAnotherPresetNamesTheTensorAndBothShapes) {
   TraqPoint t(ModelConfig::Preset("traqpoint-t"));
   const fs::path path = dir_ / "t.tqpm";

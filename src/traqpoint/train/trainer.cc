@@ -25,6 +25,7 @@
 #include "traqpoint/train/run_log.h"
 #include "traqpoint/train/stage2.h"
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/runtime.h"
 #include "traqpoint/util/files.h"
 #include "traqpoint/util/log.h"
 #include "traqpoint/util/progress.h"
@@ -190,11 +191,29 @@ torch::Tensor CropTo(const torch::Tensor& x, int64_t h, int64_t w) {
   return x.slice(-2, 0, h).slice(-1, 0, w);
 }
 
-// Frozen dense descriptors of a batch of frames [N,3,H,W] -> [N,D,H/4,W/4].
+// The device the model's parameters are on (--device). Only the network runs there: its
+// inputs are copied to it and its outputs back to the CPU (autograd follows the copies), so
+// sampling, rewards, losses, generators, caches and Gloo reductions stay CPU code.
+torch::Device ModelDevice(TraqPoint& model) { return model->parameters().front().device(); }
+
+// --device of a training command; CUDA only in a single process (the Gloo reductions of the
+// gradients run on CPU tensors).
+torch::Device TrainDevice(const TrainCommonOptions& c) {
+  const std::string spec = c.device.empty() ? DefaultDevice() : c.device;
+  const torch::Device d = ParseDevice(spec);
+  if (d.is_cuda() && c.world_size > 1)
+    THROW_USER_ERROR("--device ", spec, " with --world-size ", c.world_size,
+                     ": data-parallel training runs on the CPU only; use one process");
+  return d;
+}
+
+// Frozen dense descriptors of a batch of frames [N,3,H,W] -> [N,D,H/4,W/4] (on the CPU).
 torch::Tensor DescribeFrames(TraqPoint& model, const torch::Tensor& images) {
   torch::NoGradGuard no_grad;
-  const auto dense = model->Describe(PadTo32(images));
-  return CropTo(dense.descriptors, images.size(2) / 4, images.size(3) / 4).contiguous();
+  const auto dense = model->Describe(PadTo32(images.to(ModelDevice(model))));
+  return CropTo(dense.descriptors, images.size(2) / 4, images.size(3) / 4)
+      .to(torch::kCPU)
+      .contiguous();
 }
 
 TrainingIndex LoadIndex(const TrainCommonOptions& c, int seq_len, bool is_main,
@@ -555,9 +574,10 @@ std::map<std::string, double> DetectorDiagnostics(TraqPoint model, const torch::
   THROW_CHECK(frames.dim() == 4 && frames.size(1) == 3, "frames must be [F,3,H,W]");
   torch::NoGradGuard no_grad;
   const int64_t h = frames.size(2), w = frames.size(3);
-  const TrainEvalLogits l = DetectorLogitsTrainAndEval(model, PadTo32(frames));
-  const auto train_logits = CropTo(l.train, h, w);
-  const auto eval_logits = CropTo(l.eval, h, w);  // [1,1,H,W], as extraction runs
+  const TrainEvalLogits l =
+      DetectorLogitsTrainAndEval(model, PadTo32(frames).to(ModelDevice(model)));
+  const auto train_logits = CropTo(l.train, h, w).to(torch::kCPU);
+  const auto eval_logits = CropTo(l.eval, h, w).to(torch::kCPU);  // [1,1,H,W], as extraction
   const auto flat = eval_logits.flatten();
   DetectOptions d;
   d.top_k = max_keypoints;
@@ -594,6 +614,7 @@ void CheckIndexFits(const TrainingIndex& index, bool sequences, int seq_len,
 TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   o.Check();
   const TrainCommonOptions& c = o.common;
+  const torch::Device device = TrainDevice(c);  // before any work: a bad --device fails fast
   Distributed dist(MakeDistOptions(c));
   if (c.batch % dist.world_size() != 0) {
     THROW_USER_ERROR("--batch ", c.batch, " must be a multiple of the world size ",
@@ -620,6 +641,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
     TraqPoint fresh(model->config());
     CopyDetectorWeights(fresh, model);
   }
+  model->to(device);
   model->FreezeDescriptor(true);
   const Stage2Options s2 = MakeStage2Options(o, c.height, c.width);
   Stage2Options s2_frozen = s2;
@@ -650,7 +672,9 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   Loop loop(c, config, model, model->detector()->parameters(), &dist);
   DescriptorCache cache(model, &clean, o.desc_cache, c.height, c.width);
   const LogitsFn logits_fn = [&](const torch::Tensor& images) {
-    return CropTo(model->DetectorLogits(PadTo32(images)), images.size(2), images.size(3));
+    return CropTo(model->DetectorLogits(PadTo32(images.to(device))), images.size(2),
+                  images.size(3))
+        .to(torch::kCPU);
   };
   loader.Seek(loop.start());
   std::unique_ptr<ProgressBar> bar;
@@ -755,6 +779,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
 TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   o.Check();
   const TrainCommonOptions& c = o.common;
+  const torch::Device device = TrainDevice(c);  // before any work: a bad --device fails fast
   Distributed dist(MakeDistOptions(c));
   if (c.batch % dist.world_size() != 0) {
     THROW_USER_ERROR("--batch ", c.batch, " must be a multiple of the world size ",
@@ -770,6 +795,7 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   // whole run) must depend on --seed only.
   torch::manual_seed(c.seed);
   TraqPoint model = ResolveModel(c.init);
+  model->to(device);
   DescriptorLossOptions lo;
   CoarseCorrespondenceOptions co;
   co.max_matches = o.max_matches;
@@ -828,10 +854,10 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
     for (const auto& p : pairs) {
       // Dropout masks depend on (seed, step, pair), not on how pairs are spread over ranks.
       torch::manual_seed(Mix(Mix(c.seed, p.g), step));
-      const auto dense = model->Describe(PadTo32(p.images));
+      const auto dense = model->Describe(PadTo32(p.images.to(device)));
       const int64_t h = c.height / 4, w = c.width / 4;
-      const auto desc = CropTo(dense.descriptors, h, w);
-      const auto match = CropTo(dense.matchability, h, w);
+      const auto desc = CropTo(dense.descriptors, h, w).to(torch::kCPU);
+      const auto match = CropTo(dense.matchability, h, w).to(torch::kCPU);
       const auto parts = DescriptorPairLoss(desc[0], desc[1], match[0], match[1], p.corr, lo);
       torch::Tensor loss = parts.total / valid;
       if (DebugNan(c, step)) loss = loss * std::numeric_limits<float>::quiet_NaN();
@@ -879,7 +905,10 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
 
 BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   o.Check();
+  const std::string spec = o.device.empty() ? DefaultDevice() : o.device;
+  const torch::Device device = ParseDevice(spec);
   TraqPoint model = ResolveModel(o.model);
+  model->to(device);
   const int h = o.height, w = o.width, f = o.seq_len;
   torch::manual_seed(0);
   // Synthetic sequence: smooth random images, a fronto-parallel plane 4 m away, targets
@@ -914,7 +943,9 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   auto params = model->detector()->parameters();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(2e-4).weight_decay(1e-4));
   const LogitsFn logits_fn = [&](const torch::Tensor& images) {
-    return CropTo(model->DetectorLogits(PadTo32(images)), images.size(2), images.size(3));
+    return CropTo(model->DetectorLogits(PadTo32(images.to(device))), images.size(2),
+                  images.size(3))
+        .to(torch::kCPU);
   };
   model->train();
   model->descriptor()->eval();
@@ -951,9 +982,9 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   for (int it = 0; it < o.warmup + o.iters; ++it) {
     Timer t;
     opt1.zero_grad();
-    const auto dense = model->Describe(PadTo32(pair));
-    const auto desc = CropTo(dense.descriptors, h / 4, w / 4);
-    const auto match = CropTo(dense.matchability, h / 4, w / 4);
+    const auto dense = model->Describe(PadTo32(pair.to(device)));
+    const auto desc = CropTo(dense.descriptors, h / 4, w / 4).to(torch::kCPU);
+    const auto match = CropTo(dense.matchability, h / 4, w / 4).to(torch::kCPU);
     const double tf = t.Seconds();
     Timer tl;
     const auto parts = DescriptorPairLoss(desc[0], desc[1], match[0], match[1], corr, {});

@@ -35,6 +35,9 @@ struct TrainCommonOptions {
   double min_overlap = 0.1, max_overlap = 0.7;  // index building from --data
   // Data parallel.
   int world_size = 1;
+  // Where the network runs: "cpu", "cuda", "cuda:N" ("" = DefaultDevice(), util/runtime.h).
+  // Only the forward and backward passes run there; CUDA needs world_size 1.
+  std::string device;
   int rank = 0;
   std::string init_method;
   // Hidden test hooks: the loss of steps [nan_at, nan_at + nan_repeat) is made NaN.
@@ -110,6 +113,7 @@ struct BenchTrainOptions {
   int num_samples = 256;
   int iters = 5;                      // timed steps
   int warmup = 1;                     // untimed steps first
+  std::string device;                 // "" = DefaultDevice() (util/runtime.h)
   bool Check() const;
 };
 struct BenchTrainResult {

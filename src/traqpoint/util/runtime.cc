@@ -4,6 +4,7 @@
 #include <ATen/Parallel.h>
 
 #include <opencv2/core.hpp>
+#include <mutex>
 #include <thread>
 
 namespace traqpoint {
@@ -20,5 +21,20 @@ void SetNumThreads(int n) {
 }
 
 int NumThreads() { return at::get_num_threads(); }
+
+namespace {
+std::mutex g_device_mutex;
+std::string g_device = "cpu";
+}  // namespace
+
+void SetDefaultDevice(const std::string& device) {
+  std::lock_guard<std::mutex> lock(g_device_mutex);
+  g_device = device.empty() ? "cpu" : device;
+}
+
+std::string DefaultDevice() {
+  std::lock_guard<std::mutex> lock(g_device_mutex);
+  return g_device;
+}
 
 }  // namespace traqpoint

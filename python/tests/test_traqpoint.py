@@ -1,0 +1,141 @@
+"""Tests of the `traqpoint` Python module (run by CTest with /usr/bin/python3).
+
+The module comes from PYTHONPATH (the build's python/ folder) and the CLI from TRAQPOINT_BIN,
+so that the module's features can be compared with `traqpoint extract`'s, bit for bit.
+"""
+import os
+import subprocess
+import tempfile
+import unittest
+
+import numpy as np
+
+import traqpoint
+
+
+def textured_image(h=240, w=320, seed=0):
+    """A grey image of random rectangles, discs and a smooth ramp: corners at many scales."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = (60 + 0.3 * xx + 0.2 * yy).astype(np.float64)
+    for _ in range(40):
+        x0, y0 = rng.integers(0, w - 20), rng.integers(0, h - 20)
+        x1, y1 = x0 + rng.integers(8, 60), y0 + rng.integers(8, 60)
+        img[y0:y1, x0:x1] = rng.integers(0, 256)
+    for _ in range(15):
+        cx, cy, r = rng.integers(0, w), rng.integers(0, h), rng.integers(5, 25)
+        img[(xx - cx) ** 2 + (yy - cy) ** 2 < r * r] = rng.integers(0, 256)
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    return np.stack([img, np.roll(img, 3, axis=1), img // 2 + 64], axis=2)
+
+
+def write_ppm(path, rgb):
+    h, w, _ = rgb.shape
+    with open(path, "wb") as f:
+        f.write(b"P6\n%d %d\n255\n" % (w, h))
+        f.write(np.ascontiguousarray(rgb).tobytes())
+
+
+class ExtractorTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        traqpoint.set_num_threads(1)
+        cls.extractor = traqpoint.Extractor(model="auto", max_keypoints=512)
+        cls.image = textured_image()
+
+    def test_shipped_model_is_found(self):
+        path = traqpoint.shipped_model_path()
+        self.assertTrue(path.endswith("traqpoint-s.tqp"), path)
+        self.assertTrue(os.path.isfile(path))
+
+    def test_extract_returns_numpy_arrays_of_the_documented_shapes(self):
+        f = self.extractor.extract(self.image)
+        n = f["keypoints"].shape[0]
+        self.assertGreater(n, 100)
+        self.assertLessEqual(n, 512)
+        self.assertEqual(f["keypoints"].shape, (n, 2))
+        self.assertEqual(f["keypoints"].dtype, np.float32)
+        self.assertEqual(f["scores"].shape, (n,))
+        self.assertEqual(f["descriptors"].shape[0], n)
+        self.assertEqual(f["descriptors"].dtype, np.float32)
+        self.assertEqual(f["image_size"], (320, 240))
+        norms = np.linalg.norm(f["descriptors"], axis=1)
+        np.testing.assert_allclose(norms, 1.0, atol=1e-4)
+        self.assertTrue((f["keypoints"][:, 0] >= 0).all() and (f["keypoints"][:, 0] <= 319).all())
+
+    def test_extract_equals_the_cli_bit_for_bit(self):
+        with tempfile.TemporaryDirectory() as d:
+            img_path = os.path.join(d, "img.ppm")
+            write_ppm(img_path, self.image)
+            out = os.path.join(d, "features.h5")
+            subprocess.run([os.environ["TRAQPOINT_BIN"], "extract", img_path, "--output", out,
+                            "--max-keypoints", "512", "--threads", "1", "--quiet"], check=True)
+            cli = traqpoint.read_features(out, "img.ppm")
+            py = self.extractor.extract(traqpoint.read_image(img_path))
+            for key in ("keypoints", "scores", "descriptors"):
+                self.assertEqual(cli[key].shape, py[key].shape, key)
+                self.assertEqual(np.abs(cli[key] - py[key]).max(), 0.0, key)
+
+    def test_rgb_and_bgr_orders_give_the_same_features(self):
+        rgb = self.extractor.extract(self.image)
+        bgr = self.extractor.extract(np.ascontiguousarray(self.image[:, :, ::-1]), color="bgr")
+        np.testing.assert_array_equal(rgb["keypoints"], bgr["keypoints"])
+
+    def test_gray_and_strided_inputs(self):
+        gray = np.ascontiguousarray(self.image[:, :, 0])
+        self.assertGreater(self.extractor.extract(gray)["keypoints"].shape[0], 100)
+        # A non-contiguous view (every other column) is accepted and copied.
+        view = self.image[:, ::2, :]
+        f = self.extractor.extract(view)
+        self.assertEqual(f["image_size"], (160, 240))
+
+    def test_bad_images_raise_with_a_clear_message(self):
+        with self.assertRaisesRegex(ValueError, "uint8"):
+            self.extractor.extract(self.image.astype(np.float32))
+        with self.assertRaisesRegex(ValueError, "HxWx3"):
+            self.extractor.extract(np.zeros((10, 10, 2), np.uint8))
+        with self.assertRaisesRegex(ValueError, "empty"):
+            self.extractor.extract(np.zeros((0, 10, 3), np.uint8))
+        with self.assertRaisesRegex(ValueError, "color"):
+            self.extractor.extract(self.image, color="hsv")
+
+    def test_bad_files_raise_naming_the_file(self):
+        with self.assertRaisesRegex(RuntimeError, "no_such_model.tqp"):
+            traqpoint.Extractor(model="/nonexistent/no_such_model.tqp")
+        with self.assertRaisesRegex(RuntimeError, "missing.png"):
+            traqpoint.read_image("/nonexistent/missing.png")
+        with self.assertRaises(traqpoint.Error):
+            traqpoint.Extractor(max_keypoints=0)
+
+    def test_baselines_too(self):
+        sift = traqpoint.Extractor(model="sift", max_keypoints=300)
+        f = sift.extract(self.image)
+        self.assertEqual(f["descriptors"].shape[1], 128)
+        orb = traqpoint.Extractor(model="orb", max_keypoints=300).extract(self.image)
+        self.assertEqual(orb["descriptors"].dtype, np.uint8)
+
+
+class MatchTest(unittest.TestCase):
+    def test_a_shifted_image_matches_with_the_shift(self):
+        traqpoint.set_num_threads(1)
+        ex = traqpoint.Extractor(max_keypoints=512)
+        big = textured_image(h=250, w=330, seed=3)
+        img = np.ascontiguousarray(big[0:240, 0:320])
+        shifted = np.ascontiguousarray(big[5:245, 7:327])  # content moves by (-7, -5)
+        f0, f1 = ex.extract(img), ex.extract(shifted)
+        m = traqpoint.match(f0, f1)
+        self.assertEqual(m["matches0"].dtype, np.int32)
+        self.assertEqual(m["matches0"].shape, (f0["keypoints"].shape[0],))
+        ok = m["matches0"] >= 0
+        self.assertGreater(ok.sum(), 50)
+        d = f1["keypoints"][m["matches0"][ok]] - f0["keypoints"][ok]
+        np.testing.assert_allclose(np.median(d, axis=0), [-7, -5], atol=1.0)
+        # Arrays work as well as dicts, and every matcher is reachable.
+        m2 = traqpoint.match(f0["descriptors"], f1["descriptors"], method="mnn")
+        self.assertGreater((m2["matches0"] >= 0).sum(), 50)
+        with self.assertRaises(traqpoint.Error):
+            traqpoint.match(f0, f1, method="magic")
+
+
+if __name__ == "__main__":
+    unittest.main()
