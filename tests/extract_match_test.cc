@@ -1,7 +1,9 @@
 // End-to-end tests of `traqpoint extract` / `match` / `bench`: images written by the test,
 // good runs produce hloc files, bad inputs fail with a clear message and leave no output.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -118,6 +120,53 @@ TEST(ExtractMatch, UnknownModelAndOtherPresetCheckpointFail) {
   EXPECT_NE(r.code, 0);
   EXPECT_TRUE(Contains(r.output, "junk.pth")) << r.output;
   EXPECT_FALSE(fs::exists(out));
+}
+
+// An absurd --resize is refused before any image is read (it used to upscale to 100000 px and
+// run until killed), naming the limit and how to raise it.
+TEST(ExtractMatch, AbsurdResizeAndKeypointCountAreRefusedAtOnce) {
+  const auto dir = FreshTempDir("extract_limits");
+  const auto img = dir / "a.png";
+  cv::imwrite(img.string(), Textured(320, 240, 1));
+  auto r = RunCli("extract " + img.string() + " --resize 100000 -o " + (dir / "f.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("--resize 100000 exceeds the limit of 16384"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("TRAQPOINT_MAX_IMAGE_SIDE"), std::string::npos) << r.output;
+  r = RunCli("extract " + img.string() + " --max-keypoints 100000000 -o " +
+             (dir / "f.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("TRAQPOINT_MAX_KEYPOINTS"), std::string::npos) << r.output;
+  // Within the side limit but above the pixel limit, the image is named.
+  r = RunCli("extract " + img.string() + " --model sift --resize 12000 -o " +
+             (dir / "f.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("a.png"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("TRAQPOINT_MAX_IMAGE_PIXELS"), std::string::npos) << r.output;
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+}
+
+// Ctrl-C in the middle of a folder: the process ends, and neither features.h5 nor a
+// temporary file is left.
+TEST(ExtractMatch, SigintDuringAFolderLeavesNoOutputAndNoTemporary) {
+  const auto dir = FreshTempDir("extract_sigint");
+  fs::create_directories(dir / "images");
+  for (int i = 0; i < 150; ++i)
+    cv::imwrite((dir / "images" / (std::to_string(1000 + i) + ".png")).string(),
+                Textured(480, 360, i));
+  fs::create_directories(dir / "out");
+  // timeout signals extract and then its whole process group: two SIGINTs, as Ctrl-C in a
+  // terminal sends one to every thread's process group. 124: timed out and killed.
+  const std::string cmd = "timeout -s INT 3 " + std::string(TRAQPOINT_BIN) + " extract " +
+                          (dir / "images").string() + " --threads 1 -o " +
+                          (dir / "out" / "features.h5").string() + " > /dev/null 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 124) << "extract finished before the signal: make it longer";
+  std::string left;
+  for (const auto& e : fs::directory_iterator(dir / "out")) left += e.path().string() + " ";
+  EXPECT_TRUE(left.empty()) << left;
+  EXPECT_TRUE(fs::is_empty(dir / "out"));
 }
 
 TEST(ExtractMatch, MatchPairsErrors) {

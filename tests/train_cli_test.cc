@@ -121,6 +121,24 @@ TEST(TrainPolicy, ResumeAfterAKillRepeatsTheUninterruptedRun) {
   }
 }
 
+// SIGTERM (the cleanup handler, then the default action) instead of kill -9: the same
+// checkpoint, no temporary file in the run folder, and a bit-exact resume.
+TEST(TrainPolicy, ResumeAfterSigtermRepeatsTheUninterruptedRun) {
+  const auto dir = FreshTempDir("train_policy_sigterm");
+  const std::string common = "--steps 14 --ckpt-every 5 --log-every 1 --seed 3 --batch 1";
+  ASSERT_EQ(RunCli(Policy(dir / "a", common)).code, 0);
+  const auto killed = RunCli(Policy(dir / "b", common + " --debug-signal-at-step 12"));
+  ASSERT_NE(killed.code, 0) << killed.output;
+  EXPECT_EQ(ReadJsonFile(dir / "b" / "checkpoint.json")["step"], 10);
+  for (const auto& e : fs::recursive_directory_iterator(dir / "b"))
+    EXPECT_EQ(e.path().string().find(".tmp."), std::string::npos) << e.path();
+  ASSERT_EQ(RunCli(Policy(dir / "b", common + " --resume")).code, 0);
+  EXPECT_EQ(ReadFile(dir / "a" / "model.tqp"), ReadFile(dir / "b" / "model.tqp"));
+  const auto ra = Rows(dir / "a"), rb = Rows(dir / "b");
+  ASSERT_EQ(rb.size(), ra.size());
+  for (size_t i = 0; i < ra.size(); ++i) EXPECT_EQ(ra[i]["loss"], rb[i]["loss"]) << "row " << i;
+}
+
 TEST(TrainPolicy, NanStepsAreSkippedCountedAndStopTheRun) {
   const auto dir = FreshTempDir("train_policy_nan");
   auto r = RunCli(Policy(dir / "one", "--steps 6 --log-every 3 --batch 1 --debug-nan-at-step 1"));

@@ -52,6 +52,7 @@ void AddCommon(CLI::App& app, TrainCommonOptions* c) {
   app.add_option("--debug-nan-at-step", c->debug_nan_at_step)->group("");
   app.add_option("--debug-nan-repeat", c->debug_nan_repeat)->group("");
   app.add_option("--debug-exit-at-step", c->debug_exit_at_step)->group("");
+  app.add_option("--debug-signal-at-step", c->debug_signal_at_step)->group("");
 }
 
 int Report(const TrainSummary& s, const TrainCommonOptions& c, int max_nan) {

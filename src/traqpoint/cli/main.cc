@@ -6,6 +6,7 @@
 
 #include "traqpoint/cli/command.h"
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
 #include "traqpoint/util/log.h"
 #include "traqpoint/util/progress.h"
 #include "traqpoint/util/runtime.h"
@@ -51,6 +52,7 @@ void PrintUsage(const std::vector<Command>& cmds) {
 int main(int argc, char** argv) {
   using namespace traqpoint;
   using namespace traqpoint::cli;
+  InstallCleanupOnSignals();  // Ctrl-C / kill: no temporary file is left behind
   std::vector<Command> cmds = Registry();
   std::sort(cmds.begin(), cmds.end(),
             [](const Command& a, const Command& b) { return a.name < b.name; });

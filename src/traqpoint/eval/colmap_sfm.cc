@@ -108,13 +108,13 @@ int64_t ColmapPairId(int64_t image_id1, int64_t image_id2) {
   return kMaxNumImages * image_id1 + image_id2;
 }
 
-void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& images,
-                         const std::vector<SfmPairMatches>& pairs,
-                         const ColmapCameraOptions& camera) {
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  std::error_code ec;
-  fs::remove(path, ec);
+namespace {
+
+void WriteColmapDatabaseTo(const fs::path& path, const std::vector<SfmImage>& images,
+                           const std::vector<SfmPairMatches>& pairs,
+                           const ColmapCameraOptions& camera) {
   Db db(path);
+  db.Exec("PRAGMA journal_mode=OFF;");  // a fresh file renamed into place: no journal needed
   db.Exec(kSchema);
   db.Exec("BEGIN TRANSACTION;");
   sqlite3_stmt* cam = db.Prepare(
@@ -202,6 +202,17 @@ void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& imag
   }
   for (auto* st : {cam, img, kp, desc, mt}) sqlite3_finalize(st);
   db.Exec("COMMIT;");
+}
+
+}  // namespace
+
+void WriteColmapDatabase(const fs::path& path, const std::vector<SfmImage>& images,
+                         const std::vector<SfmPairMatches>& pairs,
+                         const ColmapCameraOptions& camera) {
+  // Built under a temporary name and renamed: a failed or killed run leaves no half database.
+  WriteFileAtomically(path, [&](const fs::path& tmp) {
+    WriteColmapDatabaseTo(tmp, images, pairs, camera);
+  });
 }
 
 bool ColmapRunOptions::Check() const {

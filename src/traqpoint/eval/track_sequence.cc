@@ -110,11 +110,13 @@ class AtomicVideo {
     tmp_ = path_.parent_path() /
            (path_.stem().string() + ".tmp." + std::to_string(::getpid()) +
             path_.extension().string());
+    RegisterTempFile(tmp_);
   }
   ~AtomicVideo() {
     if (writer_.isOpened()) writer_.release();
     std::error_code ec;
     if (!finished_) fs::remove(tmp_, ec);
+    UnregisterTempFile(tmp_);
   }
   void Write(const cv::Mat& frame) {
     if (!writer_.isOpened()) {

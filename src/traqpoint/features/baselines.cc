@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/limits.h"
 
 namespace traqpoint {
 
@@ -29,9 +30,15 @@ cv::Mat ToGray(const cv::Mat& image) {
 cv::Mat ResizeLongSide(const cv::Mat& image, int long_side, float* scale_x, float* scale_y) {
   *scale_x = *scale_y = 1.0f;
   const int w = image.cols, h = image.rows;
-  if (long_side <= 0 || std::max(w, h) == long_side) return image;
+  if (long_side <= 0 || std::max(w, h) == long_side) {
+    CheckImageLimits(w, h, "image");
+    return image;
+  }
   const double f = double(long_side) / std::max(w, h);
-  const int nw = std::max(1, int(std::lround(w * f))), nh = std::max(1, int(std::lround(h * f)));
+  const int64_t nw64 = std::max<int64_t>(1, std::llround(w * f));
+  const int64_t nh64 = std::max<int64_t>(1, std::llround(h * f));
+  CheckImageLimits(nw64, nh64, "image resized to --resize " + std::to_string(long_side));
+  const int nw = int(nw64), nh = int(nh64);
   cv::Mat out;
   cv::resize(image, out, cv::Size(nw, nh), 0, 0, f < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
   *scale_x = float(w) / nw;

@@ -8,6 +8,7 @@
 #include "traqpoint/model/config.h"
 #include "traqpoint/model/model_file.h"
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/limits.h"
 
 namespace traqpoint {
 
@@ -17,6 +18,13 @@ bool ExtractorOptions::Check() const {
     THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
   if (resize < 0) THROW_USER_ERROR("--resize must be >= 0 (0 = keep size), got ", resize);
   if (resize > 0 && resize < 32) THROW_USER_ERROR("--resize must be >= 32, got ", resize);
+  const InputLimits limits = CurrentLimits();
+  if (resize > limits.max_image_side)
+    THROW_USER_ERROR("--resize ", resize, " exceeds the limit of ", limits.max_image_side,
+                     " px on the long side (set TRAQPOINT_MAX_IMAGE_SIDE to raise it)");
+  if (max_keypoints > limits.max_keypoints)
+    THROW_USER_ERROR("--max-keypoints ", max_keypoints, " exceeds the limit of ",
+                     limits.max_keypoints, " (set TRAQPOINT_MAX_KEYPOINTS to raise it)");
   if (!device.empty() && device != "cpu" && device != "cuda" && device.rfind("cuda:", 0) != 0)
     THROW_USER_ERROR("--device must be cpu, cuda or cuda:N, got '", device, "'");
   return true;

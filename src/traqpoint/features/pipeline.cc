@@ -84,7 +84,13 @@ void ExtractToFile(const std::vector<ImageEntry>& images, Extractor& extractor,
     if (images.size() > 1) bar = std::make_unique<ProgressBar>("extract", images.size(), "img");
     for (const auto& e : images) {
       const cv::Mat img = ReadImage(e.path);
-      writer.Write(e.name, extractor.Extract(img));
+      Features f;
+      try {
+        f = extractor.Extract(img);
+      } catch (const Error& ex) {
+        THROW_USER_ERROR(e.path.string(), ": ", ex.what());
+      }
+      writer.Write(e.name, f);
       if (bar) bar->Tick();
     }
     if (bar) bar->Finish();

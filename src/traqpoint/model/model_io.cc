@@ -13,7 +13,8 @@
 #include <set>
 #include <sstream>
 
-#include "traqpoint/model/name_map.h"  // .pth by content (parity engineer)
+#include "traqpoint/model/name_map.h"
+#include "traqpoint/model/pytorch_checkpoint.h"  // .pth by content (parity engineer)
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 #include "traqpoint/util/json.h"
@@ -88,8 +89,21 @@ ModelFileHeader ReadModelFileHeader(const fs::path& path) {
   char fixed[kFixedHeader];
   if (h.file_size < kFixedHeader || !in.read(fixed, kFixedHeader))
     THROW_USER_ERROR(where, ": truncated (", h.file_size, " bytes, no complete header)");
-  if (std::memcmp(fixed, kModelFileMagic, 8) != 0)
+  if (std::memcmp(fixed, kModelFileMagic, 8) != 0) {
+    // A zip that IsPytorchCheckpoint did not accept: a torch.save file cut short (its
+    // central directory is at the end) or damaged. Say so, with the zip reader's reason.
+    if (std::memcmp(fixed, "PK\x03\x04", 4) == 0) {
+      std::string reason = "no <name>/data.pkl record";
+      try {
+        ZipReader zip(path);
+      } catch (const std::exception& e) {
+        reason = e.what();
+      }
+      THROW_USER_ERROR(where, ": a zip archive that is not a readable PyTorch checkpoint; it "
+                       "is truncated or corrupt (", h.file_size, " bytes): ", reason);
+    }
     THROW_USER_ERROR(where, ": not a TraqPoint model file (bad magic)");
+  }
   const uint32_t version = ReadLE<uint32_t>(fixed + 8);
   if (version != kModelFileVersion)
     THROW_USER_ERROR(where, ": unsupported format version ", version, " (this build reads ",

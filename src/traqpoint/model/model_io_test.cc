@@ -108,6 +108,17 @@ TEST_F(ModelIoTest, ShippedModelSearchPathHasTheInstallAndBuildTreeFolders) {
             fs::weakly_canonical(fs::path(TRAQPOINT_SOURCE_DIR) / "models" / "traqpoint-s.tqp"));
 }
 
+// `--model x.pth` with a checkpoint cut short: named as a truncated PyTorch checkpoint, not as
+// a TraqPoint model file with a bad magic.
+TEST_F(ModelIoTest, TruncatedPytorchCheckpointIsNamedAsSuch) {
+  const fs::path trunc = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/pth/truncated.pth";
+  const std::string msg = ErrorOf([&] { ResolveModel(trunc.string()); });
+  EXPECT_NE(msg.find("truncated.pth"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("not a readable PyTorch checkpoint"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("truncated or corrupt"), std::string::npos) << msg;
+  EXPECT_EQ(msg.find("bad magic"), std::string::npos) << msg;
+}
+
 TEST_F(ModelIoTest, ParseDeviceAcceptsCpuAndRefusesCudaWithoutCudaClearly) {
   EXPECT_EQ(ParseDevice("cpu"), torch::Device(torch::kCPU));
   EXPECT_NE(ErrorOf([] { ParseDevice("gpu"); }).find("--device must be cpu, cuda or cuda:N"),

@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <Eigen/LU>
+#include <csignal>
 #include <algorithm>
 #include <cstdlib>
 #include <cmath>
@@ -755,6 +756,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
     }
     loop.EndStep(step, m, ok, timer.Seconds());
     if (c.debug_exit_at_step == step + 1) std::_Exit(137);
+    if (c.debug_signal_at_step == step + 1) std::raise(SIGTERM);
     if (bar) {
       if (ok) {
         char buf[96];
@@ -886,6 +888,7 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
     for (auto& [k, v] : m) v = vals[j++];
     loop.EndStep(step, m, ok, timer.Seconds());
     if (c.debug_exit_at_step == step + 1) std::_Exit(137);
+    if (c.debug_signal_at_step == step + 1) std::raise(SIGTERM);
     if (bar) {
       if (ok) {
         char buf[64];

@@ -44,6 +44,7 @@ struct TrainCommonOptions {
   int64_t debug_nan_at_step = -1;
   int debug_nan_repeat = 1;
   int64_t debug_exit_at_step = -1;  // _Exit(137) once this many steps are done (a kill -9)
+  int64_t debug_signal_at_step = -1;  // raise(SIGTERM) once this many steps are done (kill)
   bool Check() const;      // throws naming the bad flag
 };
 

@@ -13,6 +13,19 @@ namespace traqpoint {
 void WriteFileAtomically(const std::filesystem::path& path,
                          const std::function<void(const std::filesystem::path&)>& write);
 
+// Temporary files that must not outlive the process. WriteFileAtomically registers its
+// temporary path while it exists; other writers with temporaries of their own do the same
+// (at most 64 at once; paths up to 1023 bytes, longer ones are not tracked). After
+// InstallCleanupOnSignals(), SIGINT, SIGTERM and SIGHUP unlink every registered file, then
+// the signal's default action ends the process (exit status 128 + signal in a shell): a
+// killed command leaves no temporary file and, as outputs are renamed into place only when
+// complete, no half-written output.
+void RegisterTempFile(const std::filesystem::path& path);
+void UnregisterTempFile(const std::filesystem::path& path);
+void InstallCleanupOnSignals();
+// Registered temporaries now (for tests).
+int NumRegisteredTempFiles();
+
 // Writes `content` to `path` atomically.
 void WriteTextAtomically(const std::filesystem::path& path, const std::string& content);
 

@@ -1,11 +1,15 @@
 // Tests of the util layer: checks, atomic files, JSON I/O, durations.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
 
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
+#include "traqpoint/util/limits.h"
 #include "traqpoint/util/json.h"
 #include "traqpoint/util/progress.h"
 #include "traqpoint/util/runtime.h"
@@ -61,6 +65,78 @@ TEST(Files, FailedWriteLeavesOldContentAndNoTemp) {
   int count = 0;
   for (const auto& e : fs::directory_iterator(dir)) count += e.is_regular_file();
   EXPECT_EQ(count, 1);
+}
+
+// A signal during an atomic write removes the temporary file: the child blocks inside the
+// writer, the parent sends SIGTERM; afterwards neither the output nor a temporary exists.
+TEST(Files, SignalDuringAtomicWriteLeavesNoTemporary) {
+  const fs::path dir = fs::temp_directory_path() / "traqpoint_util_signal";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    InstallCleanupOnSignals();
+    WriteFileAtomically(dir / "out.bin", [&](const fs::path& tmp) {
+      std::ofstream(tmp) << "partial";
+      if (::write(ready[1], "x", 1) != 1) std::_Exit(3);
+      ::pause();  // killed here
+    });
+    std::_Exit(4);
+  }
+  char c;
+  ASSERT_EQ(::read(ready[0], &c, 1), 1);
+  bool had_temp = false;
+  for (const auto& e : fs::directory_iterator(dir)) had_temp = true, (void)e;
+  EXPECT_TRUE(had_temp);
+  ::kill(child, SIGTERM);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFSIGNALED(status));
+  EXPECT_EQ(WTERMSIG(status), SIGTERM);
+  EXPECT_TRUE(fs::is_empty(dir));
+  ::close(ready[0]);
+  ::close(ready[1]);
+  fs::remove_all(dir);
+}
+
+TEST(Files, TemporariesAreRegisteredOnlyWhileTheyExist) {
+  const fs::path p = fs::temp_directory_path() / "traqpoint_util_registry.txt";
+  const int before = NumRegisteredTempFiles();
+  WriteFileAtomically(p, [&](const fs::path& tmp) {
+    EXPECT_EQ(NumRegisteredTempFiles(), before + 1);
+    std::ofstream(tmp) << "x";
+  });
+  EXPECT_EQ(NumRegisteredTempFiles(), before);
+  EXPECT_THROW(WriteFileAtomically(p, [](const fs::path&) { throw std::runtime_error("no"); }),
+               std::runtime_error);
+  EXPECT_EQ(NumRegisteredTempFiles(), before);
+  fs::remove(p);
+}
+
+TEST(Limits, DefaultsEnvironmentOverridesAndMessages) {
+  ::unsetenv("TRAQPOINT_MAX_IMAGE_SIDE");
+  ::unsetenv("TRAQPOINT_MAX_IMAGE_PIXELS");
+  EXPECT_EQ(CurrentLimits().max_image_side, 16384);
+  EXPECT_NO_THROW(CheckImageLimits(4000, 3000, "image"));
+  try {
+    CheckImageLimits(100000, 80000, "image a.png");
+    FAIL();
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("image a.png: 100000x80000 exceeds the limit of 16384"), std::string::npos)
+        << m;
+    EXPECT_NE(m.find("TRAQPOINT_MAX_IMAGE_SIDE"), std::string::npos) << m;
+  }
+  EXPECT_THROW(CheckImageLimits(10000, 9000, "image"), Error);  // 90 MP > 50 MP
+  ::setenv("TRAQPOINT_MAX_IMAGE_PIXELS", "100000000", 1);
+  EXPECT_NO_THROW(CheckImageLimits(10000, 9000, "image"));
+  ::setenv("TRAQPOINT_MAX_IMAGE_SIDE", "lots", 1);
+  EXPECT_THROW(CurrentLimits(), Error);
+  ::unsetenv("TRAQPOINT_MAX_IMAGE_SIDE");
+  ::unsetenv("TRAQPOINT_MAX_IMAGE_PIXELS");
 }
 
 TEST(Files, MissingFileNamesThePath) {
