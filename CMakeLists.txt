@@ -12,7 +12,28 @@ endif()
 
 option(TRAQPOINT_BUILD_TESTS "Build the unit tests" ON)
 option(TRAQPOINT_BUILD_PYTHON "Build the Python module (needs pybind11-dev, python3-dev)" ON)
+option(TRAQPOINT_SANITIZE "Build everything with AddressSanitizer and UBSan (docs/robustness.md)" OFF)
+option(TRAQPOINT_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (clang; implies TRAQPOINT_SANITIZE)" OFF)
 option(TRAQPOINT_USE_PCH "Precompile torch headers (faster builds)" ON)
+
+if(TRAQPOINT_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "TRAQPOINT_BUILD_FUZZERS needs clang: -DCMAKE_CXX_COMPILER=clang++ "
+                        "-DCMAKE_C_COMPILER=clang")
+  endif()
+  set(TRAQPOINT_SANITIZE ON)
+  # Coverage for the fuzzers in every object; the fuzz targets link libFuzzer itself.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+if(TRAQPOINT_SANITIZE)
+  # vptr is left out: its checks on objects of the uninstrumented libtorch misfire.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr
+                      -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined -fno-sanitize=vptr)
+  # An instrumented libtraqpoint.so cannot be loaded by the system Python or linked by a
+  # plain consumer build.
+  set(TRAQPOINT_BUILD_PYTHON OFF)
+endif()
 
 find_package(Torch REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann videoio)
@@ -38,5 +59,8 @@ endif()
 add_subdirectory(src/traqpoint)
 if(TRAQPOINT_BUILD_PYTHON)
   add_subdirectory(python)
+endif()
+if(TRAQPOINT_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 include(cmake/traqpoint_install.cmake)

@@ -86,7 +86,7 @@ if(TRAQPOINT_BUILD_TESTS)
 endif()
 
 # Installs into a fresh prefix and builds a find_package(TraqPoint) project against it.
-if(TRAQPOINT_BUILD_TESTS)
+if(TRAQPOINT_BUILD_TESTS AND NOT TRAQPOINT_SANITIZE)
   add_test(NAME install/consumer
            COMMAND bash ${PROJECT_SOURCE_DIR}/tests/consumer/run.sh ${PROJECT_BINARY_DIR}
                    ${PROJECT_BINARY_DIR}/consumer_test)

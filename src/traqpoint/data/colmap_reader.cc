@@ -80,9 +80,10 @@ ColmapModel ReadColmapText(const fs::path& model_dir, const fs::path& image_dir,
     if (row.tokens.size() < 5)
       THROW_USER_ERROR(cam_file.string(), ":", row.line, ": expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS");
     ColmapCamera c;
-    const long id = static_cast<long>(ParseNumber(row.tokens[0], cam_file, row.line));
-    c.width = static_cast<int>(ParseNumber(row.tokens[2], cam_file, row.line));
-    c.height = static_cast<int>(ParseNumber(row.tokens[3], cam_file, row.line));
+    constexpr int64_t kMaxId = int64_t(1) << 40, kMaxSide = int64_t(1) << 20;
+    const long id = static_cast<long>(ParseInteger(row.tokens[0], cam_file, row.line, 0, kMaxId));
+    c.width = static_cast<int>(ParseInteger(row.tokens[2], cam_file, row.line, 1, kMaxSide));
+    c.height = static_cast<int>(ParseInteger(row.tokens[3], cam_file, row.line, 1, kMaxSide));
     std::vector<double> p;
     for (size_t k = 4; k < row.tokens.size(); ++k) p.push_back(ParseNumber(row.tokens[k], cam_file, row.line));
     bool distorted = false;
@@ -112,7 +113,8 @@ ColmapModel ReadColmapText(const fs::path& model_dir, const fs::path& image_dir,
     points_line = row.line + 1;
     std::vector<double> v;
     for (int i = 1; i < 9; ++i) v.push_back(ParseNumber(row.tokens[i], img_file, row.line));
-    const long cam_id = static_cast<long>(v[7]);
+    const long cam_id = static_cast<long>(
+        CheckedInteger(v[7], img_file, row.line, 0, int64_t(1) << 40, "CAMERA_ID"));
     const auto cit = cameras.find(cam_id);
     if (cit == cameras.end())
       THROW_USER_ERROR(img_file.string(), ":", row.line, ": unknown camera id ", cam_id);
@@ -144,10 +146,10 @@ ColmapModel ReadColmapText(const fs::path& model_dir, const fs::path& image_dir,
         THROW_USER_ERROR(pts_file.string(), ":", row.line,
                          ": expected POINT3D_ID X Y Z R G B ERROR TRACK[]");
       ColmapPoint p;
-      p.id = static_cast<int64_t>(ParseNumber(row.tokens[0], pts_file, row.line));
+      p.id = ParseInteger(row.tokens[0], pts_file, row.line, 0, int64_t(1) << 53);
       for (int i = 0; i < 3; ++i) {
         p.xyz[i] = ParseNumber(row.tokens[1 + i], pts_file, row.line);
-        p.rgb[i] = static_cast<int>(ParseNumber(row.tokens[4 + i], pts_file, row.line));
+        p.rgb[i] = static_cast<int>(ParseInteger(row.tokens[4 + i], pts_file, row.line, 0, 255));
       }
       p.error = ParseNumber(row.tokens[7], pts_file, row.line);
       p.track_length = static_cast<int>((row.tokens.size() - 8) / 2);

@@ -25,8 +25,8 @@ std::vector<PosePair> ReadPairsWithGt(const fs::path& pairs_file, const fs::path
     PosePair p;
     p.image0 = image_dir / row.tokens[0];
     p.image1 = image_dir / row.tokens[1];
-    p.rot0 = static_cast<int>(v[0]);
-    p.rot1 = static_cast<int>(v[1]);
+    p.rot0 = static_cast<int>(CheckedInteger(v[0], pairs_file, row.line, 0, 3, "rot0"));
+    p.rot1 = static_cast<int>(CheckedInteger(v[1], pairs_file, row.line, 0, 3, "rot1"));
     for (int i = 0; i < 9; ++i) {
       p.K0(i / 3, i % 3) = v[2 + i];
       p.K1(i / 3, i % 3) = v[11 + i];
@@ -75,6 +75,9 @@ std::vector<PosePair> ReadScanNet1500(const fs::path& root, const fs::path& test
   std::vector<PosePair> pairs;
   for (int64_t i = 0; i < names.shape[0]; ++i) {
     char scene[32];
+    if (ids[4 * i] < 0 || ids[4 * i] > 9999 || ids[4 * i + 1] < 0 || ids[4 * i + 1] > 99)
+      THROW_USER_ERROR(test_npz.string(), ": 'name' row ", i, " has scene ids ", ids[4 * i], ", ",
+                       ids[4 * i + 1], " outside ScanNet's scene0000_00 .. scene9999_99");
     std::snprintf(scene, sizeof(scene), "scene%04d_%02d", static_cast<int>(ids[4 * i]),
                   static_cast<int>(ids[4 * i + 1]));
     const auto it = intr.find(scene);

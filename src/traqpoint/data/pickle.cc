@@ -4,8 +4,10 @@
 // (version, shape, dtype, is_fortran, raw bytes | list of objects).
 #include "traqpoint/data/pickle.h"
 
+#include <algorithm>
 #include <cstring>
 #include <map>
+#include <unordered_set>
 
 #include "traqpoint/util/check.h"
 
@@ -64,25 +66,18 @@ class Unpickler {
         case 0x87: PushSeq(Kind::kTuple, PopN(3)); break;   // TUPLE3
         case 'a': {                                         // APPEND
           PyRef x = Pop();
-          Top()->items.push_back(x);
+          Insert(Top(), {x});
           break;
         }
-        case 'e': {                                         // APPENDS
+        case 'e':                                           // APPENDS
+        case 'u': {                                         // SETITEMS
           auto xs = PopMark();
-          auto& items = Top()->items;
-          items.insert(items.end(), xs.begin(), xs.end());
+          Insert(Top(), xs);
           break;
         }
         case 's': {                                         // SETITEM
           PyRef v = Pop(), k = Pop();
-          Top()->items.push_back(k);
-          Top()->items.push_back(v);
-          break;
-        }
-        case 'u': {                                         // SETITEMS
-          auto kv = PopMark();
-          auto& items = Top()->items;
-          items.insert(items.end(), kv.begin(), kv.end());
+          Insert(Top(), {k, v});
           break;
         }
         case 'N': Push(Make(Kind::kNone)); break;
@@ -293,8 +288,39 @@ class Unpickler {
     return std::string(1, order) + type;
   }
 
+  // A container must never end up inside itself: shared ownership would never free the
+  // cycle, and every reader that walks the values would follow it forever. So each value
+  // inserted into a list, dict or object state is checked not to reach the container. The
+  // walks are bounded in total, so that a hostile graph cannot make the check quadratic.
+  bool Reaches(const PyRef& from, const PyValue* target) {
+    std::vector<const PyValue*> todo{from.get()};
+    std::unordered_set<const PyValue*> seen;
+    while (!todo.empty()) {
+      const PyValue* v = todo.back();
+      todo.pop_back();
+      if (!v) continue;
+      if (v == target) return true;
+      if (++cycle_check_visits_ > kMaxCycleCheckVisits)
+        Fail("object graph too large (more than ", kMaxCycleCheckVisits, " links checked)");
+      if (v->items.empty() && !v->state && !v->array) continue;
+      if (!seen.insert(v).second) continue;
+      for (const auto& c : v->items) todo.push_back(c.get());
+      if (v->state) todo.push_back(v->state.get());
+      if (v->array)
+        for (const auto& o : v->array->objects) todo.push_back(o.get());
+    }
+    return false;
+  }
+
+  void Insert(const PyRef& container, const std::vector<PyRef>& xs) {
+    for (const auto& x : xs)
+      if (Reaches(x, container.get())) Fail("a container that contains itself (a cycle)");
+    container->items.insert(container->items.end(), xs.begin(), xs.end());
+  }
+
   void Build(const PyRef& obj, const PyRef& state) {
     if (obj->kind != Kind::kObject) Fail("BUILD on a ", obj->TypeName());
+    if (Reaches(state, obj.get())) Fail("an object whose state contains itself (a cycle)");
     if (obj->s == "dtype") {
       obj->state = state;
       return;
@@ -337,9 +363,30 @@ class Unpickler {
   std::vector<PyRef> stack_;
   std::vector<size_t> marks_;
   std::map<uint64_t, PyRef> memo_;
+  static constexpr int64_t kMaxCycleCheckVisits = 50'000'000;
+  int64_t cycle_check_visits_ = 0;
 };
 
 }  // namespace
+
+PyValue::~PyValue() {
+  std::vector<PyRef> todo;
+  auto take = [&todo](PyValue& v) {
+    for (auto& x : v.items) todo.push_back(std::move(x));
+    v.items.clear();
+    if (v.state) todo.push_back(std::move(v.state));
+    if (v.array && v.array.use_count() == 1) {
+      for (auto& x : v.array->objects) todo.push_back(std::move(x));
+      v.array->objects.clear();
+    }
+  };
+  take(*this);
+  while (!todo.empty()) {
+    PyRef v = std::move(todo.back());
+    todo.pop_back();
+    if (v && v.use_count() == 1) take(*v);
+  }
+}
 
 double PyValue::number() const {
   switch (kind) {

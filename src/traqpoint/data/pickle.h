@@ -29,6 +29,11 @@ struct PyValue {
   PyRef state;               // object: the BUILD state
   std::shared_ptr<NpyArray> array;  // kArray: a NumPy array (numeric, string or object)
 
+  PyValue() = default;
+  PyValue(const PyValue&) = delete;
+  PyValue& operator=(const PyValue&) = delete;
+  ~PyValue();  // iterative: deeply nested values must not overflow the stack when freed
+
   bool is_none() const { return kind == Kind::kNone; }
   bool is_number() const { return kind == Kind::kInt || kind == Kind::kFloat || kind == Kind::kBool; }
   double number() const;     // int/float/bool, or a 1-element numeric array; throws otherwise

@@ -265,6 +265,29 @@ TEST(Tum, AssociatesTimestampsAndReadsDepthScale) {
   ExpectErrorContaining([&] { ReadTum(dir); }, {"groundtruth.txt:1", "expected 8"});
 }
 
+// Found by fuzz_text (UBSan): a width of 6e+41 was cast to int. Integer fields are now
+// range-checked and the error names the file and line.
+TEST(Colmap, OutOfRangeIntegersAreErrorsNotUndefinedBehaviour) {
+  const fs::path dir = fs::temp_directory_path() / "traqpoint_colmap_ints";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  WriteTextAtomically(dir / "images.txt", "");
+  WriteTextAtomically(dir / "points3D.txt", "");
+  for (const std::string cams : {"1 PINHOLE 6e41 480 500 500 320 240\n",
+                                 "1 PINHOLE 640.5 480 500 500 320 240\n",
+                                 "-1e300 PINHOLE 640 480 500 500 320 240\n"}) {
+    WriteTextAtomically(dir / "cameras.txt", "# c\n" + cams);
+    try {
+      ReadColmapText(dir, dir);
+      FAIL() << cams;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find("cameras.txt:2"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("must be an integer"), std::string::npos) << e.what();
+    }
+  }
+  fs::remove_all(dir);
+}
+
 TEST(Colmap, WriteReadRoundTripWithDepth) {
   const fs::path dir = TempDir("colmap");
   std::mt19937 rng(6);

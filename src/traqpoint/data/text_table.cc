@@ -1,6 +1,8 @@
 // Whitespace-separated text tables with file:line errors.
 #include "traqpoint/data/text_table.h"
 
+#include <cmath>
+
 #include <fstream>
 #include <sstream>
 
@@ -39,6 +41,20 @@ double ParseNumber(const std::string& tok, const std::filesystem::path& path, in
   } catch (...) {
     THROW_USER_ERROR(path.string(), ":", line, ": not a number '", tok, "'");
   }
+}
+
+int64_t CheckedInteger(double v, const std::filesystem::path& path, int line, int64_t lo,
+                       int64_t hi, const char* what) {
+  if (!(v >= double(lo) && v <= double(hi)) || v != std::floor(v))
+    THROW_USER_ERROR(path.string(), ":", line, ": ", what, " must be an integer in [", lo, ", ",
+                     hi, "], got ", v);
+  return static_cast<int64_t>(v);
+}
+
+int64_t ParseInteger(const std::string& tok, const std::filesystem::path& path, int line,
+                     int64_t lo, int64_t hi) {
+  return CheckedInteger(ParseNumber(tok, path, line), path, line, lo, hi,
+                        ("'" + tok + "'").c_str());
 }
 
 std::vector<std::vector<double>> ReadNumberRows(const std::filesystem::path& path, int cols) {

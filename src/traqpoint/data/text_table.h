@@ -2,6 +2,7 @@
 // errors that name the file and line.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -23,5 +24,13 @@ std::vector<std::vector<double>> ReadNumberRows(const std::filesystem::path& pat
 
 // Parses a token as a double; throws "<file>:<line>: not a number '<tok>'".
 double ParseNumber(const std::string& tok, const std::filesystem::path& path, int line);
+
+// An integer in [lo, hi]: throws naming the file and line for a non-number, a fraction or a
+// value out of range (a plain cast of an out-of-range double is undefined behaviour).
+int64_t ParseInteger(const std::string& tok, const std::filesystem::path& path, int line,
+                     int64_t lo, int64_t hi);
+// The same check for a value already parsed.
+int64_t CheckedInteger(double v, const std::filesystem::path& path, int line, int64_t lo,
+                       int64_t hi, const char* what);
 
 }  // namespace traqpoint

@@ -102,6 +102,10 @@ ModelFileHeader ReadModelFileHeader(const fs::path& path) {
       THROW_USER_ERROR(where, ": a zip archive that is not a readable PyTorch checkpoint; it "
                        "is truncated or corrupt (", h.file_size, " bytes): ", reason);
     }
+    // 0x80 = pickle's PROTO opcode: torch.save before 1.6 wrote a bare pickle stream.
+    if (static_cast<unsigned char>(fixed[0]) == 0x80)
+      THROW_USER_ERROR(where, ": a legacy (pre-1.6, non-zip) PyTorch checkpoint, which is not "
+                       "supported; re-save it with torch.save from torch >= 1.6");
     THROW_USER_ERROR(where, ": not a TraqPoint model file (bad magic)");
   }
   const uint32_t version = ReadLE<uint32_t>(fixed + 8);

@@ -117,6 +117,9 @@ TEST_F(ModelIoTest, TruncatedPytorchCheckpointIsNamedAsSuch) {
   EXPECT_NE(msg.find("not a readable PyTorch checkpoint"), std::string::npos) << msg;
   EXPECT_NE(msg.find("truncated or corrupt"), std::string::npos) << msg;
   EXPECT_EQ(msg.find("bad magic"), std::string::npos) << msg;
+  const fs::path legacy = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/pth/legacy.pth";
+  EXPECT_NE(ErrorOf([&] { ResolveModel(legacy.string()); }).find("legacy (pre-1.6"),
+            std::string::npos);
 }
 
 TEST_F(ModelIoTest, ParseDeviceAcceptsCpuAndRefusesCudaWithoutCudaClearly) {

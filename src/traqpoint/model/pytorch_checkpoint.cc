@@ -14,6 +14,8 @@
 #include <functional>
 #include <iomanip>
 #include <sstream>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "traqpoint/util/check.h"
 
@@ -324,8 +326,33 @@ struct Value {
   std::string s;  // string, bytes, or "module.name" of a global
   std::vector<ValuePtr> items;
   std::vector<std::pair<ValuePtr, ValuePtr>> dict;
+  std::unordered_map<std::string, size_t> dict_index;  // str / int key -> position in dict
   std::shared_ptr<const CheckpointStorage> storage;
   CheckpointTensor tensor;
+
+  Value() = default;
+  Value(const Value&) = delete;
+  Value& operator=(const Value&) = delete;
+  // Iterative teardown: a pickle can nest containers as deep as it has bytes, and the
+  // default recursive destruction of the shared_ptr chain would overflow the stack.
+  ~Value() {
+    std::vector<ValuePtr> todo;
+    auto take = [&todo](Value& v) {
+      for (auto& x : v.items) todo.push_back(std::move(x));
+      for (auto& [k, x] : v.dict) {
+        todo.push_back(std::move(k));
+        todo.push_back(std::move(x));
+      }
+      v.items.clear();
+      v.dict.clear();
+    };
+    take(*this);
+    while (!todo.empty()) {
+      ValuePtr v = std::move(todo.back());
+      todo.pop_back();
+      if (v && v.use_count() == 1) take(*v);  // its children are released here, not by it
+    }
+  }
 };
 
 ValuePtr Make(Value::Kind kind) {
@@ -410,13 +437,13 @@ class Unpickler {
     stack_.resize(m);
     return out;
   }
-  void Memo(uint64_t idx) {
-    if (idx >= memo_.size()) memo_.resize(idx + 1);
-    memo_[idx] = Top();
-  }
+  // A map, not a vector indexed by the file's number: LONG_BINPUT 0xffffffff must not
+  // allocate 4 G slots.
+  void Memo(uint64_t idx) { memo_[idx] = Top(); }
   ValuePtr Get(uint64_t idx) {
-    if (idx >= memo_.size() || !memo_[idx]) Fail("memo index " + std::to_string(idx) + " unset");
-    return memo_[idx];
+    const auto it = memo_.find(idx);
+    if (it == memo_.end() || !it->second) Fail("memo index " + std::to_string(idx) + " unset");
+    return it->second;
   }
   ValuePtr Global(const std::string& module, const std::string& name) {
     const std::string g = module + "." + name;
@@ -438,15 +465,50 @@ class Unpickler {
     for (const auto& x : v->items) out.push_back(AsInt(x, what));
     return out;
   }
+  // A container must never end up inside itself: shared ownership would never free the
+  // cycle and the recursive walks below would not end. Every value inserted into a list or
+  // dict is checked not to reach the container; the walks are bounded in total.
+  bool Reaches(const ValuePtr& from, const Value* target) {
+    std::vector<const Value*> todo{from.get()};
+    std::unordered_set<const Value*> seen;
+    while (!todo.empty()) {
+      const Value* v = todo.back();
+      todo.pop_back();
+      if (v == target) return true;
+      if (++cycle_check_visits_ > kMaxCycleCheckVisits)
+        Fail("object graph too large (more than " + std::to_string(kMaxCycleCheckVisits) +
+             " links checked)");
+      if (v->items.empty() && v->dict.empty()) continue;
+      if (!seen.insert(v).second) continue;
+      for (const auto& c : v->items) todo.push_back(c.get());
+      for (const auto& [k, x] : v->dict) {
+        todo.push_back(k.get());
+        todo.push_back(x.get());
+      }
+    }
+    return false;
+  }
+
+  void CheckNoCycle(const ValuePtr& container, const std::vector<ValuePtr>& xs) {
+    for (const auto& x : xs)
+      if (Reaches(x, container.get())) Fail("a container that contains itself (a cycle)");
+  }
+
   void SetItems(const ValuePtr& dict, const std::vector<ValuePtr>& kv) {
     if (dict->kind != Value::kDict) Fail(std::string("SETITEM(S) on ") + KindName(dict->kind));
     if (kv.size() % 2) Fail("SETITEMS with an odd number of items");
+    CheckNoCycle(dict, kv);
     for (size_t k = 0; k < kv.size(); k += 2) {
+      // Python semantics: a repeated str or int key replaces the value (found through an
+      // index, so that many keys stay linear).
+      const ValuePtr& key = kv[k];
       bool replaced = false;
-      for (auto& [key, val] : dict->dict) {
-        if (key->kind == kv[k]->kind && key->s == kv[k]->s && key->i == kv[k]->i &&
-            (key->kind == Value::kString || key->kind == Value::kInt)) {
-          val = kv[k + 1];
+      if (key->kind == Value::kString || key->kind == Value::kInt) {
+        const std::string id = (key->kind == Value::kString ? "s" : "i") +
+                               (key->kind == Value::kString ? key->s : std::to_string(key->i));
+        const auto [it, fresh] = dict->dict_index.emplace(id, dict->dict.size());
+        if (!fresh) {
+          dict->dict[it->second].second = kv[k + 1];
           replaced = true;
         }
       }
@@ -462,7 +524,9 @@ class Unpickler {
   std::function<std::shared_ptr<const CheckpointStorage>(const ValuePtr&)> load_storage_;
   std::vector<ValuePtr> stack_;
   std::vector<size_t> marks_;
-  std::vector<ValuePtr> memo_;
+  std::unordered_map<uint64_t, ValuePtr> memo_;
+  static constexpr int64_t kMaxCycleCheckVisits = 50'000'000;
+  int64_t cycle_check_visits_ = 0;
 };
 
 ValuePtr Unpickler::Call(const ValuePtr& callable, const ValuePtr& args) {
@@ -615,12 +679,14 @@ ValuePtr Unpickler::Run() {
       case 'a': {  // APPEND
         ValuePtr v = Pop();
         if (Top()->kind != Value::kList) Fail("APPEND to a non-list");
+        CheckNoCycle(Top(), {v});
         Top()->items.push_back(v);
         break;
       }
       case 'e': {  // APPENDS
         auto vs = PopToMark();
         if (Top()->kind != Value::kList) Fail("APPENDS to a non-list");
+        CheckNoCycle(Top(), vs);
         for (auto& v : vs) Top()->items.push_back(v);
         break;
       }
@@ -695,7 +761,12 @@ ValuePtr Unpickler::Run() {
   }
 }
 
-std::string Repr(const ValuePtr& v) {
+// The walks below recurse over nested containers; a pickle can nest them as deep as it has
+// bytes, so the depth is bounded (a state dict nests a few levels).
+constexpr int kMaxNesting = 512;
+
+std::string Repr(const ValuePtr& v, int depth = 0) {
+  if (depth > 32) return "...";  // for messages and `others` only
   std::ostringstream os;
   switch (v->kind) {
     case Value::kNone: return "None";
@@ -707,7 +778,8 @@ std::string Repr(const ValuePtr& v) {
     case Value::kTuple:
     case Value::kList: {
       os << (v->kind == Value::kTuple ? "(" : "[");
-      for (size_t k = 0; k < v->items.size(); ++k) os << (k ? ", " : "") << Repr(v->items[k]);
+      for (size_t k = 0; k < v->items.size(); ++k)
+        os << (k ? ", " : "") << Repr(v->items[k], depth + 1);
       if (v->kind == Value::kTuple && v->items.size() == 1) os << ",";
       os << (v->kind == Value::kTuple ? ")" : "]");
       return os.str();
@@ -720,25 +792,30 @@ std::string Repr(const ValuePtr& v) {
   return "?";
 }
 
-bool HoldsTensors(const ValuePtr& v) {
+bool HoldsTensors(const ValuePtr& v, int depth = 0) {
+  if (depth > kMaxNesting) return false;  // Flatten refuses such nesting
   if (v->kind == Value::kTensor || v->kind == Value::kDict) return true;
   if (v->kind == Value::kList || v->kind == Value::kTuple)
     for (const auto& x : v->items)
-      if (HoldsTensors(x)) return true;
+      if (HoldsTensors(x, depth + 1)) return true;
   return false;
 }
 
-void Flatten(const ValuePtr& v, const std::string& name, PytorchCheckpoint* out) {
+void Flatten(const ValuePtr& v, const std::string& name, PytorchCheckpoint* out, int depth = 0) {
+  if (depth > kMaxNesting)
+    THROW_USER_ERROR(out->path.string(), ": containers nested deeper than ", kMaxNesting,
+                     " levels at '", name.substr(0, 200), "'");
   const std::string prefix = name.empty() ? "" : name + ".";
   if (v->kind == Value::kTensor) {
     out->tensors.emplace_back(name, v->tensor);
   } else if (v->kind == Value::kDict) {
     for (const auto& [k, x] : v->dict) {
       const std::string key = k->kind == Value::kString ? k->s : Repr(k);
-      Flatten(x, prefix + key, out);
+      Flatten(x, prefix + key, out, depth + 1);
     }
   } else if ((v->kind == Value::kList || v->kind == Value::kTuple) && HoldsTensors(v)) {
-    for (size_t k = 0; k < v->items.size(); ++k) Flatten(v->items[k], prefix + std::to_string(k), out);
+    for (size_t k = 0; k < v->items.size(); ++k)
+      Flatten(v->items[k], prefix + std::to_string(k), out, depth + 1);
   } else {
     out->others.emplace_back(name, Repr(v));
   }

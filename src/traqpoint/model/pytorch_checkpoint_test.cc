@@ -4,6 +4,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -156,6 +158,60 @@ TEST(PytorchCheckpoint, ClearErrors) {
 TEST(PytorchCheckpoint, Crc32KnownValue) {
   const std::string s = "123456789";
   EXPECT_EQ(Crc32(reinterpret_cast<const uint8_t*>(s.data()), s.size()), 0xCBF43926u);
+}
+
+// A stored (uncompressed) zip with one record `ck/data.pkl`, as torch.save lays it out.
+std::filesystem::path WriteCheckpointZip(const std::string& name, const std::string& pickle) {
+  const std::string entry = "ck/data.pkl";
+  const uint32_t crc = Crc32(reinterpret_cast<const uint8_t*>(pickle.data()), pickle.size());
+  std::string z;
+  auto u16 = [&](uint16_t v) { z.append(reinterpret_cast<const char*>(&v), 2); };
+  auto u32 = [&](uint32_t v) { z.append(reinterpret_cast<const char*>(&v), 4); };
+  u32(0x04034b50); u16(20); u16(0); u16(0); u16(0); u16(0);  // local header, stored
+  u32(crc); u32(uint32_t(pickle.size())); u32(uint32_t(pickle.size()));
+  u16(uint16_t(entry.size())); u16(0);
+  z += entry;
+  z += pickle;
+  const uint32_t cd_offset = uint32_t(z.size());
+  u32(0x02014b50); u16(20); u16(20); u16(0); u16(0); u16(0); u16(0);  // central directory
+  u32(crc); u32(uint32_t(pickle.size())); u32(uint32_t(pickle.size()));
+  u16(uint16_t(entry.size())); u16(0); u16(0); u16(0); u16(0); u32(0); u32(0);
+  z += entry;
+  const uint32_t cd_size = uint32_t(z.size()) - cd_offset;
+  u32(0x06054b50); u16(0); u16(0); u16(1); u16(1); u32(cd_size); u32(cd_offset); u16(0);
+  const auto path = std::filesystem::temp_directory_path() / name;
+  std::ofstream(path, std::ios::binary) << z;
+  return path;
+}
+
+// Found by fuzzing with the CRC check off (fuzz/fuzz_checkpoint.cc): a list inside itself
+// made Flatten recurse until the stack overflowed; LONG_BINPUT 0xffffffff resized the memo to
+// 4 G entries; thousands of nested tuples overflowed the stack too.
+TEST(PytorchCheckpoint, HostilePicklesAreRefusedNotCrashed) {
+  using ::testing::HasSubstr;
+  auto error_of = [](const std::filesystem::path& p) {
+    try {
+      ReadPytorchCheckpoint(p);
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  // PROTO 2, EMPTY_DICT, BINUNICODE "a", EMPTY_LIST, BINPUT 0, BINGET 0, APPEND, SETITEM, STOP
+  const std::string cycle = std::string("\x80\x02}X\x01\x00\x00\x00" "a]q\x00h\x00" "as.", 17);
+  EXPECT_THAT(error_of(WriteCheckpointZip("traqpoint_ckpt_cycle.pth", cycle)), HasSubstr("cycle"));
+  // EMPTY_DICT, LONG_BINPUT 0xffffffff, STOP: an empty checkpoint, read without a huge memo.
+  const std::string memo = std::string("\x80\x02}r\xff\xff\xff\xff.", 9);
+  const auto memo_path = WriteCheckpointZip("traqpoint_ckpt_memo.pth", memo);
+  EXPECT_EQ(error_of(memo_path), "");
+  EXPECT_TRUE(ReadPytorchCheckpoint(memo_path).tensors.empty());
+  // {"a": ((((...)))) } 300000 levels deep (600 KB): read, shown truncated, and freed
+  // without recursing 300000 frames deep.
+  std::string deep = std::string("\x80\x02}X\x01\x00\x00\x00" "a", 9);
+  deep += std::string(300000, '(') + std::string(300000, 't') + "s.";
+  const auto c = ReadPytorchCheckpoint(WriteCheckpointZip("traqpoint_ckpt_deep.pth", deep));
+  ASSERT_EQ(c.others.size(), 1u);
+  EXPECT_THAT(c.others[0].second, HasSubstr("..."));
 }
 
 }  // namespace
