@@ -84,8 +84,12 @@ FrameList FrameListFromJson(const Json& j, const fs::path& root, const std::stri
       r.image = scene.root / f["image"].get<std::string>();
       const std::string depth = f.value("depth", std::string());
       if (!depth.empty()) r.depth = scene.root / depth;
-      r.width = f.value("width", 0);
-      r.height = f.value("height", 0);
+      constexpr int64_t kMaxSide = int64_t(1) << 20;
+      r.width = f.contains("width") ? int(JsonInteger(f["width"], 0, kMaxSide, where + " width"))
+                                    : 0;
+      r.height = f.contains("height")
+                     ? int(JsonInteger(f["height"], 0, kMaxSide, where + " height"))
+                     : 0;
       if (require_size && (r.width <= 0 || r.height <= 0))
         THROW_USER_ERROR(where, ": missing or bad width/height");
       if (!f.contains("K")) THROW_USER_ERROR(where, ": missing \"K\"");

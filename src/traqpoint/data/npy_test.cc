@@ -178,6 +178,27 @@ TEST(Frames, WriteReadRoundTripAndDepthFormats) {
   ExpectErrorContaining([&] { ReadH5Matrix(dir / "bad.h5"); }, {"bad.h5", "HDF5"});
 }
 
+// Found by fuzz_text (UBSan): "width": 6e31 went through nlohmann's get<int>().
+TEST(Frames, HugeOrFractionalSizesAreErrorsNamingTheFrame) {
+  const auto frame = [](const std::string& width) {
+    return Json::parse(R"({"frames": [{"image": "a.png", "width": )" + width +
+                       R"(, "height": 48, "K": [[1,0,0],[0,1,0],[0,0,1]],
+                          "cam_from_world": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})");
+  };
+  for (const std::string w : {"61111111111111111111111111111114", "64.5", "-3", "\"64\""}) {
+    try {
+      FrameListFromJson(frame(w), "/tmp", "x/frames.json");
+      FAIL() << w;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("x/frames.json frame 0 width"), std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_EQ(FrameListFromJson(frame("64"), "/tmp", "x/frames.json").frames[0].width, 64);
+  EXPECT_EQ(JsonInteger(Json(7.0), 0, 10, "v"), 7);
+  EXPECT_THROW(JsonInteger(Json(uint64_t(1) << 63), 0, 10, "v"), Error);
+}
+
 TEST(Frames, MissingFieldAndNonRigidPoseNameTheFile) {
   const fs::path dir = TempDir("frames_bad");
   WriteTextAtomically(dir / "frames.json",

@@ -400,8 +400,8 @@ TrainingIndex ReadTrainingIndex(const fs::path& path) {
     const int ns = static_cast<int>(index.scenes.size());
     for (const auto& e : j.at("sequences")) {
       SequenceEntry s;
-      s.scene = e.at("scene").get<int>();
-      s.frames = e.at("frames").get<std::vector<int>>();
+      s.scene = int(JsonInteger(e.at("scene"), 0, ns - 1, path.string() + ": sequence scene"));
+      s.frames = JsonIntegers(e.at("frames"), 0, INT32_MAX, path.string() + ": sequence frames");
       s.overlaps = e.at("overlaps").get<std::vector<double>>();
       s.bin = e.at("bin").get<std::string>();
       THROW_CHECK(s.scene >= 0 && s.scene < ns, path.string(), ": bad scene index");
@@ -412,9 +412,9 @@ TrainingIndex ReadTrainingIndex(const fs::path& path) {
     }
     for (const auto& e : j.at("pairs")) {
       PairEntry p;
-      p.scene = e.at("scene").get<int>();
-      p.frame0 = e.at("frames").at(0).get<int>();
-      p.frame1 = e.at("frames").at(1).get<int>();
+      p.scene = int(JsonInteger(e.at("scene"), 0, ns - 1, path.string() + ": pair scene"));
+      p.frame0 = int(JsonInteger(e.at("frames").at(0), 0, INT32_MAX, path.string() + ": pair"));
+      p.frame1 = int(JsonInteger(e.at("frames").at(1), 0, INT32_MAX, path.string() + ": pair"));
       p.overlap = e.at("overlap").get<double>();
       THROW_CHECK(p.scene >= 0 && p.scene < ns, path.string(), ": bad scene index");
       index.pairs.push_back(p);

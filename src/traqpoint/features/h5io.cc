@@ -103,6 +103,21 @@ Dataset InspectDataset(hid_t group, const std::string& where, const char* name) 
   H5Sget_simple_extent_dims(space.get(), out.dims.data(), nullptr);
   Handle type(H5Dget_type(ds.get()), H5Tclose);
   out.integer_u8 = H5Tget_class(type.get()) == H5T_INTEGER && H5Tget_size(type.get()) == 1;
+  // The dimensions come from the file: bound them before anything is allocated for them. A
+  // dataset of fill values can declare far more elements than the file holds; our writers
+  // store data uncompressed, so allow 16 x the file size (compressed files from elsewhere).
+  hsize_t file_size = 0;
+  const hid_t file = H5Iget_file_id(group);
+  if (file >= 0) {
+    H5Fget_filesize(file, &file_size);
+    H5Fclose(file);
+  }
+  long double elements = 1;
+  for (hsize_t d : out.dims) elements *= static_cast<long double>(d);
+  const long double limit = 16.0L * file_size + (1 << 20);
+  if (elements * 8 > limit)
+    THROW_USER_ERROR("dataset '", name, "' in ", where, " declares ", double(elements),
+                     " elements, more than a file of ", file_size, " bytes can hold");
   return out;
 }
 

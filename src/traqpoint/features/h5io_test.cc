@@ -2,6 +2,7 @@
 #include "traqpoint/features/h5io.h"
 
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
 #include <filesystem>
 #include <fstream>
@@ -103,6 +104,36 @@ TEST(H5io, ErrorsNameTheFile) {
                                                  {"a", MakeFeatures(2, 4, false, 1)}}),
                std::exception);
   EXPECT_FALSE(fs::exists(dir / "g.h5"));
+}
+
+// A dataset that declares a billion elements of fill value in a file of a few KB: refused
+// before anything is allocated for it (found while fuzzing fuzz_h5).
+TEST(H5io, DimensionsBeyondTheFileAreRefusedBeforeAllocating) {
+  const fs::path dir = TempDir("huge_dims");
+  const fs::path path = dir / "huge.h5";
+  {
+    const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    const hid_t g = H5Gcreate2(f, "img.png", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    const hsize_t dims[2] = {hsize_t(1) << 30, 2}, chunk[2] = {1024, 2};
+    const hid_t space = H5Screate_simple(2, dims, nullptr);
+    const hid_t plist = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_chunk(plist, 2, chunk);
+    const hid_t ds = H5Dcreate2(g, "keypoints", H5T_IEEE_F32LE, space, H5P_DEFAULT, plist,
+                                H5P_DEFAULT);
+    H5Dclose(ds);
+    H5Pclose(plist);
+    H5Sclose(space);
+    H5Gclose(g);
+    H5Fclose(f);
+  }
+  ASSERT_LT(fs::file_size(path), 100000u);
+  try {
+    ReadFeatures(path, "img.png");
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("more than a file of"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("huge.h5"), std::string::npos) << e.what();
+  }
 }
 
 TEST(H5io, TracksRoundTripAndMalformedFilesAreNamed) {
