@@ -28,12 +28,15 @@ int Run(ColmapArgs& a) {
   if (a.sequential < 0) THROW_USER_ERROR("--sequential must be >= 0");
   if (!a.pairs.empty() && a.sequential > 0)
     THROW_USER_ERROR("--pairs and --sequential exclude each other");
-  if (a.max_images < 0 || a.max_images == 1)
-    THROW_USER_ERROR("--max-images must be 0 or >= 2");
-  if (d.max_keypoints <= 0) THROW_USER_ERROR("--max-keypoints must be > 0");
   if (d.camera.fx > 0 && d.camera.fy <= 0) d.camera.fy = d.camera.fx;
   d.colmap.num_threads = NumThreads();
-  d.colmap.Check();
+  // The checks of `eval sfm`, which runs the same pipeline.
+  d.images = a.images;
+  d.pairs = a.pairs;
+  d.out = a.out;
+  d.max_images = a.max_images;
+  d.methods = {a.model};
+  d.Check();
   std::vector<std::string> names = ListImages(a.images);
   if (a.max_images > 0 && int(names.size()) > a.max_images) names.resize(a.max_images);
   const auto pair_list = SfmPairList(names, a.pairs, a.sequential);
