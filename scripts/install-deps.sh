@@ -14,6 +14,14 @@ PKGS=(
   colmap
   lomiri-wallpapers-16.04 mate-backgrounds
 )
+# `install-deps.sh --photos` also installs every package of real photographs the scene
+# generator knows (KnownPhotoSources, docs/texture-sources.md): 372 photos instead of 27,
+# about 220 MB to download. The shipped model's stage 1 (session 7 on) was trained with them.
+PHOTO_PKGS=(
+  lomiri-wallpapers-20.04 plasma-workspace-wallpapers lxqt-themes tuxpaint-data tuxtype-data
+  palapeli-data scribus-template sddm-theme-maldives endless-sky-data
+)
+if [ "${1:-}" = "--photos" ]; then PKGS+=("${PHOTO_PKGS[@]}"); fi
 
 missing=()
 for p in "${PKGS[@]}"; do

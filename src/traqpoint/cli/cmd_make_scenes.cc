@@ -1,5 +1,6 @@
 // `traqpoint make-scenes` and `traqpoint make-homographies`: the generated default data.
 #include <cstdio>
+#include <map>
 
 #include "traqpoint/cli/command.h"
 #include "traqpoint/data/homography_gen.h"
@@ -16,8 +17,23 @@ struct MakeScenesArgs {
   int threads = 0;
   std::vector<std::string> photo_dirs;
   std::vector<std::string> trajectories;
+  bool list_photos = false;
   SceneGenOptions options;
 };
+
+// `make-scenes --list-photos`: the photo library with licences, and a count per package.
+int ListPhotos(const PhotoLibraryOptions& options) {
+  const std::vector<PhotoInfo> photos = FindPhotos(options);
+  std::map<std::string, int> per_package;
+  for (const auto& p : photos) {
+    std::printf("%s\t%s\t%s\n", p.path.c_str(), p.package.empty() ? "-" : p.package.c_str(),
+                p.license.empty() ? "unknown" : p.license.c_str());
+    ++per_package[p.package.empty() ? "(your folders)" : p.package];
+  }
+  for (const auto& [pkg, n] : per_package) std::printf("# %-28s %4d\n", pkg.c_str(), n);
+  std::printf("# %-28s %4zu\n", "total", photos.size());
+  return 0;
+}
 
 TrajectoryKind ParseTrajectory(const std::string& s) {
   for (auto k : {TrajectoryKind::kOrbit, TrajectoryKind::kForward, TrajectoryKind::kPan,
@@ -30,7 +46,7 @@ TrajectoryKind ParseTrajectory(const std::string& s) {
 std::function<int()> SetupMakeScenes(CLI::App& app) {
   auto a = std::make_shared<MakeScenesArgs>();
   SceneGenOptions& o = a->options;
-  app.add_option("--out", a->out, "Output folder (one sub-folder per scene)")->required();
+  app.add_option("--out", a->out, "Output folder (one sub-folder per scene)");
   app.add_option("--scenes", a->scenes, "Number of scenes")->capture_default_str();
   app.add_option("--frames", o.frames, "Frames per scene")->capture_default_str();
   app.add_option("--seed", o.seed, "Random seed (same seed = same bytes)")
@@ -45,12 +61,19 @@ std::function<int()> SetupMakeScenes(CLI::App& app) {
                  "Camera path kinds to draw from: orbit forward pan scatter (default: all)");
   app.add_option("--photos", a->photo_dirs,
                  "Extra folders of your own photos (in addition to the Debian packages)");
+  app.add_option("--photo-packages", o.photos.packages,
+                 "Debian packages to take photos from (default: every known package that is "
+                 "installed; docs/scenes.md)");
+  app.add_flag("--list-photos", a->list_photos,
+               "Print the photos the generator would use (path, package, licence) and exit");
   app.add_flag_function("--no-shadows", [&o](std::int64_t) { o.render.shadows = false; },
                "Skip shadow rays (faster, flatter lighting)");
   return [a]() {
     SceneGenOptions& o = a->options;
     for (const auto& t : a->trajectories) o.trajectories.push_back(ParseTrajectory(t));
     for (const auto& d : a->photo_dirs) o.photos.extra_dirs.emplace_back(d);
+    if (a->list_photos) return ListPhotos(o.photos);
+    if (a->out.empty()) THROW_USER_ERROR("--out is required");
     if (a->scenes < 1) THROW_USER_ERROR("--scenes must be >= 1");
     if (o.frames < 1) THROW_USER_ERROR("--frames must be >= 1");
     if (o.width < 16 || o.height < 16) THROW_USER_ERROR("--width/--height must be >= 16");
@@ -76,6 +99,8 @@ std::function<int()> SetupMakeHomographies(CLI::App& app) {
   app.add_option("--width", o->width, "Image width")->capture_default_str();
   app.add_option("--height", o->height, "Image height")->capture_default_str();
   app.add_option("--photos", *photo_dirs, "Extra folders of your own photos");
+  app.add_option("--photo-packages", o->photos.packages,
+                 "Debian packages to take photos from (default: every known one installed)");
   return [out, sequences, photo_dirs, o]() {
     for (const auto& d : *photo_dirs) o->photos.extra_dirs.emplace_back(d);
     if (*sequences < 1) THROW_USER_ERROR("--sequences must be >= 1");

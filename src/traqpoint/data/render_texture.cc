@@ -71,31 +71,76 @@ bool PatternMatchesPath(const std::string& pattern, const fs::path& path) {
 
 }  // namespace
 
+const std::vector<PhotoSource>& KnownPhotoSources() {
+  static const std::vector<PhotoSource> sources = {
+      {"lomiri-wallpapers-16.04", {}, ""},
+      {"mate-backgrounds", {"/backgrounds/mate/nature/"}, ""},
+      {"lomiri-wallpapers-20.04", {"/Kleiber_by_Lukas_Baubkus.jpg"}, ""},
+      {"plasma-workspace-wallpapers",
+       {"/BytheWater/contents/images/2560x1600.jpg", "/ColdRipple/contents/images/2560x1600.jpg",
+        "/ColorfulCups/contents/images/2560x1600.jpg",
+        "/DarkestHour/contents/images/2560x1600.jpg",
+        "/EveningGlow/contents/images/2560x1600.jpg",
+        "/FallenLeaf/contents/images/2560x1600.jpg", "/Grey/contents/images/2560x1600.jpg",
+        "/Kite/contents/images/2560x1600.jpg", "/OneStandsOut/contents/images/2560x1600.jpg",
+        "/Path/contents/images/2560x1600.jpg", "/summer_1am/contents/images/2560x1600.jpg"},
+       ""},
+      {"lxqt-themes",
+       {"/wallpapers/Butterfly-Kenneth-Wimer.jpg", "/wallpapers/after-the-rain.jpg",
+        "/wallpapers/fog.jpg", "/wallpapers/this-is-not-windows.jpg", "/wallpapers/Valendas.png",
+        "/wallpapers/appleflower.png", "/wallpapers/beam.png", "/wallpapers/butterfly.png",
+        "/wallpapers/cloud.png", "/wallpapers/drop.png", "/wallpapers/flowers.png"},
+       ""},
+      {"tuxpaint-data", {"/usr/share/tuxpaint/templates/"}, ""},
+      {"tuxtype-data", {"/tuxtype/images/kcas", "/tuxtype/images/backgrounds/"},
+       "public-domain (upstream README: US government / gimp-savvy photo archives); package GPL-2"},
+      {"palapeli-data", {"/palapeli/collection/"}, ""},
+      {"scribus-template",
+       {"/templates/br2/brightness.jpg", "/templates/br2/halfmoon.jpg", "/templates/br2/moon.jpg",
+        "/templates/br2/nature.jpg", "/templates/br2/sunset.jpg", "/templates/cal2/moon.jpg",
+        "/templates/menu2/pizza.jpg"},
+       "public-domain (Riku Leino, per the package's copyright file)"},
+      {"sddm-theme-maldives", {"/themes/maldives/background.jpg"}, ""},
+      {"endless-sky-data", {"/endless-sky/images/land/"}, ""},
+  };
+  return sources;
+}
+
+std::vector<std::string> KnownPhotoPackages() {
+  std::vector<std::string> names;
+  for (const auto& s : KnownPhotoSources()) names.push_back(s.package);
+  return names;
+}
+
+std::vector<std::string> BasePhotoPackages() {
+  return {"lomiri-wallpapers-16.04", "mate-backgrounds"};
+}
+
 bool PhotoLibraryOptions::Check() const { return !packages.empty() || !extra_dirs.empty(); }
 
 void LookUpLicense(const fs::path& copyright_file, PhotoInfo* photo) {
   std::ifstream in(copyright_file);
   if (!in) return;
-  // Parse stanzas: blank-line separated; fields may continue on indented lines.
+  // Parse stanzas: blank-line separated; fields may continue on indented lines. DEP-5: when
+  // several Files: patterns match, the last stanza wins ("Files: *" first, exceptions after).
   std::vector<std::string> files;
   std::string copyright, license, field, line;
-  auto finish_stanza = [&]() -> bool {
+  auto finish_stanza = [&]() {
     for (const auto& f : files) {
       if (PatternMatchesPath(f, photo->path)) {
         photo->copyright = copyright;
         photo->license = license;
-        return true;
+        break;
       }
     }
     files.clear();
     copyright.clear();
     license.clear();
     field.clear();
-    return false;
   };
   while (std::getline(in, line)) {
     if (Trim(line).empty()) {
-      if (finish_stanza()) return;
+      finish_stanza();
       continue;
     }
     const bool continuation = line[0] == ' ' || line[0] == '\t';
@@ -128,19 +173,35 @@ std::vector<PhotoInfo> FindPhotos(const PhotoLibraryOptions& options) {
     const fs::path list = fs::path("/var/lib/dpkg/info") / (pkg + ".list");
     std::ifstream in(list);
     if (!in) continue;  // package not installed
+    const PhotoSource* source = nullptr;
+    for (const auto& s : KnownPhotoSources()) {
+      if (s.package == pkg) source = &s;
+    }
     const fs::path copyright = fs::path("/usr/share/doc") / pkg / "copyright";
     std::string line;
     while (std::getline(in, line)) {
       const fs::path p = Trim(line);
-      if (!IsPhotoFile(p, /*allow_png=*/false)) continue;
+      if (!IsPhotoFile(p, /*allow_png=*/true)) continue;
       bool skip = false;
       for (const auto& ex : options.exclude) skip = skip || line.find(ex) != std::string::npos;
+      if (source != nullptr && !source->include.empty()) {
+        bool included = false;
+        for (const auto& in_frag : source->include) {
+          included = included || line.find(in_frag) != std::string::npos;
+        }
+        skip = skip || !included;
+      } else {
+        skip = skip || line.find("/usr/share/doc/") != std::string::npos ||
+               line.find("/usr/share/icons/") != std::string::npos;
+      }
+      // Symlinks (plasma links one photo under a dozen names) would count one photo many times.
       std::error_code ec;
-      if (skip || !fs::is_regular_file(p, ec)) continue;
+      if (skip || fs::is_symlink(p, ec) || !fs::is_regular_file(p, ec)) continue;
       PhotoInfo info;
       info.path = p;
       info.package = pkg;
       LookUpLicense(copyright, &info);
+      if (info.license.empty() && source != nullptr) info.license = source->license_fallback;
       photos.push_back(std::move(info));
     }
   }

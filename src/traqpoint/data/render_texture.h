@@ -19,11 +19,30 @@ struct PhotoInfo {
   std::string license;    // SPDX-like short name, e.g. "CC-BY-SA-4.0"
 };
 
+// A Debian package that ships real photographs, and which of its files are photographs.
+struct PhotoSource {
+  std::string package;
+  // Path fragments; a file is used when its path contains one of them (empty = every
+  // .jpg/.jpeg/.png the package installs outside /usr/share/doc and /usr/share/icons).
+  std::vector<std::string> include;
+  // Licence recorded when the package's copyright file has no DEP-5 stanza for the file.
+  std::string license_fallback;
+};
+
+// The packages surveyed in docs/texture-sources.md, with the photo folders of each (the rest
+// of their images are renderings, logos or screenshots). Order = the default package order.
+const std::vector<PhotoSource>& KnownPhotoSources();
+// Their package names, the default of PhotoLibraryOptions::packages.
+std::vector<std::string> KnownPhotoPackages();
+// The base pair every install has (scripts/install-deps.sh); scenes made before session 7 used
+// only these (`make-scenes --photo-packages lomiri-wallpapers-16.04 mate-backgrounds`).
+std::vector<std::string> BasePhotoPackages();
+
 struct PhotoLibraryOptions {
-  // Debian packages whose .jpg/.jpeg files are used (read from /var/lib/dpkg/info/<p>.list).
-  // These ship real photographs under free licences.
-  std::vector<std::string> packages = {"lomiri-wallpapers-16.04", "mate-backgrounds",
-                                       "plasma-workspace-wallpapers"};
+  // Debian packages whose photos are used (files read from /var/lib/dpkg/info/<p>.list,
+  // filtered by KnownPhotoSources; a package not in that table gives all its images).
+  // Packages that are not installed are skipped.
+  std::vector<std::string> packages = KnownPhotoPackages();
   // Path fragments to skip: mate-backgrounds' abstract/desktop folders hold renderings, not
   // photographs.
   std::vector<std::string> exclude = {"/abstract/", "/desktop/"};
@@ -38,7 +57,8 @@ struct PhotoLibraryOptions {
 std::vector<PhotoInfo> FindPhotos(const PhotoLibraryOptions& options = {});
 
 // Licence of `file` according to a DEP-5 copyright file (the stanza whose Files: pattern
-// matches the end of the path). Fills copyright/license; leaves them empty if not found.
+// matches the end of the path; as DEP-5 says, the last matching stanza wins). Fills
+// copyright/license; leaves them empty if not found.
 void LookUpLicense(const std::filesystem::path& copyright_file, PhotoInfo* photo);
 
 // An image with its mip pyramid (level 0 = the photo, each level half the size), sampled

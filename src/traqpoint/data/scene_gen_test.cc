@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 #include <filesystem>
+#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -282,6 +283,45 @@ TEST(SceneGen, LicenceLookUpReadsDep5Stanzas) {
   PhotoInfo other{"/usr/share/backgrounds/Other.jpg", "", "", ""};
   LookUpLicense(dir / "copyright", &other);
   EXPECT_EQ(other.license, "");
+}
+
+TEST(SceneGen, LicenceLookUpLetsTheLastMatchingStanzaWin) {
+  // DEP-5: "Files: *" comes first and the exceptions after it (endless-sky-data's images/*).
+  const fs::path dir = TempDir("licence_last");
+  WriteTextAtomically(dir / "copyright",
+                      "Format: https://www.debian.org/doc/packaging-manuals/copyright-format/1.0/\n\n"
+                      "Files: *\nCopyright: 2012, Code Author\nLicense: GPL-3+\n\n"
+                      "Files: images/*\nCopyright: 2014, Photo Author\nLicense: CC-BY-SA-4.0\n");
+  PhotoInfo land{"/usr/share/games/endless-sky/images/land/beach0.jpg", "", "", ""};
+  LookUpLicense(dir / "copyright", &land);
+  EXPECT_EQ(land.license, "CC-BY-SA-4.0");
+  EXPECT_EQ(land.copyright, "2014, Photo Author");
+  PhotoInfo code{"/usr/share/games/endless-sky/data/map.txt", "", "", ""};
+  LookUpLicense(dir / "copyright", &code);
+  EXPECT_EQ(code.license, "GPL-3+");
+}
+
+TEST(SceneGen, PhotoLibraryHasNoSymlinksOrDuplicatesAndOnlyListedFolders) {
+  std::set<fs::path> seen;
+  for (const auto& p : Photos()) {
+    EXPECT_FALSE(fs::is_symlink(p.path)) << p.path;
+    EXPECT_TRUE(seen.insert(fs::canonical(p.path)).second) << "listed twice: " << p.path;
+    const PhotoSource* source = nullptr;
+    for (const auto& s : KnownPhotoSources()) {
+      if (s.package == p.package) source = &s;
+    }
+    ASSERT_NE(source, nullptr) << p.package;
+    bool included = source->include.empty();
+    for (const auto& f : source->include) {
+      included = included || p.path.string().find(f) != std::string::npos;
+    }
+    EXPECT_TRUE(included) << p.path << " is not in " << p.package << "'s photo folders";
+  }
+  // Only the two base packages are guaranteed (scripts/install-deps.sh): 15 + 12 photos.
+  EXPECT_GE(Photos().size(), 27u);
+  PhotoLibraryOptions base;
+  base.packages = BasePhotoPackages();
+  EXPECT_EQ(FindPhotos(base).size(), 27u);
 }
 
 // Not a check: with TRAQPOINT_SCENE_SAMPLES=DIR set, writes one full-size scene there so a

@@ -97,6 +97,16 @@ torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, doub
   return torch::softmax(s, 0) * torch::softmax(s, 1);
 }
 
+torch::Tensor DualSoftmaxDiagonal(const torch::Tensor& d0, const torch::Tensor& d1,
+                                  double temperature) {
+  THROW_CHECK_EQ(d0.size(0), d1.size(0), "DualSoftmaxDiagonal: row i of d0 pairs with row i of d1");
+  // P_ii = exp(S_ii - lse_k S_ik) * exp(S_ii - lse_k S_ki): the two normalisers are a row and
+  // a column log-sum-exp, so the M x M product matrix is never formed (nor its backward).
+  const auto s = temperature * torch::matmul(d0, d1.t());
+  const auto log_p = 2.0 * s.diagonal() - torch::logsumexp(s, 1) - torch::logsumexp(s, 0);
+  return log_p.exp();
+}
+
 torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma) {
   const auto pc = p.clamp(1e-6, 1.0);
   return (-alpha * torch::pow(1 - pc, gamma) * torch::log(pc)).mean();
@@ -124,8 +134,7 @@ DescriptorLossParts DescriptorPairLoss(const torch::Tensor& desc0, const torch::
     return F::normalize(d, F::NormalizeFuncOptions().dim(1));
   };
   const auto d0 = gather(desc0, corr.cells0), d1 = gather(desc1, corr.cells1);
-  const auto P = DualSoftmax(d0, d1, o.temperature);
-  const auto pos = P.diagonal();
+  const auto pos = DualSoftmaxDiagonal(d0, d1, o.temperature);
   DescriptorLossParts parts;
   parts.dual_softmax = FocalPositiveLoss(pos, o.focal_alpha, o.focal_gamma);
   auto target = [](const torch::Tensor& match, const torch::Tensor& cells) {

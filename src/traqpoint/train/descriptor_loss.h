@@ -45,6 +45,11 @@ struct DescriptorLossOptions {
 // L2-normalised descriptors d0 [M,D], d1 [K,D]. Returns [M,K].
 torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, double temperature);
 
+// The diagonal of DualSoftmax(d0, d1) (rows paired: d0 [M,D], d1 [M,D]) in log space, without
+// forming the M x M product: what the stage-1 loss needs, about half the time and memory.
+torch::Tensor DualSoftmaxDiagonal(const torch::Tensor& d0, const torch::Tensor& d1,
+                                  double temperature);
+
 // mean_i -alpha (1 - p_i)^gamma log p_i over the positive probabilities p [M].
 torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma);
 

@@ -16,6 +16,25 @@ TEST(DescriptorLoss, DualSoftmaxByHand) {
   EXPECT_NEAR(P[0][1].item<double>(), std::pow(1.0 / (std::exp(20.0) + 1.0), 2), 1e-12);
 }
 
+TEST(DescriptorLoss, DiagonalInLogSpaceEqualsTheFullProductWithTheSameGradients) {
+  torch::manual_seed(3);
+  const auto base0 = torch::nn::functional::normalize(
+      torch::randn({300, 32}, torch::kDouble), torch::nn::functional::NormalizeFuncOptions().dim(1));
+  const auto base1 = torch::nn::functional::normalize(
+      base0 + 0.3 * torch::randn({300, 32}, torch::kDouble),
+      torch::nn::functional::NormalizeFuncOptions().dim(1));
+  auto a0 = base0.clone().requires_grad_(true), a1 = base1.clone().requires_grad_(true);
+  auto b0 = base0.clone().requires_grad_(true), b1 = base1.clone().requires_grad_(true);
+  const auto full = DualSoftmax(a0, a1, 20.0).diagonal();
+  const auto diag = DualSoftmaxDiagonal(b0, b1, 20.0);
+  EXPECT_LT((full - diag).abs().max().item<double>(), 1e-12);
+  FocalPositiveLoss(full, 0.25, 2).backward();
+  FocalPositiveLoss(diag, 0.25, 2).backward();
+  EXPECT_LT((a0.grad() - b0.grad()).abs().max().item<double>(), 1e-12);
+  EXPECT_LT((a1.grad() - b1.grad()).abs().max().item<double>(), 1e-12);
+  EXPECT_GT(a0.grad().abs().max().item<double>(), 1e-6);  // the loss does reach d0
+}
+
 TEST(DescriptorLoss, FocalTermsByHand) {
   const double l = -std::log(0.5);
   EXPECT_NEAR(FocalPositiveLoss(torch::tensor({0.5f}), 0.25, 2).item<double>(), 0.25 * 0.25 * l,
