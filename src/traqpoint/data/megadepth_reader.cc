@@ -22,11 +22,11 @@ bool EntryMatrix(const NpyArray& a, int64_t i, int rows, int cols, const char* k
   }
   const auto& o = a.objects.at(static_cast<size_t>(i));
   if (!o || o->is_none()) return false;
-  if (o->kind != PyValue::Kind::kArray || !o->array->is_numeric() ||
-      o->array->numel() != rows * cols)
+  const NpyArray* held = AsNpyArray(o);
+  if (!held || !held->is_numeric() || held->numel() != rows * cols)
     THROW_USER_ERROR(npz.string(), ": ", key, "[", i, "] is a ", o->TypeName(), ", not ", rows,
                      "x", cols);
-  NpyArray m = *o->array;
+  NpyArray m = *held;
   m.shape = {rows, cols};
   *out = m.matrix();
   return true;
@@ -94,9 +94,9 @@ MegaDepthScene ReadMegaDepthSceneInfo(const fs::path& npz, const fs::path& image
         THROW_USER_ERROR(npz.string(), ": pair_infos[", p, "] is a ",
                          o ? o->TypeName() : std::string("null"),
                          ", not ((i, j), overlap, matches)");
-      rows.push_back({static_cast<int64_t>(o->items[0]->items[0]->number()),
-                      static_cast<int64_t>(o->items[0]->items[1]->number()),
-                      o->items[1]->number()});
+      rows.push_back({static_cast<int64_t>(PyNumber(o->items[0]->items[0])),
+                      static_cast<int64_t>(PyNumber(o->items[0]->items[1])),
+                      PyNumber(o->items[1])});
     }
   } else {
     if (pair_infos.ndim() != 2 || (pair_infos.shape[1] != 2 && pair_infos.shape[1] != 3) ||

@@ -420,11 +420,11 @@ NpyArray ParseNpy(const std::string& data, const std::string& what) {
   if (a.is_object()) {
     // numpy.save pickles the whole object array after the header.
     const PyRef v = Unpickle(data, offset + header_len, what);
-    if (v->kind != PyValue::Kind::kArray || !v->array->is_object() ||
-        v->array->numel() != a.numel())
+    const NpyArray* held = AsNpyArray(v);
+    if (!held || !held->is_object() || held->numel() != a.numel())
       THROW_USER_ERROR(what, ": the pickle of an object array holds a ", v->TypeName(),
                        ", not an object array of ", a.numel(), " elements");
-    NpyArray out = *v->array;
+    NpyArray out = *held;
     out.shape = a.shape;
     return out;
   }

@@ -13,7 +13,7 @@
 
 namespace traqpoint {
 
-struct PyValue;  // data/pickle.h
+struct PickleValue;  // util/pickle.h (object arrays: data/pickle.h)
 
 // Element types we understand. Object arrays ('|O') are unpickled by data/pickle.h (strings,
 // None, tuples, nested arrays, NumPy scalars).
@@ -38,7 +38,7 @@ struct NpyArray {
   int64_t itemsize = 8;        // bytes per element (4 * n for kUnicode, n for kBytes)
   std::vector<int64_t> shape;  // empty = 0-d scalar (one element)
   std::vector<uint8_t> bytes;  // numel() * itemsize bytes (empty for kObject)
-  std::vector<std::shared_ptr<PyValue>> objects;  // kObject: numel() elements, C order
+  std::vector<std::shared_ptr<PickleValue>> objects;  // kObject: numel() elements, C order
 
   int64_t numel() const;
   int ndim() const { return static_cast<int>(shape.size()); }

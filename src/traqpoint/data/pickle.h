@@ -1,8 +1,9 @@
-// A small pickle reader (protocols 2-5) for the objects NumPy stores in `.npy` files with
-// dtype '|O' (object arrays: strings, None, tuples, nested ndarrays and NumPy scalars), as in
-// the LoFTR/RDD MegaDepth scene_info files. Torch-free and without Python: only the opcodes
-// and the few globals such files use are understood; anything else is a clear error naming
-// the opcode or the global and the file.
+// NumPy object arrays (dtype '|O' in `.npy` files: strings, None, tuples, nested ndarrays and
+// NumPy scalars), as in the LoFTR/RDD MegaDepth scene_info files, read with the project's one
+// pickle interpreter (util/pickle.h, profile kNumpyObjects). This file holds only the NumPy
+// side: what `numpy.core.multiarray._reconstruct` + BUILD, `numpy.dtype` and
+// `numpy.core.multiarray.scalar` become. Anything else is a clear error naming the global or
+// the opcode and the file.
 #pragma once
 
 #include <cstdint>
@@ -11,34 +12,27 @@
 #include <vector>
 
 #include "traqpoint/data/npy.h"
+#include "traqpoint/util/pickle.h"
 
 namespace traqpoint {
 
-struct PyValue;
-using PyRef = std::shared_ptr<PyValue>;
+using PyValue = PickleValue;
+using PyRef = PickleRef;
 
-struct PyValue {
-  enum class Kind { kNone, kBool, kInt, kFloat, kStr, kBytes, kList, kTuple, kDict, kArray,
-                    kGlobal, kObject };
-  Kind kind = Kind::kNone;
-  bool b = false;
-  int64_t i = 0;
-  double f = 0;
-  std::string s;             // str (UTF-8), bytes, "module.name" of a global, object's class
-  std::vector<PyRef> items;  // list / tuple; dict as k0, v0, k1, v1, ...; object: its args
-  PyRef state;               // object: the BUILD state
-  std::shared_ptr<NpyArray> array;  // kArray: a NumPy array (numeric, string or object)
-
-  PyValue() = default;
-  PyValue(const PyValue&) = delete;
-  PyValue& operator=(const PyValue&) = delete;
-  ~PyValue();  // iterative: deeply nested values must not overflow the stack when freed
-
-  bool is_none() const { return kind == Kind::kNone; }
-  bool is_number() const { return kind == Kind::kInt || kind == Kind::kFloat || kind == Kind::kBool; }
-  double number() const;     // int/float/bool, or a 1-element numeric array; throws otherwise
-  std::string TypeName() const;  // "str", "tuple", "ndarray float64 [3, 3]", ...
+// An ndarray inside a pickle (PickleValue::Kind::kNative).
+class NpyPickleArray : public PickleNative {
+ public:
+  explicit NpyPickleArray(std::shared_ptr<NpyArray> a) : array(std::move(a)) {}
+  std::string TypeName() const override { return "ndarray " + array->describe(); }
+  std::vector<PickleRef>* Children() override { return &array->objects; }
+  std::shared_ptr<NpyArray> array;
 };
+
+// The ndarray a value holds, or nullptr when it is something else.
+const NpyArray* AsNpyArray(const PyRef& v);
+
+// int / float / bool, or a one-element numeric ndarray, as a double; throws otherwise.
+double PyNumber(const PyRef& v);
 
 // Unpickles data[offset..] (one pickle ending in STOP). `what` names the source in errors.
 PyRef Unpickle(const std::string& data, size_t offset, const std::string& what);

@@ -164,7 +164,7 @@ TEST(MegaDepth, ReadsThePickledSceneInfoLayout) {
       {"cut.npy", "truncated"});
   ExpectErrorContaining(
       [&] { ParseNpy(object_npy("\x80\x03" "cos\nsystem\n)R."), "evil.npy"); },
-      {"evil.npy", "unsupported global 'os.system'"});
+      {"evil.npy", "unsupported Python global 'os.system'"});
 }
 
 TEST(ScanNet, ReadsTestNpzIntrinsicsAndPoseFiles) {

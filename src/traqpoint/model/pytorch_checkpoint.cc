@@ -18,6 +18,7 @@
 #include <unordered_set>
 
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/pickle.h"
 
 namespace traqpoint {
 
@@ -314,57 +315,27 @@ const uint8_t* ZipReader::Data(const Entry& e, bool verify_crc) const {
 
 namespace {
 
-struct Value;
-using ValuePtr = std::shared_ptr<Value>;
+using Kind = PickleValue::Kind;
 
-struct Value {
-  enum Kind { kNone, kBool, kInt, kFloat, kString, kBytes, kTuple, kList, kDict, kGlobal,
-              kStorage, kTensor };
-  Kind kind = kNone;
-  int64_t i = 0;
-  double f = 0;
-  std::string s;  // string, bytes, or "module.name" of a global
-  std::vector<ValuePtr> items;
-  std::vector<std::pair<ValuePtr, ValuePtr>> dict;
-  std::unordered_map<std::string, size_t> dict_index;  // str / int key -> position in dict
+// What the checkpoint hooks build (PickleValue::Kind::kNative).
+class StorageValue : public PickleNative {
+ public:
+  explicit StorageValue(std::shared_ptr<const CheckpointStorage> s) : storage(std::move(s)) {}
+  std::string TypeName() const override { return "storage"; }
   std::shared_ptr<const CheckpointStorage> storage;
+};
+class TensorValue : public PickleNative {
+ public:
+  std::string TypeName() const override { return "tensor"; }
   CheckpointTensor tensor;
-
-  Value() = default;
-  Value(const Value&) = delete;
-  Value& operator=(const Value&) = delete;
-  // Iterative teardown: a pickle can nest containers as deep as it has bytes, and the
-  // default recursive destruction of the shared_ptr chain would overflow the stack.
-  ~Value() {
-    std::vector<ValuePtr> todo;
-    auto take = [&todo](Value& v) {
-      for (auto& x : v.items) todo.push_back(std::move(x));
-      for (auto& [k, x] : v.dict) {
-        todo.push_back(std::move(k));
-        todo.push_back(std::move(x));
-      }
-      v.items.clear();
-      v.dict.clear();
-    };
-    take(*this);
-    while (!todo.empty()) {
-      ValuePtr v = std::move(todo.back());
-      todo.pop_back();
-      if (v && v.use_count() == 1) take(*v);  // its children are released here, not by it
-    }
-  }
 };
 
-ValuePtr Make(Value::Kind kind) {
-  auto v = std::make_shared<Value>();
-  v->kind = kind;
+PickleRef MakeTensor(CheckpointTensor t) {
+  auto v = MakePickleValue(Kind::kNative);
+  auto tv = std::make_shared<TensorValue>();
+  tv->tensor = std::move(t);
+  v->native = std::move(tv);
   return v;
-}
-
-const char* KindName(Value::Kind k) {
-  static const char* names[] = {"None", "bool", "int", "float", "str", "bytes", "tuple",
-                                "list", "dict", "global", "storage", "tensor"};
-  return names[k];
 }
 
 bool StorageDtype(const std::string& global, CheckpointDtype* dtype) {
@@ -386,434 +357,158 @@ bool StorageDtype(const std::string& global, CheckpointDtype* dtype) {
   return true;
 }
 
-bool KnownGlobal(const std::string& g) {
-  CheckpointDtype unused;
-  return g == "collections.OrderedDict" || g == "torch._utils._rebuild_tensor_v2" ||
-         g == "torch._utils._rebuild_parameter" || StorageDtype(g, &unused);
-}
-
-class Unpickler {
+// The torch side of a state-dict pickle: OrderedDict, tensor views of storages, parameters.
+// The storages themselves come from `load_storage` (persistent ids).
+class TorchHooks {
  public:
-  Unpickler(const uint8_t* data, size_t size, std::string where,
-            std::function<std::shared_ptr<const CheckpointStorage>(const ValuePtr&)> load_storage)
-      : data_(data), size_(size), where_(std::move(where)), load_storage_(std::move(load_storage)) {}
+  TorchHooks(std::string where,
+             std::function<std::shared_ptr<const CheckpointStorage>(const PickleRef&)> load)
+      : where_(std::move(where)), load_storage_(std::move(load)) {}
 
-  ValuePtr Run();
+  PickleHooks Hooks() {
+    PickleHooks h;
+    h.profile = PickleProfile::kTorchCheckpoint;
+    h.call = [this](const std::string& g, const PickleRef& args, bool newobj) {
+      return Call(g, args, newobj);
+    };
+    h.build = [this](const PickleRef& obj, const PickleRef& state) { Build(obj, state); };
+    h.persistent_load = [this](const PickleRef& pid) {
+      auto v = MakePickleValue(Kind::kNative);
+      v->native = std::make_shared<StorageValue>(load_storage_(pid));
+      return v;
+    };
+    return h;
+  }
 
  private:
-  [[noreturn]] void Fail(const std::string& msg) const {
-    THROW_USER_ERROR(where_, ": ", msg, " (pickle byte ", op_pos_, ")");
+  [[noreturn]] void Fail(const std::string& message) const { PickleFail(where_, message); }
+  int64_t AsInt(const PickleRef& v, const char* what) const {
+    if (v->is_int()) return v->i;
+    Fail(std::string(what) + " must be an int, got " + v->TypeName());
   }
-  const uint8_t* Take(size_t n) {
-    if (n > size_ - pos_) Fail("truncated pickle");
-    const uint8_t* p = data_ + pos_;
-    pos_ += n;
-    return p;
-  }
-  template <typename T>
-  T Read() { return LoadLE<T>(Take(sizeof(T))); }
-  std::string ReadLine() {
-    const size_t start = pos_;
-    while (pos_ < size_ && data_[pos_] != '\n') ++pos_;
-    if (pos_ >= size_) Fail("truncated pickle (unterminated GLOBAL)");
-    return std::string(reinterpret_cast<const char*>(data_ + start), pos_++ - start);
-  }
-  ValuePtr Pop() {
-    if (stack_.empty() || (!marks_.empty() && stack_.size() <= marks_.back()))
-      Fail("pickle stack underflow");
-    ValuePtr v = stack_.back();
-    stack_.pop_back();
-    return v;
-  }
-  ValuePtr& Top() {
-    if (stack_.empty()) Fail("pickle stack underflow");
-    return stack_.back();
-  }
-  std::vector<ValuePtr> PopToMark() {
-    if (marks_.empty()) Fail("MARK missing");
-    const size_t m = marks_.back();
-    marks_.pop_back();
-    std::vector<ValuePtr> out(stack_.begin() + m, stack_.end());
-    stack_.resize(m);
-    return out;
-  }
-  // A map, not a vector indexed by the file's number: LONG_BINPUT 0xffffffff must not
-  // allocate 4 G slots.
-  void Memo(uint64_t idx) { memo_[idx] = Top(); }
-  ValuePtr Get(uint64_t idx) {
-    const auto it = memo_.find(idx);
-    if (it == memo_.end() || !it->second) Fail("memo index " + std::to_string(idx) + " unset");
-    return it->second;
-  }
-  ValuePtr Global(const std::string& module, const std::string& name) {
-    const std::string g = module + "." + name;
-    if (!KnownGlobal(g))
-      Fail("unsupported Python global '" + g + "' (a state dict holds only tensors, dicts, "
-           "lists and numbers; save model.state_dict() instead of objects)");
-    auto v = Make(Value::kGlobal);
-    v->s = g;
-    return v;
-  }
-  int64_t AsInt(const ValuePtr& v, const char* what) {
-    if (v->kind == Value::kInt || v->kind == Value::kBool) return v->i;
-    Fail(std::string(what) + " must be an int, got " + KindName(v->kind));
-  }
-  std::vector<int64_t> AsInts(const ValuePtr& v, const char* what) {
-    if (v->kind != Value::kTuple && v->kind != Value::kList)
-      Fail(std::string(what) + " must be a tuple, got " + KindName(v->kind));
+  std::vector<int64_t> AsInts(const PickleRef& v, const char* what) const {
+    if (v->kind != Kind::kTuple && v->kind != Kind::kList)
+      Fail(std::string(what) + " must be a tuple, got " + v->TypeName());
     std::vector<int64_t> out;
     for (const auto& x : v->items) out.push_back(AsInt(x, what));
     return out;
   }
-  // A container must never end up inside itself: shared ownership would never free the
-  // cycle and the recursive walks below would not end. Every value inserted into a list or
-  // dict is checked not to reach the container; the walks are bounded in total.
-  bool Reaches(const ValuePtr& from, const Value* target) {
-    std::vector<const Value*> todo{from.get()};
-    std::unordered_set<const Value*> seen;
-    while (!todo.empty()) {
-      const Value* v = todo.back();
-      todo.pop_back();
-      if (v == target) return true;
-      if (++cycle_check_visits_ > kMaxCycleCheckVisits)
-        Fail("object graph too large (more than " + std::to_string(kMaxCycleCheckVisits) +
-             " links checked)");
-      if (v->items.empty() && v->dict.empty()) continue;
-      if (!seen.insert(v).second) continue;
-      for (const auto& c : v->items) todo.push_back(c.get());
-      for (const auto& [k, x] : v->dict) {
-        todo.push_back(k.get());
-        todo.push_back(x.get());
-      }
-    }
-    return false;
-  }
 
-  void CheckNoCycle(const ValuePtr& container, const std::vector<ValuePtr>& xs) {
-    for (const auto& x : xs)
-      if (Reaches(x, container.get())) Fail("a container that contains itself (a cycle)");
-  }
-
-  void SetItems(const ValuePtr& dict, const std::vector<ValuePtr>& kv) {
-    if (dict->kind != Value::kDict) Fail(std::string("SETITEM(S) on ") + KindName(dict->kind));
-    if (kv.size() % 2) Fail("SETITEMS with an odd number of items");
-    CheckNoCycle(dict, kv);
-    for (size_t k = 0; k < kv.size(); k += 2) {
-      // Python semantics: a repeated str or int key replaces the value (found through an
-      // index, so that many keys stay linear).
-      const ValuePtr& key = kv[k];
-      bool replaced = false;
-      if (key->kind == Value::kString || key->kind == Value::kInt) {
-        const std::string id = (key->kind == Value::kString ? "s" : "i") +
-                               (key->kind == Value::kString ? key->s : std::to_string(key->i));
-        const auto [it, fresh] = dict->dict_index.emplace(id, dict->dict.size());
-        if (!fresh) {
-          dict->dict[it->second].second = kv[k + 1];
-          replaced = true;
+  PickleRef Call(const std::string& g, const PickleRef& args, bool newobj) {
+    const auto& a = args->items;
+    if (g == "collections.OrderedDict") {
+      auto d = MakePickleValue(Kind::kDict);
+      if (!newobj && !a.empty() && a[0]->kind == Kind::kList) {
+        for (const auto& pair : a[0]->items) {
+          if (pair->items.size() != 2) Fail("OrderedDict item is not a pair");
+          PickleDictSet(d, pair->items[0], pair->items[1]);
         }
       }
-      if (!replaced) dict->dict.emplace_back(kv[k], kv[k + 1]);
+      return d;
+    }
+    if (newobj) Fail("NEWOBJ of unsupported class '" + g + "'");
+    if (g == "torch._utils._rebuild_tensor_v2") {
+      // (storage, storage_offset, size, stride, requires_grad, backward_hooks[, metadata])
+      if (a.size() < 4) Fail("_rebuild_tensor_v2 needs at least 4 arguments");
+      const auto* storage = a[0]->As<StorageValue>();
+      if (!storage) Fail("_rebuild_tensor_v2: first argument is not a storage");
+      CheckpointTensor ct;
+      ct.storage = storage->storage;
+      ct.storage_offset = AsInt(a[1], "storage offset");
+      ct.sizes = AsInts(a[2], "tensor size");
+      ct.strides = AsInts(a[3], "tensor stride");
+      ct.requires_grad = a.size() > 4 && a[4]->kind == Kind::kBool && a[4]->b;
+      if (ct.sizes.size() != ct.strides.size()) Fail("tensor size and stride differ in length");
+      int64_t last = ct.storage_offset;
+      bool empty = false;
+      for (size_t d = 0; d < ct.sizes.size(); ++d) {
+        if (ct.sizes[d] < 0 || ct.strides[d] < 0) Fail("negative tensor size or stride");
+        if (ct.sizes[d] == 0) empty = true;
+        else last += (ct.sizes[d] - 1) * ct.strides[d];
+      }
+      if (ct.storage_offset < 0 || (!empty && last >= ct.storage->numel))
+        Fail("tensor view reaches element " + std::to_string(last) + " of storage '" +
+             ct.storage->key + "' which has " + std::to_string(ct.storage->numel));
+      return MakeTensor(std::move(ct));
+    }
+    if (g == "torch._utils._rebuild_parameter") {
+      // (tensor, requires_grad, backward_hooks)
+      const auto* t = a.empty() ? nullptr : a[0]->As<TensorValue>();
+      if (!t) Fail("_rebuild_parameter: first argument is not a tensor");
+      CheckpointTensor ct = t->tensor;
+      ct.is_parameter = true;
+      ct.requires_grad = a.size() > 1 && a[1]->kind == Kind::kBool && a[1]->b;
+      return MakeTensor(std::move(ct));
+    }
+    Fail("cannot call '" + g + "'");
+  }
+
+  // BUILD: an OrderedDict's state is more items; tensors carry only Python attributes here.
+  void Build(const PickleRef& obj, const PickleRef& state) {
+    if (obj->kind == Kind::kDict && state->kind == Kind::kDict) {
+      for (size_t k = 0; k + 1 < state->items.size(); k += 2)
+        PickleDictSet(obj, state->items[k], state->items[k + 1]);
+    } else if (!obj->As<TensorValue>() && obj->kind != Kind::kDict) {
+      Fail("BUILD on a " + obj->TypeName());
     }
   }
-  ValuePtr Call(const ValuePtr& callable, const ValuePtr& args);
 
-  const uint8_t* data_;
-  size_t size_;
-  size_t pos_ = 0, op_pos_ = 0;
   std::string where_;
-  std::function<std::shared_ptr<const CheckpointStorage>(const ValuePtr&)> load_storage_;
-  std::vector<ValuePtr> stack_;
-  std::vector<size_t> marks_;
-  std::unordered_map<uint64_t, ValuePtr> memo_;
-  static constexpr int64_t kMaxCycleCheckVisits = 50'000'000;
-  int64_t cycle_check_visits_ = 0;
+  std::function<std::shared_ptr<const CheckpointStorage>(const PickleRef&)> load_storage_;
 };
-
-ValuePtr Unpickler::Call(const ValuePtr& callable, const ValuePtr& args) {
-  if (callable->kind != Value::kGlobal) Fail(std::string("REDUCE on a ") + KindName(callable->kind));
-  if (args->kind != Value::kTuple) Fail("REDUCE arguments are not a tuple");
-  const auto& a = args->items;
-  const std::string& g = callable->s;
-  if (g == "collections.OrderedDict") {
-    auto d = Make(Value::kDict);
-    if (!a.empty() && a[0]->kind == Value::kList) {
-      for (const auto& pair : a[0]->items) {
-        if (pair->items.size() != 2) Fail("OrderedDict item is not a pair");
-        SetItems(d, {pair->items[0], pair->items[1]});
-      }
-    }
-    return d;
-  }
-  if (g == "torch._utils._rebuild_tensor_v2") {
-    // (storage, storage_offset, size, stride, requires_grad, backward_hooks[, metadata])
-    if (a.size() < 4) Fail("_rebuild_tensor_v2 needs at least 4 arguments");
-    if (a[0]->kind != Value::kStorage) Fail("_rebuild_tensor_v2: first argument is not a storage");
-    auto t = Make(Value::kTensor);
-    t->tensor.storage = a[0]->storage;
-    t->tensor.storage_offset = AsInt(a[1], "storage offset");
-    t->tensor.sizes = AsInts(a[2], "tensor size");
-    t->tensor.strides = AsInts(a[3], "tensor stride");
-    t->tensor.requires_grad = a.size() > 4 && a[4]->kind == Value::kBool && a[4]->i;
-    const auto& ct = t->tensor;
-    if (ct.sizes.size() != ct.strides.size()) Fail("tensor size and stride differ in length");
-    int64_t last = ct.storage_offset;
-    bool empty = false;
-    for (size_t d = 0; d < ct.sizes.size(); ++d) {
-      if (ct.sizes[d] < 0 || ct.strides[d] < 0) Fail("negative tensor size or stride");
-      if (ct.sizes[d] == 0) empty = true;
-      else last += (ct.sizes[d] - 1) * ct.strides[d];
-    }
-    if (ct.storage_offset < 0 || (!empty && last >= ct.storage->numel))
-      Fail("tensor view reaches element " + std::to_string(last) + " of storage '" +
-           ct.storage->key + "' which has " + std::to_string(ct.storage->numel));
-    return t;
-  }
-  if (g == "torch._utils._rebuild_parameter") {
-    // (tensor, requires_grad, backward_hooks)
-    if (a.empty() || a[0]->kind != Value::kTensor)
-      Fail("_rebuild_parameter: first argument is not a tensor");
-    auto t = Make(Value::kTensor);
-    t->tensor = a[0]->tensor;
-    t->tensor.is_parameter = true;
-    t->tensor.requires_grad = a.size() > 1 && a[1]->kind == Value::kBool && a[1]->i;
-    return t;
-  }
-  Fail("cannot call '" + g + "'");
-}
-
-ValuePtr Unpickler::Run() {
-  while (true) {
-    op_pos_ = pos_;
-    const uint8_t op = *Take(1);
-    switch (op) {
-      case 0x80: {  // PROTO
-        const uint8_t proto = Read<uint8_t>();
-        if (proto < 2 || proto > 5) Fail("unsupported pickle protocol " + std::to_string(proto));
-        break;
-      }
-      case 0x95: Read<uint64_t>(); break;  // FRAME: framing is only a read-ahead hint
-      case '.': {                           // STOP
-        ValuePtr v = Pop();
-        return v;
-      }
-      case '(': marks_.push_back(stack_.size()); break;  // MARK
-      case '}': stack_.push_back(Make(Value::kDict)); break;
-      case ']': stack_.push_back(Make(Value::kList)); break;
-      case ')': stack_.push_back(Make(Value::kTuple)); break;
-      case 'N': stack_.push_back(Make(Value::kNone)); break;
-      case 0x88:
-      case 0x89: {  // NEWTRUE / NEWFALSE
-        auto v = Make(Value::kBool);
-        v->i = op == 0x88;
-        stack_.push_back(v);
-        break;
-      }
-      case 'J':
-      case 'K':
-      case 'M': {  // BININT (int32) / BININT1 (uint8) / BININT2 (uint16)
-        auto v = Make(Value::kInt);
-        v->i = op == 'J' ? Read<int32_t>() : op == 'K' ? Read<uint8_t>() : Read<uint16_t>();
-        stack_.push_back(v);
-        break;
-      }
-      case 0x8a: {  // LONG1: little-endian two's complement of n bytes
-        const uint8_t n = Read<uint8_t>();
-        if (n > 8) Fail("LONG1 integer of " + std::to_string(n) + " bytes overflows int64");
-        const uint8_t* b = Take(n);
-        uint64_t u = 0;
-        for (int k = 0; k < n; ++k) u |= static_cast<uint64_t>(b[k]) << (8 * k);
-        if (n > 0 && n < 8 && (b[n - 1] & 0x80)) u |= ~uint64_t{0} << (8 * n);
-        auto v = Make(Value::kInt);
-        v->i = static_cast<int64_t>(u);
-        stack_.push_back(v);
-        break;
-      }
-      case 'G': {  // BINFLOAT: big-endian double
-        const uint8_t* b = Take(8);
-        uint64_t u = 0;
-        for (int k = 0; k < 8; ++k) u = (u << 8) | b[k];
-        auto v = Make(Value::kFloat);
-        std::memcpy(&v->f, &u, 8);
-        stack_.push_back(v);
-        break;
-      }
-      case 'X':
-      case 0x8c:
-      case 0x8d:
-      case 'B':
-      case 'C': {  // BINUNICODE / SHORT_BINUNICODE / BINUNICODE8 / BINBYTES / SHORT_BINBYTES
-        const uint64_t n = op == 'X' || op == 'B' ? Read<uint32_t>()
-                           : op == 0x8d           ? Read<uint64_t>()
-                                                  : Read<uint8_t>();
-        if (n > size_ - pos_) Fail("truncated pickle");
-        auto v = Make(op == 'B' || op == 'C' ? Value::kBytes : Value::kString);
-        const uint8_t* p = Take(n);
-        v->s.assign(reinterpret_cast<const char*>(p), n);
-        stack_.push_back(v);
-        break;
-      }
-      case 0x85:
-      case 0x86:
-      case 0x87: {  // TUPLE1..3
-        const int n = op - 0x84;
-        auto t = Make(Value::kTuple);
-        t->items.resize(n);
-        for (int k = n - 1; k >= 0; --k) t->items[k] = Pop();
-        stack_.push_back(t);
-        break;
-      }
-      case 't':
-      case 'l': {  // TUPLE / LIST from the items above the mark
-        auto t = Make(op == 't' ? Value::kTuple : Value::kList);
-        t->items = PopToMark();
-        stack_.push_back(t);
-        break;
-      }
-      case 'd': {  // DICT from key/value pairs above the mark
-        auto kv = PopToMark();
-        auto d = Make(Value::kDict);
-        SetItems(d, kv);
-        stack_.push_back(d);
-        break;
-      }
-      case 'a': {  // APPEND
-        ValuePtr v = Pop();
-        if (Top()->kind != Value::kList) Fail("APPEND to a non-list");
-        CheckNoCycle(Top(), {v});
-        Top()->items.push_back(v);
-        break;
-      }
-      case 'e': {  // APPENDS
-        auto vs = PopToMark();
-        if (Top()->kind != Value::kList) Fail("APPENDS to a non-list");
-        CheckNoCycle(Top(), vs);
-        for (auto& v : vs) Top()->items.push_back(v);
-        break;
-      }
-      case 's': {  // SETITEM
-        ValuePtr v = Pop(), k = Pop();
-        SetItems(Top(), {k, v});
-        break;
-      }
-      case 'u': {  // SETITEMS
-        auto kv = PopToMark();
-        SetItems(Top(), kv);
-        break;
-      }
-      case 'c': {  // GLOBAL "module\nname\n"
-        const std::string module = ReadLine();
-        const std::string name = ReadLine();
-        stack_.push_back(Global(module, name));
-        break;
-      }
-      case 0x93: {  // STACK_GLOBAL
-        ValuePtr name = Pop(), module = Pop();
-        if (name->kind != Value::kString || module->kind != Value::kString)
-          Fail("STACK_GLOBAL needs two strings");
-        stack_.push_back(Global(module->s, name->s));
-        break;
-      }
-      case 'R': {  // REDUCE
-        ValuePtr args = Pop(), callable = Pop();
-        stack_.push_back(Call(callable, args));
-        break;
-      }
-      case 0x81: {  // NEWOBJ: cls.__new__(cls, *args); only OrderedDict is a class we build
-        ValuePtr args = Pop(), cls = Pop();
-        if (cls->kind != Value::kGlobal || cls->s != "collections.OrderedDict")
-          Fail("NEWOBJ of unsupported class '" + cls->s + "'");
-        stack_.push_back(Make(Value::kDict));
-        break;
-      }
-      case 'b': {  // BUILD: set state; tensors carry only Python attributes here
-        ValuePtr state = Pop();
-        ValuePtr& obj = Top();
-        if (obj->kind == Value::kDict && state->kind == Value::kDict) {
-          for (auto& [k, v] : state->dict) SetItems(obj, {k, v});
-        } else if (obj->kind != Value::kTensor && obj->kind != Value::kDict) {
-          Fail(std::string("BUILD on a ") + KindName(obj->kind));
-        }
-        break;
-      }
-      case 'Q': {  // BINPERSID: storage reference
-        ValuePtr pid = Pop();
-        auto s = Make(Value::kStorage);
-        s->storage = load_storage_(pid);
-        stack_.push_back(s);
-        break;
-      }
-      case 'q': Memo(Read<uint8_t>()); break;   // BINPUT
-      case 'r': Memo(Read<uint32_t>()); break;  // LONG_BINPUT
-      case 0x94: Memo(memo_.size()); break;     // MEMOIZE
-      case 'h': stack_.push_back(Get(Read<uint8_t>())); break;   // BINGET
-      case 'j': stack_.push_back(Get(Read<uint32_t>())); break;  // LONG_BINGET
-      case '0': Pop(); break;                                    // POP
-      case '1': PopToMark(); break;                              // POP_MARK
-      case '2': stack_.push_back(Top()); break;                  // DUP
-      default: {
-        std::ostringstream os;
-        os << "unsupported pickle opcode 0x" << std::hex << std::setw(2) << std::setfill('0')
-           << static_cast<int>(op);
-        if (op >= 0x20 && op < 0x7f) os << " ('" << static_cast<char>(op) << "')";
-        Fail(os.str());
-      }
-    }
-  }
-}
 
 // The walks below recurse over nested containers; a pickle can nest them as deep as it has
 // bytes, so the depth is bounded (a state dict nests a few levels).
 constexpr int kMaxNesting = 512;
 
-std::string Repr(const ValuePtr& v, int depth = 0) {
+std::string Repr(const PickleRef& v, int depth = 0) {
   if (depth > 32) return "...";  // for messages and `others` only
   std::ostringstream os;
   switch (v->kind) {
-    case Value::kNone: return "None";
-    case Value::kBool: return v->i ? "True" : "False";
-    case Value::kInt: return std::to_string(v->i);
-    case Value::kFloat: os << std::setprecision(17) << v->f; return os.str();
-    case Value::kString: return "'" + v->s + "'";
-    case Value::kBytes: return "b<" + std::to_string(v->s.size()) + " bytes>";
-    case Value::kTuple:
-    case Value::kList: {
-      os << (v->kind == Value::kTuple ? "(" : "[");
+    case Kind::kNone: return "None";
+    case Kind::kBool: return v->b ? "True" : "False";
+    case Kind::kInt: return std::to_string(v->i);
+    case Kind::kFloat: os << std::setprecision(17) << v->f; return os.str();
+    case Kind::kStr: return "'" + v->s + "'";
+    case Kind::kBytes: return "b<" + std::to_string(v->s.size()) + " bytes>";
+    case Kind::kTuple:
+    case Kind::kList: {
+      os << (v->kind == Kind::kTuple ? "(" : "[");
       for (size_t k = 0; k < v->items.size(); ++k)
         os << (k ? ", " : "") << Repr(v->items[k], depth + 1);
-      if (v->kind == Value::kTuple && v->items.size() == 1) os << ",";
-      os << (v->kind == Value::kTuple ? ")" : "]");
+      if (v->kind == Kind::kTuple && v->items.size() == 1) os << ",";
+      os << (v->kind == Kind::kTuple ? ")" : "]");
       return os.str();
     }
-    case Value::kDict: return "{" + std::to_string(v->dict.size()) + " items}";
-    case Value::kGlobal: return "<" + v->s + ">";
-    case Value::kStorage: return "<storage>";
-    case Value::kTensor: return "<tensor>";
+    case Kind::kDict: return "{" + std::to_string(v->dict_size()) + " items}";
+    case Kind::kGlobal: return "<" + v->s + ">";
+    default: return "<" + v->TypeName() + ">";
   }
-  return "?";
 }
 
-bool HoldsTensors(const ValuePtr& v, int depth = 0) {
+bool HoldsTensors(const PickleRef& v, int depth = 0) {
   if (depth > kMaxNesting) return false;  // Flatten refuses such nesting
-  if (v->kind == Value::kTensor || v->kind == Value::kDict) return true;
-  if (v->kind == Value::kList || v->kind == Value::kTuple)
+  if (v->As<TensorValue>() || v->kind == Kind::kDict) return true;
+  if (v->kind == Kind::kList || v->kind == Kind::kTuple)
     for (const auto& x : v->items)
       if (HoldsTensors(x, depth + 1)) return true;
   return false;
 }
 
-void Flatten(const ValuePtr& v, const std::string& name, PytorchCheckpoint* out, int depth = 0) {
+void Flatten(const PickleRef& v, const std::string& name, PytorchCheckpoint* out, int depth = 0) {
   if (depth > kMaxNesting)
     THROW_USER_ERROR(out->path.string(), ": containers nested deeper than ", kMaxNesting,
                      " levels at '", name.substr(0, 200), "'");
   const std::string prefix = name.empty() ? "" : name + ".";
-  if (v->kind == Value::kTensor) {
-    out->tensors.emplace_back(name, v->tensor);
-  } else if (v->kind == Value::kDict) {
-    for (const auto& [k, x] : v->dict) {
-      const std::string key = k->kind == Value::kString ? k->s : Repr(k);
-      Flatten(x, prefix + key, out, depth + 1);
+  if (const auto* t = v->As<TensorValue>()) {
+    out->tensors.emplace_back(name, t->tensor);
+  } else if (v->kind == Kind::kDict) {
+    for (size_t k = 0; k + 1 < v->items.size(); k += 2) {
+      const PickleRef& key = v->items[k];
+      Flatten(v->items[k + 1], prefix + (key->kind == Kind::kStr ? key->s : Repr(key)), out,
+              depth + 1);
     }
-  } else if ((v->kind == Value::kList || v->kind == Value::kTuple) && HoldsTensors(v)) {
+  } else if ((v->kind == Kind::kList || v->kind == Kind::kTuple) && HoldsTensors(v)) {
     for (size_t k = 0; k < v->items.size(); ++k)
       Flatten(v->items[k], prefix + std::to_string(k), out, depth + 1);
   } else {
@@ -873,10 +568,11 @@ PytorchCheckpoint ReadPytorchCheckpoint(const std::filesystem::path& path,
   const bool swap = ckpt.byteorder == "big";
 
   std::map<std::string, std::shared_ptr<const CheckpointStorage>> storages;
-  auto load_storage = [&](const ValuePtr& pid) -> std::shared_ptr<const CheckpointStorage> {
+  auto load_storage = [&](const PickleRef& pid) -> std::shared_ptr<const CheckpointStorage> {
     // ('storage', torch.<Type>Storage, key, location, numel)
-    if (pid->kind != Value::kTuple || pid->items.size() < 5 || pid->items[0]->s != "storage" ||
-        pid->items[1]->kind != Value::kGlobal || pid->items[2]->kind != Value::kString)
+    if (pid->kind != Kind::kTuple || pid->items.size() < 5 || pid->items[0]->s != "storage" ||
+        pid->items[1]->kind != Kind::kGlobal || pid->items[2]->kind != Kind::kStr ||
+        !pid->items[4]->is_int())
       THROW_USER_ERROR(where, ": unsupported persistent id ", Repr(pid));
     const std::string& key = pid->items[2]->s;
     if (auto it = storages.find(key); it != storages.end()) return it->second;
@@ -908,11 +604,11 @@ PytorchCheckpoint ReadPytorchCheckpoint(const std::filesystem::path& path,
     storages[key] = s;
     return s;
   };
-  Unpickler unpickler(zip.Data(*pkl, options.verify_crc), pkl->size, where + ":" + pkl->name,
-                      load_storage);
-  const ValuePtr root = unpickler.Run();
-  if (root->kind != Value::kDict)
-    THROW_USER_ERROR(where, ": the checkpoint holds a ", KindName(root->kind),
+  TorchHooks hooks(where + ":" + pkl->name, load_storage);
+  const PickleRef root =
+      Unpickle(zip.Data(*pkl, options.verify_crc), pkl->size, where + ":" + pkl->name, hooks.Hooks());
+  if (root->kind != Kind::kDict)
+    THROW_USER_ERROR(where, ": the checkpoint holds a ", root->TypeName(),
                      ", not a dict of tensors (state dict)");
   Flatten(root, "", &ckpt);
   ckpt.num_storages = storages.size();
