@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstring>
 
+#include "traqpoint/data/h5.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 
@@ -52,6 +53,7 @@ hid_t CreateFile(const fs::path& path) {
 hid_t OpenFile(const fs::path& path) {
   SilenceHdf5();
   CheckFileExists(path, "HDF5 file");
+  ProbeHdf5File(path);  // libhdf5 itself can crash on corrupt files (data/h5.h)
   if (H5Fis_hdf5(path.c_str()) <= 0) THROW_USER_ERROR("not an HDF5 file: ", path.string());
   const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (f < 0) THROW_USER_ERROR("cannot open HDF5 file: ", path.string());

@@ -136,6 +136,34 @@ TEST(H5io, DimensionsBeyondTheFileAreRefusedBeforeAllocating) {
   }
 }
 
+// The file fuzz_h5 found (session 6): libhdf5 1.10.8 itself dereferences NULL inside H5Gopen2
+// on it, which used to kill the process. The probe child takes the crash; the reader refuses
+// the file with a message naming it, and a good file still reads after it.
+TEST(H5io, AFileThatCrashesLibhdf5IsRefusedNotFatal) {
+  const fs::path bad = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/hostile/hdf5_null_deref.h5";
+  ASSERT_TRUE(fs::exists(bad));
+  const fs::path copy = TempDir("hostile_h5") / "evil.h5";
+  fs::copy_file(bad, copy, fs::copy_options::overwrite_existing);
+  try {
+    ReadMatches(copy, "a.ppm", "b.ppm");
+    FAIL() << "the hostile file was read";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("evil.h5"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("corrupt HDF5 file"), std::string::npos) << e.what();
+  }
+  // Every reader of HDF5 files goes through the probe.
+  EXPECT_THROW(ListFeatureNames(copy), std::exception);
+  EXPECT_THROW(ReadFeatures(copy, "a.ppm"), std::exception);
+  const fs::path good = TempDir("hostile_h5") / "good.h5";
+  Features f;
+  f.keypoints = (cv::Mat_<float>(1, 2) << 1.f, 2.f);
+  f.scores = (cv::Mat_<float>(1, 1) << 0.5f);
+  f.descriptors = cv::Mat::ones(1, 4, CV_32F);
+  f.image_size = {8, 8};
+  WriteFeaturesFile(good, {{"img.png", f}});
+  EXPECT_EQ(ReadFeatures(good, "img.png").size(), 1);
+}
+
 TEST(H5io, TracksRoundTripAndMalformedFilesAreNamed) {
   const fs::path dir = TempDir("tracks");
   TrackSet t;
