@@ -1,4 +1,5 @@
 // `traqpoint bench train`: speed of one stage-2 and one stage-1 training step.
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 
@@ -21,6 +22,9 @@ TRAQPOINT_COMMAND(
       app.add_option("--seq-len", o->seq_len, "frames per stage-2 sequence")->capture_default_str();
       app.add_option("--num-samples", o->num_samples, "keypoints per reference")
           ->capture_default_str();
+      app.add_option("--max-matches", o->max_matches,
+                     "stage-1 correspondences per pair (train-descriptor --max-matches)")
+          ->capture_default_str();
       app.add_option("--iters", o->iters, "timed steps (median reported)")->capture_default_str();
       app.add_option("--warmup", o->warmup, "untimed steps first")->capture_default_str();
       app.add_option("--json", *json_out, "also write the figures to this JSON file");
@@ -33,10 +37,16 @@ TRAQPOINT_COMMAND(
                     "once per frame)\n",
                     o->seq_len, o->num_samples, r.stage2_steps_per_s, r.stage2_forward_ms,
                     r.stage2_reward_ms, r.stage2_backward_ms, r.stage2_descriptor_cache_ms);
-        std::printf("stage 1 (1 pair): %.2f steps/s  forward %.1f ms  loss %.1f ms  "
+        std::printf("stage 1 (1 pair, %lld matches): %.2f steps/s  forward %.1f ms  loss %.1f ms  "
                     "backward+update %.1f ms\n",
-                    r.stage1_steps_per_s, r.stage1_forward_ms, r.stage1_loss_ms,
-                    r.stage1_backward_ms);
+                    static_cast<long long>(r.stage1_matches), r.stage1_steps_per_s,
+                    r.stage1_forward_ms, r.stage1_loss_ms, r.stage1_backward_ms);
+        std::printf("stage 1 baseline (positives from the full M x M product, the loss before "
+                    "session 7): %.2f steps/s  loss %.1f ms  backward+update %.1f ms  -> fused "
+                    "step %.2fx faster\n",
+                    r.stage1_baseline_steps_per_s, r.stage1_baseline_loss_ms,
+                    r.stage1_baseline_backward_ms,
+                    r.stage1_steps_per_s / std::max(r.stage1_baseline_steps_per_s, 1e-12));
         if (!json_out->empty()) WriteTextAtomically(*json_out, r.ToJson().dump(2) + "\n");
         return 0;
       };

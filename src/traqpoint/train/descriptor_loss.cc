@@ -97,11 +97,58 @@ torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, doub
   return torch::softmax(s, 0) * torch::softmax(s, 1);
 }
 
+namespace {
+
+// log P_ii of the dual softmax, fused: S = T d0 d1^T is exponentiated once in place and both
+// normalisers are plain sums of that one matrix E = exp(S), since |S| <= T for unit rows (no
+// max subtraction needed below T = 40). Backward, from g = dL/dlog P_ii:
+//   dS_ij = 2 g_i [i = j] - E_ij (g_i / rowsum_i + g_j / colsum_j),
+// one pass over E and two matrix products. The generic autograd graph of two log-sum-exps
+// makes about three times as many passes over M x M memory, which is what limits this loss.
+class DualSoftmaxLogDiagonal : public torch::autograd::Function<DualSoftmaxLogDiagonal> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& d0,
+                               const torch::Tensor& d1, double temperature) {
+    torch::Tensor e = torch::mm(d0, d1.t()).mul_(temperature);
+    const torch::Tensor diag = e.diagonal().clone();
+    e.exp_();
+    const torch::Tensor row = e.sum(1), col = e.sum(0);
+    ctx->save_for_backward({d0, d1, e, row, col});
+    ctx->saved_data["t"] = temperature;
+    return 2.0 * diag - row.log() - col.log();
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &d0 = saved[0], &d1 = saved[1], &e = saved[2], &row = saved[3],
+                        &col = saved[4];
+    const double t = ctx->saved_data["t"].toDouble();
+    const torch::Tensor g = grads[0];
+    torch::Tensor ds = e * (g / row).unsqueeze(1);
+    ds.addcmul_(e, (g / col).unsqueeze(0)).neg_();
+    ds.diagonal().add_(2.0 * g);
+    ds.mul_(t);
+    return {torch::mm(ds, d1), torch::mm(ds.t(), d0), torch::Tensor()};
+  }
+};
+
+}  // namespace
+
 torch::Tensor DualSoftmaxDiagonal(const torch::Tensor& d0, const torch::Tensor& d1,
                                   double temperature) {
   THROW_CHECK_EQ(d0.size(0), d1.size(0), "DualSoftmaxDiagonal: row i of d0 pairs with row i of d1");
-  // P_ii = exp(S_ii - lse_k S_ik) * exp(S_ii - lse_k S_ki): the two normalisers are a row and
-  // a column log-sum-exp, so the M x M product matrix is never formed (nor its backward).
+  // The fused path needs |S| <= 40 so that exp(S) and its sums stay finite in float: unit rows
+  // and a temperature up to 40. Anything else takes the generic log-sum-exp graph.
+  const auto unit = [](const torch::Tensor& d) {
+    return d.numel() == 0 ||
+           (d.detach().norm(2, 1) - 1.0).abs().max().item<double>() < 1e-3;
+  };
+  if (d0.dim() == 2 && d1.dim() == 2 && temperature > 0 && temperature <= 40.0 && unit(d0) &&
+      unit(d1)) {
+    return DualSoftmaxLogDiagonal::apply(d0.contiguous(), d1.contiguous(), temperature).exp();
+  }
+  // P_ii = exp(S_ii - lse_k S_ik) * exp(S_ii - lse_k S_ki).
   const auto s = temperature * torch::matmul(d0, d1.t());
   const auto log_p = 2.0 * s.diagonal() - torch::logsumexp(s, 1) - torch::logsumexp(s, 0);
   return log_p.exp();
@@ -134,7 +181,8 @@ DescriptorLossParts DescriptorPairLoss(const torch::Tensor& desc0, const torch::
     return F::normalize(d, F::NormalizeFuncOptions().dim(1));
   };
   const auto d0 = gather(desc0, corr.cells0), d1 = gather(desc1, corr.cells1);
-  const auto pos = DualSoftmaxDiagonal(d0, d1, o.temperature);
+  const auto pos = o.fused_diagonal ? DualSoftmaxDiagonal(d0, d1, o.temperature)
+                                    : DualSoftmax(d0, d1, o.temperature).diagonal();
   DescriptorLossParts parts;
   parts.dual_softmax = FocalPositiveLoss(pos, o.focal_alpha, o.focal_gamma);
   auto target = [](const torch::Tensor& match, const torch::Tensor& cells) {

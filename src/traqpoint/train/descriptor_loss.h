@@ -38,6 +38,10 @@ struct DescriptorLossOptions {
   double focal_gamma = 2.0;
   double focal_weight = 5.0;        // weight of the dual-softmax focal term (reference)
   double matchability_weight = 1.0; // weight of the matchability focal BCE
+  // The positives through the fused DualSoftmaxDiagonal (true) or, as before session 7 and in
+  // the reference, as the diagonal of the full M x M product (kept as the speed baseline of
+  // `bench train`; same numbers to float rounding).
+  bool fused_diagonal = true;
   bool Check() const;
 };
 
@@ -45,8 +49,9 @@ struct DescriptorLossOptions {
 // L2-normalised descriptors d0 [M,D], d1 [K,D]. Returns [M,K].
 torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, double temperature);
 
-// The diagonal of DualSoftmax(d0, d1) (rows paired: d0 [M,D], d1 [M,D]) in log space, without
-// forming the M x M product: what the stage-1 loss needs, about half the time and memory.
+// The diagonal of DualSoftmax(d0, d1) (rows paired: d0 [M,D], d1 [M,D]): what the stage-1 loss
+// needs. For unit rows (the loss's case) a fused forward/backward with one M x M buffer; the
+// generic log-sum-exp graph otherwise. Same values and gradients as DualSoftmax's diagonal.
 torch::Tensor DualSoftmaxDiagonal(const torch::Tensor& d0, const torch::Tensor& d1,
                                   double temperature);
 

@@ -33,6 +33,36 @@ TEST(DescriptorLoss, DiagonalInLogSpaceEqualsTheFullProductWithTheSameGradients)
   EXPECT_LT((a0.grad() - b0.grad()).abs().max().item<double>(), 1e-12);
   EXPECT_LT((a1.grad() - b1.grad()).abs().max().item<double>(), 1e-12);
   EXPECT_GT(a0.grad().abs().max().item<double>(), 1e-6);  // the loss does reach d0
+
+  // Rows that are not unit vectors take the generic graph: same values and gradients too.
+  auto c0 = (2.0 * base0).clone().requires_grad_(true), c1 = base1.clone().requires_grad_(true);
+  auto e0 = (2.0 * base0).clone().requires_grad_(true), e1 = base1.clone().requires_grad_(true);
+  const auto full2 = DualSoftmax(c0, c1, 5.0).diagonal();
+  const auto diag2 = DualSoftmaxDiagonal(e0, e1, 5.0);
+  EXPECT_LT((full2 - diag2).abs().max().item<double>(), 1e-12);
+  FocalPositiveLoss(full2, 0.25, 2).backward();
+  FocalPositiveLoss(diag2, 0.25, 2).backward();
+  EXPECT_LT((c0.grad() - e0.grad()).abs().max().item<double>(), 1e-12);
+  EXPECT_LT((c1.grad() - e1.grad()).abs().max().item<double>(), 1e-12);
+}
+
+TEST(DescriptorLoss, FusedDiagonalInFloatMatchesTheFullProduct) {
+  // The training case: float32, unit rows, temperature 20, M = 2048 like --max-matches.
+  torch::manual_seed(5);
+  namespace F = torch::nn::functional;
+  const auto n = F::NormalizeFuncOptions().dim(1);
+  const auto base0 = F::normalize(torch::randn({2048, 64}), n);
+  const auto base1 = F::normalize(base0 + 0.5 * torch::randn({2048, 64}), n);
+  auto a0 = base0.clone().requires_grad_(true), a1 = base1.clone().requires_grad_(true);
+  auto b0 = base0.clone().requires_grad_(true), b1 = base1.clone().requires_grad_(true);
+  const auto la = FocalPositiveLoss(DualSoftmax(a0, a1, 20.0).diagonal(), 0.25, 2);
+  const auto lb = FocalPositiveLoss(DualSoftmaxDiagonal(b0, b1, 20.0), 0.25, 2);
+  EXPECT_NEAR(la.item<double>(), lb.item<double>(), 1e-5 * std::abs(la.item<double>()));
+  la.backward();
+  lb.backward();
+  const double scale = a0.grad().abs().max().item<double>();
+  EXPECT_LT((a0.grad() - b0.grad()).abs().max().item<double>(), 1e-4 * scale);
+  EXPECT_LT((a1.grad() - b1.grad()).abs().max().item<double>(), 1e-4 * scale);
 }
 
 TEST(DescriptorLoss, FocalTermsByHand) {

@@ -111,6 +111,7 @@ bool BenchTrainOptions::Check() const {
   }
   if (seq_len < 2) THROW_USER_ERROR("--seq-len must be >= 2");
   if (num_samples < 1) THROW_USER_ERROR("--num-samples must be >= 1");
+  if (max_matches < 1) THROW_USER_ERROR("--max-matches must be >= 1");
   if (iters < 1) THROW_USER_ERROR("--iters must be >= 1");
   if (warmup < 0) THROW_USER_ERROR("--warmup must be >= 0");
   return true;
@@ -121,7 +122,11 @@ Json BenchTrainResult::ToJson() const {
                       {"reward_ms", stage2_reward_ms}, {"backward_ms", stage2_backward_ms},
                       {"descriptor_cache_fill_ms", stage2_descriptor_cache_ms}}},
           {"stage1", {{"steps_per_s", stage1_steps_per_s}, {"forward_ms", stage1_forward_ms},
-                      {"loss_ms", stage1_loss_ms}, {"backward_ms", stage1_backward_ms}}}};
+                      {"loss_ms", stage1_loss_ms}, {"backward_ms", stage1_backward_ms},
+                      {"matches", stage1_matches}}},
+          {"stage1_baseline_full_product",
+           {{"steps_per_s", stage1_baseline_steps_per_s}, {"loss_ms", stage1_baseline_loss_ms},
+            {"backward_ms", stage1_baseline_backward_ms}}}};
 }
 
 namespace {
@@ -979,29 +984,41 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   auto dparams = model->descriptor()->parameters();
   torch::optim::AdamW opt1(dparams, torch::optim::AdamWOptions(2e-4).weight_decay(1e-4));
   const auto depth = b.depths[0][0];
-  const auto corr = CoarseCorrespondences(depth, depth, k, k, b.target_from_ref[0][0], {});
+  CoarseCorrespondenceOptions co;
+  co.max_matches = o.max_matches;
+  const auto corr = CoarseCorrespondences(depth, depth, k, k, b.target_from_ref[0][0], co);
+  r.stage1_matches = corr.cells0.size(0);
   const auto pair = b.images[0].slice(0, 0, 2);
-  fwd.clear(), rew.clear(), bwd.clear(), tot.clear();
-  for (int it = 0; it < o.warmup + o.iters; ++it) {
-    Timer t;
-    opt1.zero_grad();
-    const auto dense = model->Describe(PadTo32(pair.to(device)));
-    const auto desc = CropTo(dense.descriptors, h / 4, w / 4).to(torch::kCPU);
-    const auto match = CropTo(dense.matchability, h / 4, w / 4).to(torch::kCPU);
-    const double tf = t.Seconds();
-    Timer tl;
-    const auto parts = DescriptorPairLoss(desc[0], desc[1], match[0], match[1], corr, {});
-    const double tloss = tl.Seconds();
-    Timer tb;
-    parts.total.backward();
-    torch::nn::utils::clip_grad_norm_(dparams, 1.0);
-    opt1.step();
-    if (it < o.warmup) continue;
-    fwd.push_back(tf);
-    rew.push_back(tloss);
-    bwd.push_back(tb.Seconds());
-    tot.push_back(t.Seconds());
-  }
+  auto time_stage1 = [&](bool fused) {
+    DescriptorLossOptions lo;
+    lo.fused_diagonal = fused;
+    fwd.clear(), rew.clear(), bwd.clear(), tot.clear();
+    for (int it = 0; it < o.warmup + o.iters; ++it) {
+      Timer t;
+      opt1.zero_grad();
+      const auto dense = model->Describe(PadTo32(pair.to(device)));
+      const auto desc = CropTo(dense.descriptors, h / 4, w / 4).to(torch::kCPU);
+      const auto match = CropTo(dense.matchability, h / 4, w / 4).to(torch::kCPU);
+      const double tf = t.Seconds();
+      Timer tl;
+      const auto parts = DescriptorPairLoss(desc[0], desc[1], match[0], match[1], corr, lo);
+      const double tloss = tl.Seconds();
+      Timer tb;
+      parts.total.backward();
+      torch::nn::utils::clip_grad_norm_(dparams, 1.0);
+      opt1.step();
+      if (it < o.warmup) continue;
+      fwd.push_back(tf);
+      rew.push_back(tloss);
+      bwd.push_back(tb.Seconds());
+      tot.push_back(t.Seconds());
+    }
+  };
+  time_stage1(false);
+  r.stage1_baseline_loss_ms = 1e3 * Median(rew);
+  r.stage1_baseline_backward_ms = 1e3 * Median(bwd);
+  r.stage1_baseline_steps_per_s = 1.0 / Median(tot);
+  time_stage1(true);
   r.stage1_forward_ms = 1e3 * Median(fwd);
   r.stage1_loss_ms = 1e3 * Median(rew);
   r.stage1_backward_ms = 1e3 * Median(bwd);

@@ -112,6 +112,7 @@ struct BenchTrainOptions {
   int height = 240, width = 320;
   int seq_len = 5;
   int num_samples = 256;
+  int max_matches = 10000;            // stage-1 correspondences per pair (the reference's)
   int iters = 5;                      // timed steps
   int warmup = 1;                     // untimed steps first
   std::string device;                 // "" = DefaultDevice() (util/runtime.h)
@@ -122,6 +123,11 @@ struct BenchTrainResult {
          stage2_backward_ms = 0, stage2_descriptor_cache_ms = 0;
   double stage1_steps_per_s = 0, stage1_forward_ms = 0, stage1_loss_ms = 0,
          stage1_backward_ms = 0;
+  // The same stage-1 step with the loss's positives as the diagonal of the full product (the
+  // code before session 7), timed in the same process right before.
+  double stage1_baseline_steps_per_s = 0, stage1_baseline_loss_ms = 0,
+         stage1_baseline_backward_ms = 0;
+  int64_t stage1_matches = 0;
   Json ToJson() const;
 };
 BenchTrainResult BenchTrain(const BenchTrainOptions& options);
