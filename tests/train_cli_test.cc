@@ -209,6 +209,28 @@ TEST(TrainDescriptor, TenStepsLowerTheLoss) {
   EXPECT_TRUE(fs::exists(out / "model.tqp"));
 }
 
+// Stage 1 resumes too (it used to crash in AdamW::step: the shared final LayerNorm was in the
+// optimiser twice, and loading its state twice left a null one), and bit-exactly.
+TEST(TrainDescriptor, ResumeAfterAKillRepeatsTheUninterruptedRun) {
+  const auto dir = FreshTempDir("train_descriptor_resume");
+  auto run = [&](const fs::path& out, const std::string& extra) {
+    return RunCli("train-descriptor --data " + Scenes().string() + " --out " + out.string() +
+                  " --init traqpoint-t --height 96 --width 128 --batch 2 --steps 8"
+                  " --log-every 1 --ckpt-every 3 --lr 1e-3 --seed 4 --workers 1"
+                  " --min-overlap 0.05 --max-overlap 0.95 --quiet --threads 1 " + extra);
+  };
+  ASSERT_EQ(run(dir / "a", "").code, 0);
+  const auto killed = run(dir / "b", "--debug-exit-at-step 5");
+  ASSERT_NE(killed.code, 0) << killed.output;
+  EXPECT_EQ(ReadJsonFile(dir / "b" / "checkpoint.json")["step"], 3);
+  const auto resumed = run(dir / "b", "--resume");
+  ASSERT_EQ(resumed.code, 0) << resumed.output;
+  EXPECT_EQ(ReadFile(dir / "a" / "model.tqp"), ReadFile(dir / "b" / "model.tqp"));
+  const auto ra = Rows(dir / "a"), rb = Rows(dir / "b");
+  ASSERT_EQ(rb.size(), ra.size());
+  for (size_t i = 0; i < ra.size(); ++i) EXPECT_EQ(ra[i]["loss"], rb[i]["loss"]) << "row " << i;
+}
+
 // The tensors of a model file whose names start with prefix ("detector." / "descriptor.").
 std::map<std::string, std::vector<float>> Branch(const fs::path& model, const std::string& prefix) {
   std::map<std::string, std::vector<float>> out;

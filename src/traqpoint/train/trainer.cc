@@ -13,6 +13,7 @@
 #include <map>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include <unordered_set>
 
 #include "traqpoint/data/loader.h"
 #include "traqpoint/data/sequences.h"
@@ -277,13 +278,26 @@ bool DebugNan(const TrainCommonOptions& c, int64_t step) {
          step < c.debug_nan_at_step + c.debug_nan_repeat;
 }
 
+// Module::parameters() lists a module registered under two names twice (the backbone's final
+// LayerNorm is both `norm` and `norms.<last>`, as in the DINOv3 checkpoints). Handed to the
+// optimiser as is, that tensor was updated twice per step, counted twice by the gradient
+// clip, and libtorch's Optimizer::load moved its saved state twice, leaving a null state that
+// made every resumed stage-1 run crash in AdamW::step. Each tensor once, in first-seen order.
+std::vector<torch::Tensor> UniqueTensors(const std::vector<torch::Tensor>& tensors) {
+  std::vector<torch::Tensor> out;
+  std::unordered_set<const void*> seen;
+  for (const auto& t : tensors)
+    if (seen.insert(t.unsafeGetTensorImpl()).second) out.push_back(t);
+  return out;
+}
+
 // The parts of a step every stage shares: a fresh or resumed run, the optimiser update with
 // NaN skipping, logging and checkpoints.
 class Loop {
  public:
   Loop(const TrainCommonOptions& c, const Json& config, TraqPoint model,
-       std::vector<torch::Tensor> params, Distributed* dist)
-      : c_(c), model_(model), params_(std::move(params)), dist_(dist) {
+       const std::vector<torch::Tensor>& params, Distributed* dist)
+      : c_(c), model_(model), params_(UniqueTensors(params)), dist_(dist) {
     optimizer_ = std::make_unique<torch::optim::AdamW>(
         params_, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
     const fs::path out(c.out);
