@@ -27,6 +27,8 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--iters", o->iters, "timed steps (median reported)")->capture_default_str();
       app.add_option("--warmup", o->warmup, "untimed steps first")->capture_default_str();
+      app.add_flag("--profile", o->profile,
+                   "print the ops with the most self time per timed step (libtorch profiler)");
       app.add_option("--json", *json_out, "also write the figures to this JSON file");
       return [=]() {
         const BenchTrainResult r = BenchTrain(*o);
@@ -47,6 +49,14 @@ TRAQPOINT_COMMAND(
                     r.stage1_baseline_steps_per_s, r.stage1_baseline_loss_ms,
                     r.stage1_baseline_backward_ms,
                     r.stage1_steps_per_s / std::max(r.stage1_baseline_steps_per_s, 1e-12));
+        for (const auto* rows : {&r.stage2_profile, &r.stage1_profile}) {
+          if (rows->empty()) continue;
+          std::printf("\n%s: ops by self time per timed step\n",
+                      rows == &r.stage2_profile ? "stage 2" : "stage 1");
+          for (const auto& row : *rows)
+            std::printf("  %9.1f ms %6lld x  %s\n", row.self_ms,
+                        static_cast<long long>(row.calls), row.name.c_str());
+        }
         if (!json_out->empty()) WriteTextAtomically(*json_out, r.ToJson().dump(2) + "\n");
         return 0;
       };

@@ -33,6 +33,8 @@
 #include "traqpoint/util/progress.h"
 #include "traqpoint/util/timer.h"
 
+#include <torch/csrc/autograd/profiler_legacy.h>
+
 namespace traqpoint {
 
 namespace fs = std::filesystem;
@@ -118,6 +120,15 @@ bool BenchTrainOptions::Check() const {
   return true;
 }
 
+namespace {
+Json ProfileJson(const std::vector<OpProfileRow>& rows) {
+  Json out = Json::array();
+  for (const auto& r : rows) out.push_back({{"op", r.name}, {"self_ms", r.self_ms}, {"calls", r.calls}});
+  return out;
+}
+
+}  // namespace
+
 Json BenchTrainResult::ToJson() const {
   return {{"stage2", {{"steps_per_s", stage2_steps_per_s}, {"forward_ms", stage2_forward_ms},
                       {"reward_ms", stage2_reward_ms}, {"backward_ms", stage2_backward_ms},
@@ -127,7 +138,9 @@ Json BenchTrainResult::ToJson() const {
                       {"matches", stage1_matches}}},
           {"stage1_baseline_full_product",
            {{"steps_per_s", stage1_baseline_steps_per_s}, {"loss_ms", stage1_baseline_loss_ms},
-            {"backward_ms", stage1_baseline_backward_ms}}}};
+            {"backward_ms", stage1_baseline_backward_ms}}},
+          {"stage2_profile", ProfileJson(stage2_profile)},
+          {"stage1_profile", ProfileJson(stage1_profile)}};
 }
 
 namespace {
@@ -925,6 +938,68 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   return loop.Finish(step, {{"stage", "descriptor"}, {"init", c.init}}, total.Seconds());
 }
 
+namespace {
+
+// Records libtorch's legacy CPU profiler events while alive; Rows() folds them into self times
+// per op name (a PushRange's time minus that of the ranges nested in it, per thread).
+class OpProfiler {
+ public:
+  explicit OpProfiler(bool on) : on_(on) {
+    if (on_) {
+      torch::autograd::profiler::enableProfilerLegacy(
+          torch::profiler::impl::ProfilerConfig(torch::profiler::impl::ProfilerState::CPU));
+    }
+  }
+  ~OpProfiler() {
+    if (on_ && !done_) torch::autograd::profiler::disableProfilerLegacy();
+  }
+  std::vector<OpProfileRow> Rows(int steps, size_t top = 15) {
+    if (!on_) return {};
+    done_ = true;
+    const auto lists = torch::autograd::profiler::disableProfilerLegacy();
+    std::map<std::string, OpProfileRow> by_name;
+    using Event = torch::autograd::profiler::LegacyEvent;
+    using Kind = torch::autograd::profiler::EventKind;
+    for (const auto& list : lists) {
+      struct Open {
+        const Event* event;
+        double child_us;
+      };
+      std::vector<Open> stack;
+      for (const auto& e : list) {
+        if (e.kind() == Kind::PushRange) {
+          stack.push_back({&e, 0.0});
+        } else if (e.kind() == Kind::PopRange && !stack.empty()) {
+          const Open open = stack.back();
+          stack.pop_back();
+          const double us = open.event->cpuElapsedUs(e);
+          OpProfileRow& row = by_name[open.event->name()];
+          row.name = open.event->name();
+          row.self_ms += 1e-3 * (us - open.child_us);
+          ++row.calls;
+          if (!stack.empty()) stack.back().child_us += us;
+        }
+      }
+    }
+    std::vector<OpProfileRow> rows;
+    for (auto& [name, row] : by_name) {
+      row.self_ms /= steps;
+      row.calls = (row.calls + steps - 1) / steps;
+      rows.push_back(row);
+    }
+    std::sort(rows.begin(), rows.end(),
+              [](const OpProfileRow& a, const OpProfileRow& b) { return a.self_ms > b.self_ms; });
+    if (rows.size() > top) rows.resize(top);
+    return rows;
+  }
+
+ private:
+  bool on_;
+  bool done_ = false;
+};
+
+}  // namespace
+
 BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   o.Check();
   const std::string spec = o.device.empty() ? DefaultDevice() : o.device;
@@ -972,7 +1047,9 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   model->train();
   model->descriptor()->eval();
   std::vector<double> fwd, rew, bwd, tot;
+  std::unique_ptr<OpProfiler> profiler;
   for (int it = 0; it < o.warmup + o.iters; ++it) {
+    if (it == o.warmup) profiler = std::make_unique<OpProfiler>(o.profile);
     Timer t;
     opt.zero_grad();
     // Step 1000 of 1000: past the warm-up, the full RL loss.
@@ -991,6 +1068,7 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   r.stage2_reward_ms = 1e3 * Median(rew);
   r.stage2_backward_ms = 1e3 * Median(bwd);
   r.stage2_steps_per_s = 1.0 / Median(tot);
+  r.stage2_profile = profiler->Rows(o.iters);
 
   // Stage 1: one pair (frames 0 and 1 of the sequence), backbone and encoder trained.
   model->FreezeDescriptor(false);
@@ -1008,6 +1086,7 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
     lo.fused_diagonal = fused;
     fwd.clear(), rew.clear(), bwd.clear(), tot.clear();
     for (int it = 0; it < o.warmup + o.iters; ++it) {
+      if (it == o.warmup) profiler = std::make_unique<OpProfiler>(o.profile && fused);
       Timer t;
       opt1.zero_grad();
       const auto dense = model->Describe(PadTo32(pair.to(device)));
@@ -1033,6 +1112,7 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   r.stage1_baseline_backward_ms = 1e3 * Median(bwd);
   r.stage1_baseline_steps_per_s = 1.0 / Median(tot);
   time_stage1(true);
+  r.stage1_profile = profiler->Rows(o.iters);
   r.stage1_forward_ms = 1e3 * Median(fwd);
   r.stage1_loss_ms = 1e3 * Median(rew);
   r.stage1_backward_ms = 1e3 * Median(bwd);

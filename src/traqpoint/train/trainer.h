@@ -116,7 +116,14 @@ struct BenchTrainOptions {
   int iters = 5;                      // timed steps
   int warmup = 1;                     // untimed steps first
   std::string device;                 // "" = DefaultDevice() (util/runtime.h)
+  bool profile = false;               // op-level self times of the timed steps (libtorch profiler)
   bool Check() const;
+};
+// One row of a profile: an op's self time (its time minus that of the ops it called).
+struct OpProfileRow {
+  std::string name;
+  double self_ms = 0;  // per timed step
+  int64_t calls = 0;   // per timed step
 };
 struct BenchTrainResult {
   double stage2_steps_per_s = 0, stage2_forward_ms = 0, stage2_reward_ms = 0,
@@ -128,6 +135,8 @@ struct BenchTrainResult {
   double stage1_baseline_steps_per_s = 0, stage1_baseline_loss_ms = 0,
          stage1_baseline_backward_ms = 0;
   int64_t stage1_matches = 0;
+  // With BenchTrainOptions::profile: the ops with the most self time, per stage.
+  std::vector<OpProfileRow> stage2_profile, stage1_profile;
   Json ToJson() const;
 };
 BenchTrainResult BenchTrain(const BenchTrainOptions& options);
