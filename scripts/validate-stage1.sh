@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Compares stage-1 descriptors on the VALIDATION data only (issue 15: never KITTI, ScanNet or
+# graf): generated validation scenes at 640x480 (seed 500), the slambook2 ch5 RGB-D frames of
+# ../shared (poses from the data set) and the demo's two warped photo pairs. SIFT and ORB run
+# in the same commands.
+#
+#   scripts/validate-stage1.sh WORK_DIR SHARED_DATA NAME=MODEL [NAME=MODEL ...]
+#   e.g. scripts/validate-stage1.sh /work/s7 /work/shared/data shipped=models/traqpoint-s.tqp \
+#          vga=/work/s7/runs/s1_vga/model.tqp
+#
+# WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,demo_NAME}.
+# Environment: TRAQPOINT_BIN, THREADS (2).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+work="$(mkdir -p "$1" && cd "$1" && pwd)"
+shared="$2"
+shift 2
+bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
+threads="${THREADS:-2}"
+out="$work/val_eval/stage1"
+mkdir -p "$out"
+
+[ -f "$work/scenes/val640/manifest.json" ] ||
+  "$bin" make-scenes --out "$work/scenes/val640" --scenes 4 --frames 20 --seed 500 \
+    --width 640 --height 480 --trajectories orbit forward pan --quiet
+
+methods=""
+for spec in "$@"; do methods="$methods${methods:+,}$spec"; done
+methods="$methods,sift,orb"
+
+"$bin" eval pose --layout scenes --images "$work/scenes/val640" --methods "$methods" \
+  --out "$out/scenes" --threads "$threads"
+
+rgbd="$shared/slambook2_rgbd/ch5/rgbd"
+python3 "$root/scripts/slambook2-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
+"$bin" eval pose --pairs "$out/slambook2_pairs.txt" --images "$rgbd/color" --methods "$methods" \
+  --out "$out/slambook2" --threads "$threads"
+
+for spec in "$@"; do
+  name="${spec%%=*}"
+  "$bin" demo --model "${spec#*=}" --out "$out/demo_$name" --threads "$threads" --quiet
+  echo "demo $name:"
+  cat "$out/demo_$name/summary.txt"
+done
