@@ -1,6 +1,10 @@
 // Multi-scale deformable transformer encoder (Deformable-DETR, grid_sample formulation),
 // sine position encoding and reference points.
+#include <ATen/Parallel.h>
+
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "traqpoint/model/modules.h"
 #include "traqpoint/util/check.h"
@@ -71,8 +75,8 @@ torch::Tensor MSDeformAttnCoreGridSample(const torch::Tensor& value, const Shape
   return out.transpose(1, 2);
 }
 
-torch::Tensor MSDeformAttnCore(const torch::Tensor& value, const Shapes& shapes,
-                               const torch::Tensor& loc, const torch::Tensor& weights) {
+torch::Tensor MSDeformAttnCoreEmbeddingBag(const torch::Tensor& value, const Shapes& shapes,
+                                           const torch::Tensor& loc, const torch::Tensor& weights) {
   using torch::indexing::Slice;
   // The same bilinear sampling (align_corners=False, zero padding) as grid_sample, written
   // as weighted sums of value rows: one embedding_bag per level whose bags are the
@@ -119,6 +123,202 @@ torch::Tensor MSDeformAttnCore(const torch::Tensor& value, const Shapes& shapes,
   }
   THROW_CHECK_EQ(start, Lin);
   return out.view({B, Lq, M * D});
+}
+
+namespace {
+
+// Sizes of one MSDeformAttnCore call.
+struct DeformDims {
+  int64_t B, Lin, M, D, Lq, L, P;
+  std::vector<int64_t> h, w, start;  // per level
+};
+
+// One sampling point of one (batch, query, head): the bilinear corners, as the embedding_bag
+// and grid_sample formulations define them (align_corners=False, zero padding).
+template <typename T>
+struct Corners {
+  bool finite;
+  int64_t x0, y0;
+  T fx, fy;
+  Corners(T lx, T ly, int64_t w, int64_t h) {
+    const T x = lx * T(w) - T(0.5), y = ly * T(h) - T(0.5);
+    finite = std::isfinite(x) && std::isfinite(y) && std::abs(x) < T(1e9) && std::abs(y) < T(1e9);
+    const T xf = finite ? std::floor(x) : T(0), yf = finite ? std::floor(y) : T(0);
+    x0 = static_cast<int64_t>(xf);
+    y0 = static_cast<int64_t>(yf);
+    fx = x - xf;
+    fy = y - yf;
+  }
+  static bool Inside(int64_t xi, int64_t yi, int64_t w, int64_t h) {
+    return xi >= 0 && xi < w && yi >= 0 && yi < h;
+  }
+};
+
+template <typename T>
+void DeformForward(const DeformDims& d, const T* value, const T* loc, const T* wts, T* out) {
+  at::parallel_for(0, d.B * d.Lq, 1, [&](int64_t begin, int64_t end) {
+    for (int64_t bq = begin; bq < end; ++bq) {
+      const int64_t b = bq / d.Lq;
+      for (int64_t m = 0; m < d.M; ++m) {
+        T* o = out + (bq * d.M + m) * d.D;
+        std::fill(o, o + d.D, T(0));
+        const T* lp = loc + (bq * d.M + m) * d.L * d.P * 2;
+        const T* ap = wts + (bq * d.M + m) * d.L * d.P;
+        for (int64_t l = 0; l < d.L; ++l) {
+          const int64_t h = d.h[l], w = d.w[l];
+          for (int64_t p = 0; p < d.P; ++p) {
+            const int64_t k = l * d.P + p;
+            const Corners<T> c(lp[2 * k], lp[2 * k + 1], w, h);
+            if (!c.finite) {  // NaN in, NaN out (the NaN-step check must see it)
+              std::fill(o, o + d.D, std::numeric_limits<T>::quiet_NaN());
+              continue;
+            }
+            for (int dy = 0; dy < 2; ++dy) {
+              for (int dx = 0; dx < 2; ++dx) {
+                const int64_t xi = c.x0 + dx, yi = c.y0 + dy;
+                if (!Corners<T>::Inside(xi, yi, w, h)) continue;
+                const T wgt = ap[k] * (dx ? c.fx : T(1) - c.fx) * (dy ? c.fy : T(1) - c.fy);
+                const T* v = value + ((b * d.Lin + d.start[l] + yi * w + xi) * d.M + m) * d.D;
+                for (int64_t j = 0; j < d.D; ++j) o[j] += wgt * v[j];
+              }
+            }
+          }
+        }
+      }
+    }
+  });
+}
+
+// Gradients of DeformForward. Each (batch, head) owns its value rows, so the value gradient
+// is accumulated without races when the work is split over (batch, head).
+template <typename T>
+void DeformBackward(const DeformDims& d, const T* value, const T* loc, const T* wts,
+                    const T* gout, T* gvalue, T* gloc, T* gwts) {
+  at::parallel_for(0, d.B * d.M, 1, [&](int64_t begin, int64_t end) {
+    for (int64_t bm = begin; bm < end; ++bm) {
+      const int64_t b = bm / d.M, m = bm % d.M;
+      for (int64_t q = 0; q < d.Lq; ++q) {
+        const int64_t bqm = (b * d.Lq + q) * d.M + m;
+        const T* g = gout + bqm * d.D;
+        const T* lp = loc + bqm * d.L * d.P * 2;
+        const T* ap = wts + bqm * d.L * d.P;
+        T* glp = gloc + bqm * d.L * d.P * 2;
+        T* gap = gwts + bqm * d.L * d.P;
+        for (int64_t l = 0; l < d.L; ++l) {
+          const int64_t h = d.h[l], w = d.w[l];
+          for (int64_t p = 0; p < d.P; ++p) {
+            const int64_t k = l * d.P + p;
+            const Corners<T> c(lp[2 * k], lp[2 * k + 1], w, h);
+            if (!c.finite) {
+              gap[k] = glp[2 * k] = glp[2 * k + 1] = std::numeric_limits<T>::quiet_NaN();
+              continue;
+            }
+            T dot[2][2] = {{0, 0}, {0, 0}};  // g . v at each inside corner [dy][dx]
+            for (int dy = 0; dy < 2; ++dy) {
+              for (int dx = 0; dx < 2; ++dx) {
+                const int64_t xi = c.x0 + dx, yi = c.y0 + dy;
+                if (!Corners<T>::Inside(xi, yi, w, h)) continue;
+                const int64_t row = ((b * d.Lin + d.start[l] + yi * w + xi) * d.M + m) * d.D;
+                const T* v = value + row;
+                T* gv = gvalue + row;
+                const T wgt = ap[k] * (dx ? c.fx : T(1) - c.fx) * (dy ? c.fy : T(1) - c.fy);
+                T acc = 0;
+                for (int64_t j = 0; j < d.D; ++j) {
+                  acc += g[j] * v[j];
+                  gv[j] += wgt * g[j];
+                }
+                dot[dy][dx] = acc;
+              }
+            }
+            const T fx = c.fx, fy = c.fy, a = ap[k];
+            gap[k] = (1 - fx) * (1 - fy) * dot[0][0] + fx * (1 - fy) * dot[0][1] +
+                     (1 - fx) * fy * dot[1][0] + fx * fy * dot[1][1];
+            const T dfx = (1 - fy) * (dot[0][1] - dot[0][0]) + fy * (dot[1][1] - dot[1][0]);
+            const T dfy = (1 - fx) * (dot[1][0] - dot[0][0]) + fx * (dot[1][1] - dot[0][1]);
+            glp[2 * k] = a * dfx * T(w);
+            glp[2 * k + 1] = a * dfy * T(h);
+          }
+        }
+      }
+    }
+  });
+}
+
+DeformDims MakeDeformDims(const torch::Tensor& value, const std::vector<int64_t>& hw,
+                          const torch::Tensor& loc) {
+  DeformDims d{value.size(0), value.size(1), value.size(2), value.size(3),
+               loc.size(1),   loc.size(3),   loc.size(4),   {}, {}, {}};
+  int64_t start = 0;
+  for (int64_t l = 0; l < d.L; ++l) {
+    d.h.push_back(hw[2 * l]);
+    d.w.push_back(hw[2 * l + 1]);
+    d.start.push_back(start);
+    start += hw[2 * l] * hw[2 * l + 1];
+  }
+  THROW_CHECK_EQ(start, d.Lin, "deformable attention: level sizes do not add up to the value");
+  return d;
+}
+
+class DeformAttnFunction : public torch::autograd::Function<DeformAttnFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& value,
+                               const torch::Tensor& loc, const torch::Tensor& weights,
+                               std::vector<int64_t> hw) {
+    const DeformDims d = MakeDeformDims(value, hw, loc);
+    auto out = torch::empty({d.B, d.Lq, d.M * d.D}, value.options());
+    AT_DISPATCH_FLOATING_TYPES(value.scalar_type(), "DeformForward", [&] {
+      DeformForward<scalar_t>(d, value.data_ptr<scalar_t>(), loc.data_ptr<scalar_t>(),
+                              weights.data_ptr<scalar_t>(), out.data_ptr<scalar_t>());
+    });
+    ctx->save_for_backward({value, loc, weights});
+    ctx->saved_data["hw"] = hw;
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &value = saved[0], &loc = saved[1], &weights = saved[2];
+    const std::vector<int64_t> hw = ctx->saved_data["hw"].toIntVector();
+    const DeformDims d = MakeDeformDims(value, hw, loc);
+    const torch::Tensor gout = grads[0].contiguous();
+    auto gvalue = torch::zeros_like(value);
+    auto gloc = torch::empty_like(loc);
+    auto gwts = torch::empty_like(weights);
+    AT_DISPATCH_FLOATING_TYPES(value.scalar_type(), "DeformBackward", [&] {
+      DeformBackward<scalar_t>(d, value.data_ptr<scalar_t>(), loc.data_ptr<scalar_t>(),
+                               weights.data_ptr<scalar_t>(), gout.data_ptr<scalar_t>(),
+                               gvalue.data_ptr<scalar_t>(), gloc.data_ptr<scalar_t>(),
+                               gwts.data_ptr<scalar_t>());
+    });
+    return {gvalue, gloc, gwts, torch::Tensor()};
+  }
+};
+
+}  // namespace
+
+torch::Tensor MSDeformAttnCoreFused(const torch::Tensor& value, const Shapes& shapes,
+                                    const torch::Tensor& loc, const torch::Tensor& weights) {
+  THROW_CHECK(value.device().is_cpu(), "the fused deformable attention runs on the CPU");
+  THROW_CHECK(loc.scalar_type() == value.scalar_type() && weights.scalar_type() == value.scalar_type(),
+              "deformable attention: value, locations and weights must share a dtype");
+  std::vector<int64_t> hw;
+  for (const auto& [h, w] : shapes) {
+    hw.push_back(h);
+    hw.push_back(w);
+  }
+  THROW_CHECK_EQ(int64_t(shapes.size()), loc.size(3));
+  return DeformAttnFunction::apply(value.contiguous(), loc.contiguous(), weights.contiguous(), hw);
+}
+
+torch::Tensor MSDeformAttnCore(const torch::Tensor& value, const Shapes& shapes,
+                               const torch::Tensor& loc, const torch::Tensor& weights) {
+  const bool fused = value.device().is_cpu() &&
+                     (value.scalar_type() == torch::kFloat || value.scalar_type() == torch::kDouble) &&
+                     loc.scalar_type() == value.scalar_type() &&
+                     weights.scalar_type() == value.scalar_type();
+  return fused ? MSDeformAttnCoreFused(value, shapes, loc, weights)
+               : MSDeformAttnCoreEmbeddingBag(value, shapes, loc, weights);
 }
 
 MSDeformAttnImpl::MSDeformAttnImpl(int d_model, int n_levels, int n_heads, int n_points)

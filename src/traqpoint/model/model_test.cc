@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <map>
 
 #include "traqpoint/model/config.h"
@@ -148,12 +149,42 @@ TEST(DeformableAttention, FastCoreEqualsGridSampleCore) {
   auto loc = (torch::rand({B, Lq, M, L, P, 2}, torch::kFloat64) * 1.4 - 0.2).requires_grad_(true);
   auto w = torch::rand({B, Lq, M, L, P}, torch::kFloat64).requires_grad_(true);
   auto gout = torch::randn({B, Lq, M * D}, torch::kFloat64);
-  auto a = MSDeformAttnCore(value, shapes, loc, w);
-  auto ga = torch::autograd::grad({a}, {value, loc, w}, {gout});
   auto b = MSDeformAttnCoreGridSample(value, shapes, loc, w);
   auto gb = torch::autograd::grad({b}, {value, loc, w}, {gout});
-  EXPECT_LT((a - b).abs().max().item<double>(), 1e-12);
-  for (int i = 0; i < 3; ++i) EXPECT_LT((ga[i] - gb[i]).abs().max().item<double>(), 1e-10) << i;
+  // Both fast formulations (the default on the CPU is the fused kernel).
+  for (auto core : {MSDeformAttnCoreEmbeddingBag, MSDeformAttnCoreFused, MSDeformAttnCore}) {
+    auto a = core(value, shapes, loc, w);
+    auto ga = torch::autograd::grad({a}, {value, loc, w}, {gout});
+    EXPECT_LT((a - b).abs().max().item<double>(), 1e-12);
+    for (int i = 0; i < 3; ++i) EXPECT_LT((ga[i] - gb[i]).abs().max().item<double>(), 1e-10) << i;
+  }
+}
+
+// The fused kernel in float, at a training-like size, against embedding_bag; a NaN location
+// gives a NaN output (the NaN-step check must see it).
+TEST(DeformableAttention, FusedCoreInFloatMatchesAndPropagatesNaN) {
+  torch::manual_seed(6);
+  const std::vector<std::pair<int64_t, int64_t>> shapes{{30, 40}, {15, 20}, {8, 10}};
+  const int64_t B = 2, M = 8, D = 8, L = 3, P = 4, Lq = 300, Lin = 1200 + 300 + 80;
+  auto value = torch::randn({B, Lin, M, D}).requires_grad_(true);
+  auto loc = (torch::rand({B, Lq, M, L, P, 2}) * 1.2 - 0.1).requires_grad_(true);
+  auto w = torch::rand({B, Lq, M, L, P}).requires_grad_(true);
+  auto gout = torch::randn({B, Lq, M * D});
+  auto a = MSDeformAttnCoreFused(value, shapes, loc, w);
+  auto ga = torch::autograd::grad({a}, {value, loc, w}, {gout});
+  auto b = MSDeformAttnCoreEmbeddingBag(value, shapes, loc, w);
+  auto gb = torch::autograd::grad({b}, {value, loc, w}, {gout});
+  EXPECT_LT((a - b).abs().max().item<float>(), 1e-5);
+  for (int i = 0; i < 3; ++i) {
+    const float scale = gb[i].abs().max().item<float>();
+    EXPECT_LT((ga[i] - gb[i]).abs().max().item<float>(), 1e-4 * scale) << i;
+  }
+  torch::NoGradGuard ng;
+  auto bad = loc.detach().clone();
+  bad[0][5][2][1][0][0] = std::numeric_limits<float>::quiet_NaN();
+  auto out = MSDeformAttnCoreFused(value.detach(), shapes, bad, w.detach());
+  EXPECT_TRUE(std::isnan(out[0][5][2 * D].item<float>()));
+  EXPECT_FALSE(std::isnan(out[0][4][2 * D].item<float>()));
 }
 
 TEST(Detector, GlobalLogSoftmaxNormalisesOverAllPixels) {

@@ -103,7 +103,16 @@ TORCH_MODULE(Backbone);
 torch::Tensor MSDeformAttnCoreGridSample(const torch::Tensor& value,
                                          const std::vector<std::pair<int64_t, int64_t>>& shapes,
                                          const torch::Tensor& loc, const torch::Tensor& weights);
-// The same numbers through embedding_bag (the default):
+// The same numbers through embedding_bag (any device):
+torch::Tensor MSDeformAttnCoreEmbeddingBag(const torch::Tensor& value,
+                                           const std::vector<std::pair<int64_t, int64_t>>& shapes,
+                                           const torch::Tensor& loc, const torch::Tensor& weights);
+// The same numbers from one fused CPU kernel per direction (float or double; forward over
+// queries, backward over (batch, head) so that value gradients need no atomics):
+torch::Tensor MSDeformAttnCoreFused(const torch::Tensor& value,
+                                    const std::vector<std::pair<int64_t, int64_t>>& shapes,
+                                    const torch::Tensor& loc, const torch::Tensor& weights);
+// The default: the fused kernel on the CPU, embedding_bag elsewhere.
 torch::Tensor MSDeformAttnCore(const torch::Tensor& value,
                                const std::vector<std::pair<int64_t, int64_t>>& shapes,
                                const torch::Tensor& loc, const torch::Tensor& weights);
