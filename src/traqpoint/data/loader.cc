@@ -114,8 +114,10 @@ void AugmentImage(cv::Mat* rgb, const AugmentOptions& o, uint64_t seed) {
     }
     cv::cvtColor(hsv, f, cv::COLOR_HSV2RGB);
   }
-  // Contrast around mid-grey, brightness, then gamma on [0, 1].
-  f = (f - 0.5) * gain + 0.5 + shift;
+  // Contrast around mid-grey, brightness, then gamma on [0, 1]: (f - 0.5) * gain + 0.5 + shift
+  // on every channel (a MatExpr with a plain double warns that multi-channel semantics may
+  // change; convertTo says what is meant).
+  f.convertTo(f, CV_32F, gain, 0.5 - 0.5 * gain + shift);
   cv::max(f, 0.0, f);
   cv::min(f, 1.0, f);
   if (gamma != 1.0) cv::pow(f, gamma, f);
