@@ -8,7 +8,8 @@
 #   e.g. scripts/validate-stage1.sh /work/s7 /work/shared/data shipped=models/traqpoint-s.tqp \
 #          vga=/work/s7/runs/s1_vga/model.tqp
 #
-# WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,demo_NAME}.
+# WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,demo_NAME};
+# a step whose summary.json exists is not run again (delete the folder to redo it).
 # Environment: TRAQPOINT_BIN, THREADS (2).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -28,17 +29,17 @@ methods=""
 for spec in "$@"; do methods="$methods${methods:+,}$spec"; done
 methods="$methods,sift,orb"
 
-"$bin" eval pose --layout scenes --images "$work/scenes/val640" --methods "$methods" \
+[ -f "$out/scenes/summary.json" ] || "$bin" eval pose --layout scenes --images "$work/scenes/val640" --methods "$methods" \
   --out "$out/scenes" --threads "$threads"
 
 rgbd="$shared/slambook2_rgbd/ch5/rgbd"
-python3 "$root/scripts/slambook2-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
-"$bin" eval pose --pairs "$out/slambook2_pairs.txt" --images "$rgbd/color" --methods "$methods" \
+/usr/bin/python3 "$root/scripts/slambook2-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
+[ -f "$out/slambook2/summary.json" ] || "$bin" eval pose --pairs "$out/slambook2_pairs.txt" --images "$rgbd/color" --methods "$methods" \
   --out "$out/slambook2" --threads "$threads"
 
 for spec in "$@"; do
   name="${spec%%=*}"
-  "$bin" demo --model "${spec#*=}" --out "$out/demo_$name" --threads "$threads" --quiet
+  [ -f "$out/demo_$name/summary.json" ] || "$bin" demo --model "${spec#*=}" --out "$out/demo_$name" --threads "$threads" --quiet
   echo "demo $name:"
   cat "$out/demo_$name/summary.txt"
 done
