@@ -106,6 +106,13 @@ std::vector<int64_t> ParseShape(const std::string& tuple, const std::string& wha
     }
     if (shape.back() < 0) THROW_USER_ERROR(what, ": negative .npy shape ", tuple);
   }
+  // The element count (times up to 8 bytes) must fit in int64: every size computed from the
+  // shape later relies on it.
+  int64_t n = 1;
+  for (int64_t d : shape) {
+    if (__builtin_mul_overflow(n, d, &n) || n > (int64_t(1) << 59))
+      THROW_USER_ERROR(what, ": .npy shape ", tuple, " has more elements than any file can hold");
+  }
   return shape;
 }
 
@@ -178,6 +185,14 @@ std::string ZipErrorString(int code) {
 
 }  // namespace
 
+namespace {
+std::string describe_shape(const std::vector<int64_t>& shape) {
+  std::string s = "[";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + "]";
+}
+}  // namespace
+
 std::string NpyDtypeName(NpyDtype dtype, int64_t itemsize) {
   switch (dtype) {
     case NpyDtype::kFloat32: return "float32";
@@ -195,7 +210,10 @@ std::string NpyDtypeName(NpyDtype dtype, int64_t itemsize) {
 
 int64_t NpyArray::numel() const {
   int64_t n = 1;
-  for (int64_t s : shape) n *= s;
+  for (int64_t s : shape) {
+    if (s < 0 || __builtin_mul_overflow(n, s, &n))
+      THROW_USER_ERROR("array shape ", describe_shape(shape), " overflows the element count");
+  }
   return n;
 }
 

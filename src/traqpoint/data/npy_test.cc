@@ -101,6 +101,31 @@ TEST(Npy, ParsesNumpyWrittenHeaders) {
                         {"short.npy", "truncated"});
 }
 
+// Found by fuzz_npy (session 7, UBSan): a header shape whose element count overflows int64
+// made numel() signed-overflow. Refused when the header is parsed, naming the file.
+TEST(Npy, ShapesWhoseElementCountOverflowsAreRefused) {
+  auto npy = [](const std::string& shape) {
+    std::string header = "{'descr': '<f8', 'fortran_order': False, 'shape': " + shape + ", }";
+    header.resize(118, ' ');
+    header += '\n';
+    return std::string("\x93NUMPY\x01\x00", 8) + char(header.size() & 0xff) +
+           char(header.size() >> 8) + header;
+  };
+  for (const std::string shape : {"(88888888, 8888888888884444)", "(4294967296, 4294967296)",
+                                  "(2, 4611686018427387904)"}) {
+    try {
+      ParseNpy(npy(shape), "huge.npy");
+      FAIL() << shape;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find("huge.npy"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("more elements than any file can hold"),
+                std::string::npos) << e.what();
+    }
+  }
+  // An ordinary shape whose data is missing is still the truncation error.
+  EXPECT_THROW(ParseNpy(npy("(3, 4)"), "short.npy"), std::exception);
+}
+
 TEST(Npz, StoredAndDeflatedRoundTrip) {
   const fs::path dir = TempDir("npz");
   std::map<std::string, NpyArray> arrays;
