@@ -139,6 +139,22 @@ TEST(TrainPolicy, ResumeAfterSigtermRepeatsTheUninterruptedRun) {
   for (size_t i = 0; i < ra.size(); ++i) EXPECT_EQ(ra[i]["loss"], rb[i]["loss"]) << "row " << i;
 }
 
+// The descriptor cache is keyed by frame and size: a folder filled by another descriptor must
+// be refused, not read back (a stage 2 on a new stage 1 would otherwise train on stale maps).
+TEST(TrainPolicy, DescriptorCacheOfAnotherModelIsRefused) {
+  const auto dir = FreshTempDir("train_policy_cache");
+  const std::string cache = " --desc-cache " + (dir / "cache").string();
+  ASSERT_EQ(RunCli(Policy(dir / "a", "--steps 2 --batch 1 --seed 1" + cache)).code, 0);
+  EXPECT_TRUE(fs::exists(dir / "cache" / "descriptor_fingerprint.txt"));
+  // The same descriptor (same preset, same seed) reuses it.
+  EXPECT_EQ(RunCli(Policy(dir / "b", "--steps 2 --batch 1 --seed 1" + cache)).code, 0);
+  // Another seed gives another random descriptor: refused, naming the flag.
+  const auto other = RunCli(Policy(dir / "c", "--steps 2 --batch 1 --seed 2" + cache));
+  EXPECT_NE(other.code, 0);
+  EXPECT_NE(other.output.find("--desc-cache"), std::string::npos) << other.output;
+  EXPECT_NE(other.output.find("another model"), std::string::npos) << other.output;
+}
+
 TEST(TrainPolicy, NanStepsAreSkippedCountedAndStopTheRun) {
   const auto dir = FreshTempDir("train_policy_nan");
   auto r = RunCli(Policy(dir / "one", "--steps 6 --log-every 3 --batch 1 --debug-nan-at-step 1"));

@@ -466,7 +466,10 @@ class DescriptorCache {
  public:
   DescriptorCache(TraqPoint model, const DataLoader* clean, std::string disk_dir, int h, int w)
       : model_(model), clean_(clean), dir_(std::move(disk_dir)), h_(h), w_(w) {
-    if (!dir_.empty()) fs::create_directories(dir_);
+    if (!dir_.empty()) {
+      fs::create_directories(dir_);
+      CheckFingerprint();
+    }
   }
 
   // [F,D,h,w] for the frames of `sample`.
@@ -513,6 +516,40 @@ class DescriptorCache {
   double fill_seconds() const { return fill_seconds_; }
 
  private:
+  // The files are keyed by frame name and size, so a folder filled with another descriptor
+  // would be read back silently: the folder records a fingerprint (FNV-1a of the descriptor
+  // branch's parameters and buffers) and refuses any other descriptor.
+  void CheckFingerprint() {
+    uint64_t hash = 1469598103934665603ull;
+    auto mix = [&hash](const torch::Tensor& t) {
+      const torch::Tensor c = t.detach().to(torch::kCPU).contiguous();
+      const auto* p = static_cast<const uint8_t*>(c.data_ptr());
+      for (size_t i = 0; i < c.nbytes(); ++i) hash = (hash ^ p[i]) * 1099511628211ull;
+    };
+    for (const auto& t : model_->descriptor()->parameters()) mix(t);
+    for (const auto& t : model_->descriptor()->buffers()) mix(t);
+    char buf[32];
+    std::snprintf(buf, sizeof(buf), "%016llx", static_cast<unsigned long long>(hash));
+    const fs::path file = fs::path(dir_) / "descriptor_fingerprint.txt";
+    if (fs::exists(file)) {
+      const std::string have = ReadFile(file);
+      if (have.rfind(buf, 0) != 0) {
+        THROW_USER_ERROR("--desc-cache ", dir_, " holds descriptors of another model (fingerprint ",
+                         have.substr(0, 16), ", this model's is ", buf,
+                         "): pass another folder or delete it");
+      }
+      return;
+    }
+    for (const auto& e : fs::directory_iterator(dir_)) {
+      if (e.path().extension() == ".pt") {
+        THROW_USER_ERROR("--desc-cache ", dir_, " holds cached descriptors of unknown origin (no ",
+                         "descriptor_fingerprint.txt, written since session 7): pass another "
+                         "folder or delete it");
+      }
+    }
+    WriteTextAtomically(file, std::string(buf) + "\n");
+  }
+
   fs::path DiskPath(const std::string& key) const {
     std::string k = key;
     std::replace(k.begin(), k.end(), '/', '_');
