@@ -140,16 +140,20 @@ TEST(H5io, DimensionsBeyondTheFileAreRefusedBeforeAllocating) {
 // on it, which used to kill the process. The probe child takes the crash; the reader refuses
 // the file with a message naming it, and a good file still reads after it.
 TEST(H5io, AFileThatCrashesLibhdf5IsRefusedNotFatal) {
-  const fs::path bad = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/hostile/hdf5_null_deref.h5";
-  ASSERT_TRUE(fs::exists(bad));
-  const fs::path copy = TempDir("hostile_h5") / "evil.h5";
-  fs::copy_file(bad, copy, fs::copy_options::overwrite_existing);
-  try {
-    ReadMatches(copy, "a.ppm", "b.ppm");
-    FAIL() << "the hostile file was read";
-  } catch (const std::exception& e) {
-    EXPECT_NE(std::string(e.what()).find("evil.h5"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("corrupt HDF5 file"), std::string::npos) << e.what();
+  // Two inputs from fuzz_h5 (sessions 6 and 7) that crash libhdf5 1.10.8 in H5G__stab_lookup.
+  fs::path copy;
+  for (const char* name : {"hdf5_null_deref.h5", "hdf5_null_deref_2.h5"}) {
+    const fs::path bad = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/hostile" / name;
+    ASSERT_TRUE(fs::exists(bad)) << bad;
+    copy = TempDir("hostile_h5") / (std::string("evil_") + name);
+    fs::copy_file(bad, copy, fs::copy_options::overwrite_existing);
+    try {
+      ReadMatches(copy, "a.ppm", "b.ppm");
+      FAIL() << "the hostile file was read: " << name;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(copy.filename().string()), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("corrupt HDF5 file"), std::string::npos) << e.what();
+    }
   }
   // Every reader of HDF5 files goes through the probe.
   EXPECT_THROW(ListFeatureNames(copy), std::exception);
