@@ -23,27 +23,22 @@ TEST(DescriptorLoss, DiagonalInLogSpaceEqualsTheFullProductWithTheSameGradients)
   const auto base1 = torch::nn::functional::normalize(
       base0 + 0.3 * torch::randn({300, 32}, torch::kDouble),
       torch::nn::functional::NormalizeFuncOptions().dim(1));
-  auto a0 = base0.clone().requires_grad_(true), a1 = base1.clone().requires_grad_(true);
-  auto b0 = base0.clone().requires_grad_(true), b1 = base1.clone().requires_grad_(true);
-  const auto full = DualSoftmax(a0, a1, 20.0).diagonal();
-  const auto diag = DualSoftmaxDiagonal(b0, b1, 20.0);
-  EXPECT_LT((full - diag).abs().max().item<double>(), 1e-12);
-  FocalPositiveLoss(full, 0.25, 2).backward();
-  FocalPositiveLoss(diag, 0.25, 2).backward();
-  EXPECT_LT((a0.grad() - b0.grad()).abs().max().item<double>(), 1e-12);
-  EXPECT_LT((a1.grad() - b1.grad()).abs().max().item<double>(), 1e-12);
-  EXPECT_GT(a0.grad().abs().max().item<double>(), 1e-6);  // the loss does reach d0
-
+  // Values and focal-loss gradients of both paths on the same inputs; returns |grad d0|max.
+  auto same_as_full_product = [](const torch::Tensor& d0, const torch::Tensor& d1, double t) {
+    auto a0 = d0.clone().requires_grad_(true), a1 = d1.clone().requires_grad_(true);
+    auto b0 = d0.clone().requires_grad_(true), b1 = d1.clone().requires_grad_(true);
+    const auto full = DualSoftmax(a0, a1, t).diagonal();
+    const auto diag = DualSoftmaxDiagonal(b0, b1, t);
+    EXPECT_LT((full - diag).abs().max().item<double>(), 1e-12);
+    FocalPositiveLoss(full, 0.25, 2).backward();
+    FocalPositiveLoss(diag, 0.25, 2).backward();
+    EXPECT_LT((a0.grad() - b0.grad()).abs().max().item<double>(), 1e-12);
+    EXPECT_LT((a1.grad() - b1.grad()).abs().max().item<double>(), 1e-12);
+    return a0.grad().abs().max().item<double>();
+  };
+  EXPECT_GT(same_as_full_product(base0, base1, 20.0), 1e-6);  // the loss does reach d0
   // Rows that are not unit vectors take the generic graph: same values and gradients too.
-  auto c0 = (2.0 * base0).clone().requires_grad_(true), c1 = base1.clone().requires_grad_(true);
-  auto e0 = (2.0 * base0).clone().requires_grad_(true), e1 = base1.clone().requires_grad_(true);
-  const auto full2 = DualSoftmax(c0, c1, 5.0).diagonal();
-  const auto diag2 = DualSoftmaxDiagonal(e0, e1, 5.0);
-  EXPECT_LT((full2 - diag2).abs().max().item<double>(), 1e-12);
-  FocalPositiveLoss(full2, 0.25, 2).backward();
-  FocalPositiveLoss(diag2, 0.25, 2).backward();
-  EXPECT_LT((c0.grad() - e0.grad()).abs().max().item<double>(), 1e-12);
-  EXPECT_LT((c1.grad() - e1.grad()).abs().max().item<double>(), 1e-12);
+  same_as_full_product(2.0 * base0, base1, 5.0);
 }
 
 TEST(DescriptorLoss, FusedDiagonalInFloatMatchesTheFullProduct) {
