@@ -16,6 +16,11 @@
 # S1_MODEL (a model whose descriptor is used instead of training stage 1, e.g.
 # models/traqpoint-s.tqp: stage 2 freezes the descriptor and --reset-detector gives every
 # seed its own fresh detector).
+# SHARED_PRETRAIN (default 1): when the recipe has --pretrain-steps P, each seed runs those P
+# steps of FAST supervision once (runs/pre_s<seed>, paused with --stop-at-step) and every
+# variant of that seed continues from a copy of it: the P steps do not depend on the variant
+# (metrics rows identical), so this saves P train-mode steps per run and every variant of a
+# seed starts its RL from the same detector. 0 trains each run from scratch.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
@@ -70,8 +75,53 @@ flags_of() {
     *) echo "unknown variant $1" >&2; return 1 ;;
   esac
 }
+pretrain="$(echo " $s2_flags " | sed -n 's/.* --pretrain-steps \([0-9][0-9]*\) .*/\1/p')"
+shared_pretrain="${SHARED_PRETRAIN:-1}"
+[ -n "$pretrain" ] && [ "$pretrain" -gt 0 ] || shared_pretrain=0
+policy() {  # policy SEED OUT FLAGS...: one train-policy call of the ablation's budget
+  local seed="$1" out="$2"; shift 2
+  local resume=""
+  [ -f "$out/checkpoint.pt" ] && resume="--resume"
+  # shellcheck disable=SC2086
+  "$bin" train-policy --data "$work/scenes/train" --init "$s1_model" --reset-detector \
+    --out "$out" --steps "$s2_steps" --batch "$s2_batch" --lr 5e-4 --lr-min 1e-5 \
+    --log-every 20 --ckpt-every 50 --desc-cache "$work/desc_cache" --seed "$seed" \
+    --threads 1 --workers 1 --quiet $resume "$@"
+}
+# The shared prefix of a seed: P steps of the recipe, paused.
+prefix() {
+  local seed="$1" out="$work/runs/pre_s$1"
+  if [ "$(sed -n 's/.*"step": *\([0-9]*\).*/\1/p' "$out/checkpoint.json" 2>/dev/null)" != "$pretrain" ]; then
+    # shellcheck disable=SC2086
+    policy "$seed" "$out" $s2_flags --stop-at-step "$pretrain" > "$out.log" 2>&1
+  fi
+}
+# Copies the seed's prefix into a variant's fresh run folder (its index is rebuilt: the
+# variant may use another --seq-len).
+branch() {
+  local seed="$1" out="$2"
+  [ -f "$out/checkpoint.pt" ] && return 0
+  rm -rf "$out.tmp" && cp -r "$work/runs/pre_s$seed" "$out.tmp"
+  rm -f "$out.tmp/index.json" "$out.tmp/summary.json"
+  mv "$out.tmp" "$out"
+}
+
 running=0
 names=()
+mkdir -p "$work/runs"
+if [ "$shared_pretrain" = 1 ]; then
+  for seed in $seeds; do
+    prefix "$seed" &
+    running=$((running + 1))
+    if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi
+  done
+  wait
+  running=0
+  for seed in $seeds; do
+    [ "$(sed -n 's/.*"step": *\([0-9]*\).*/\1/p' "$work/runs/pre_s$seed/checkpoint.json")" = "$pretrain" ] ||
+      { echo "error: the shared pretraining of seed $seed failed: $work/runs/pre_s$seed.log" >&2; exit 1; }
+  done
+fi
 for v in $variants; do
   flags="$(flags_of "$v")"
   # "paper" and "credit_point" are the paper's estimator and plain per-point credit: they
@@ -81,13 +131,11 @@ for v in $variants; do
   for seed in $seeds; do
     name="${v}_s${seed}"
     names+=("$name")
-    mkdir -p "$work/runs"
+    out="$work/runs/$name"
+    [ -f "$out/model.tqp" ] && continue
+    [ "$shared_pretrain" = 1 ] && [ -n "$recipe" ] && branch "$seed" "$out"
     # shellcheck disable=SC2086
-    train "$work/runs/$name" train-policy --data "$work/scenes/train" --init "$s1_model" \
-      --reset-detector --steps "$s2_steps" --batch "$s2_batch" --lr 5e-4 --lr-min 1e-5 \
-      --log-every 20 --ckpt-every 50 --desc-cache "$work/desc_cache" --seed "$seed" \
-      --threads 1 --workers 1 --quiet $recipe $flags \
-      > "$work/runs/$name.log" 2>&1 &
+    policy "$seed" "$out" $recipe $flags > "$out.log" 2>&1 &
     running=$((running + 1))
     if [ "$running" -ge "$parallel" ]; then wait -n; running=$((running - 1)); fi
   done

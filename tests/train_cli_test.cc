@@ -139,6 +139,37 @@ TEST(TrainPolicy, ResumeAfterSigtermRepeatsTheUninterruptedRun) {
   for (size_t i = 0; i < ra.size(); ++i) EXPECT_EQ(ra[i]["loss"], rb[i]["loss"]) << "row " << i;
 }
 
+// --stop-at-step pauses a run (checkpoint, no model) and --resume finishes it exactly as the
+// uninterrupted run; a copy of the paused folder resumed with other stage-2 flags branches a
+// second run from the same prefix (how scripts/ablation.sh shares the FAST pretraining).
+TEST(TrainPolicy, StopAtStepPausesAndResumeFinishesOrBranches) {
+  const auto dir = FreshTempDir("train_policy_pause");
+  const std::string common =
+      "--steps 12 --ckpt-every 50 --log-every 2 --seed 4 --batch 1 --pretrain-steps 6";
+  ASSERT_EQ(RunCli(Policy(dir / "a", common)).code, 0);
+  const auto paused = RunCli(Policy(dir / "b", common + " --stop-at-step 6"));
+  ASSERT_EQ(paused.code, 0) << paused.output;
+  EXPECT_NE(paused.output.find("--resume"), std::string::npos) << paused.output;
+  // The checkpoint is written at the pause even though --ckpt-every is larger.
+  EXPECT_EQ(ReadJsonFile(dir / "b" / "checkpoint.json")["step"], 6);
+  EXPECT_FALSE(fs::exists(dir / "b" / "model.tqp"));
+  EXPECT_TRUE(ReadJsonFile(dir / "b" / "summary.json")["paused"].get<bool>());
+  EXPECT_EQ(Rows(dir / "b").size(), 3u);
+  fs::copy(dir / "b", dir / "c", fs::copy_options::recursive);
+  ASSERT_EQ(RunCli(Policy(dir / "b", common + " --resume")).code, 0);
+  EXPECT_EQ(ReadFile(dir / "a" / "model.tqp"), ReadFile(dir / "b" / "model.tqp"));
+  EXPECT_FALSE(ReadJsonFile(dir / "b" / "summary.json")["paused"].get<bool>());
+  // The branch shares the first 6 steps (pretraining alone), then trains with another credit.
+  ASSERT_EQ(RunCli(Policy(dir / "c", common + " --resume --credit set-loo --set-samples 2")).code,
+            0);
+  const auto ra = Rows(dir / "a"), rc = Rows(dir / "c");
+  ASSERT_EQ(rc.size(), ra.size());
+  for (size_t i = 0; i < 3; ++i) EXPECT_EQ(ra[i]["loss"], rc[i]["loss"]) << "row " << i;
+  EXPECT_NE(ra.back()["loss"], rc.back()["loss"]);
+  EXPECT_EQ(ReadJsonFile(dir / "c" / "config.json")["credit"], "set-loo");
+  EXPECT_NE(ReadFile(dir / "a" / "model.tqp"), ReadFile(dir / "c" / "model.tqp"));
+}
+
 // The descriptor cache is keyed by frame and size: a folder filled by another descriptor must
 // be refused, not read back (a stage 2 on a new stage 1 would otherwise train on stale maps).
 TEST(TrainPolicy, DescriptorCacheOfAnotherModelIsRefused) {

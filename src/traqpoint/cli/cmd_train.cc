@@ -36,6 +36,10 @@ void AddCommon(CLI::App& app, TrainCommonOptions* c) {
   app.add_option("--max-nan-steps", c->max_nan_steps,
                  "stop after this many non-finite steps in a row")
       ->capture_default_str();
+  app.add_option("--stop-at-step", c->stop_at_step,
+                 "pause once this many steps are done (checkpoint, no model.tqp); continue "
+                 "later with --resume (0 = run to --steps)")
+      ->capture_default_str();
   app.add_flag("--resume", c->resume, "continue the run in --out from its last checkpoint");
   app.add_flag("!--no-augment", c->augment, "no photometric augmentation");
   app.add_option("--workers", c->workers, "data loader threads")->capture_default_str();
@@ -62,6 +66,13 @@ int Report(const TrainSummary& s, const TrainCommonOptions& c, int max_nan) {
                  "%d); the last checkpoint in %s is from before them\n",
                  static_cast<long long>(s.steps_done), max_nan, max_nan, c.out.c_str());
     return 3;
+  }
+  if (s.paused && c.rank == 0) {
+    std::printf("paused after step %lld of %lld (--stop-at-step); continue with the same "
+                "options and --resume: %s\n",
+                static_cast<long long>(s.steps_done), static_cast<long long>(c.steps),
+                c.out.c_str());
+    return 0;
   }
   if (c.rank == 0) {
     std::printf("trained %lld steps in %.1f s (%lld skipped non-finite); model: %s/model.tqp\n",

@@ -66,6 +66,7 @@ bool TrainCommonOptions::Check() const {
   if (!(grad_clip > 0)) THROW_USER_ERROR("--grad-clip must be > 0, got ", grad_clip);
   if (log_every < 1) THROW_USER_ERROR("--log-every must be >= 1, got ", log_every);
   if (ckpt_every < 1) THROW_USER_ERROR("--ckpt-every must be >= 1, got ", ckpt_every);
+  if (stop_at_step < 0) THROW_USER_ERROR("--stop-at-step must be >= 0, got ", stop_at_step);
   if (max_nan_steps < 1) THROW_USER_ERROR("--max-nan-steps must be >= 1, got ", max_nan_steps);
   if (workers < 0) THROW_USER_ERROR("--workers must be >= 0");
   if (world_size >= 1 && batch % world_size != 0) {
@@ -338,6 +339,10 @@ class Loop {
   }
 
   int64_t start() const { return start_; }
+  // The step the loop runs to in this call: --steps, or --stop-at-step when that comes first.
+  int64_t end() const {
+    return c_.stop_at_step > 0 ? std::min(c_.stop_at_step, c_.steps) : c_.steps;
+  }
   void BeginStep() { optimizer_->zero_grad(); }
   // Values measured at this step only (not averaged over the interval), for the next row.
   void SetSnapshot(std::map<std::string, double> values) { snapshot_ = std::move(values); }
@@ -387,13 +392,13 @@ class Loop {
       for (const auto& [k, v] : metrics) sums_[k] += v;
     }
     if (WritesRowAt(step)) WriteRow(step);
-    const bool last = step + 1 == c_.steps || TooManyNans();
+    const bool last = step + 1 == end() || TooManyNans();
     if (((step + 1) % c_.ckpt_every == 0 || last) && !TooManyNans()) Checkpoint(step + 1);
   }
 
   // Whether EndStep(step, ...) writes a metrics row: every log_every steps and at the end.
   bool WritesRowAt(int64_t step) const {
-    return (step + 1) % c_.log_every == 0 || step + 1 == c_.steps || TooManyNans();
+    return (step + 1) % c_.log_every == 0 || step + 1 == end() || TooManyNans();
   }
 
   void Checkpoint(int64_t steps_done) {
@@ -410,18 +415,20 @@ class Loop {
     s.steps_done = steps_done;
     s.nan_steps = nan_total_;
     s.stopped_on_nan = TooManyNans();
+    s.paused = !s.stopped_on_nan && steps_done < c_.steps;
     s.seconds = seconds;
     s.last_metrics = last_row_;
     if (dist_->is_main()) {
       log_->Plot();
-      if (!s.stopped_on_nan) {
+      if (!s.stopped_on_nan && !s.paused) {
         Json meta = metadata;
         meta["steps"] = steps_done;
         SaveModel(fs::path(c_.out) / "model.tqp", model_, meta);
       }
       WriteJsonFile(fs::path(c_.out) / "summary.json",
                     {{"steps_done", steps_done}, {"nan_steps", nan_total_},
-                     {"stopped_on_nan", s.stopped_on_nan}, {"seconds", seconds},
+                     {"stopped_on_nan", s.stopped_on_nan}, {"paused", s.paused},
+                     {"seconds", seconds},
                      {"last_metrics", last_row_}});
     }
     dist_->Barrier();
@@ -748,10 +755,10 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   };
   loader.Seek(loop.start());
   std::unique_ptr<ProgressBar> bar;
-  if (dist.is_main()) bar = std::make_unique<ProgressBar>("train-policy", c.steps - loop.start(), "step");
+  if (dist.is_main()) bar = std::make_unique<ProgressBar>("train-policy", loop.end() - loop.start(), "step");
   Timer total;
   int64_t step = loop.start();
-  for (; step < c.steps; ++step) {
+  for (; step < loop.end(); ++step) {
     Timer timer;
     const Batch batch = loader.Next();
     loop.BeginStep();
@@ -883,11 +890,11 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   loader.Seek(loop.start());
   std::unique_ptr<ProgressBar> bar;
   if (dist.is_main()) {
-    bar = std::make_unique<ProgressBar>("train-descriptor", c.steps - loop.start(), "step");
+    bar = std::make_unique<ProgressBar>("train-descriptor", loop.end() - loop.start(), "step");
   }
   Timer total;
   int64_t step = loop.start();
-  for (; step < c.steps; ++step) {
+  for (; step < loop.end(); ++step) {
     Timer timer;
     const Batch batch = loader.Next();
     loop.BeginStep();

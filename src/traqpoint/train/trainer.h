@@ -28,6 +28,9 @@ struct TrainCommonOptions {
   uint64_t seed = 0;       // data order, augmentation, sampling
   int log_every = 10;      // metrics row + plots every K steps
   int ckpt_every = 100;    // checkpoint every K steps (and at the end)
+  // --stop-at-step: pause once this many steps are done (checkpoint, no model.tqp); --resume
+  // continues. Splits a run over sessions, or branches several runs from one shared prefix.
+  int64_t stop_at_step = 0;  // 0 = run to --steps
   int max_nan_steps = 5;   // stop after this many non-finite steps in a row
   bool resume = false;     // continue from OUT/checkpoint.pt
   bool augment = true;     // photometric augmentation of the loaded frames
@@ -98,6 +101,7 @@ struct TrainSummary {
   int64_t steps_done = 0;
   int64_t nan_steps = 0;       // skipped steps in total
   bool stopped_on_nan = false; // the run ended early: max_nan_steps in a row
+  bool paused = false;         // --stop-at-step: stopped before --steps, resumable
   double seconds = 0;
   Json last_metrics;
 };
