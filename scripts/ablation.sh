@@ -20,7 +20,8 @@
 # steps of FAST supervision once (runs/pre_s<seed>, paused with --stop-at-step) and every
 # variant of that seed continues from a copy of it: the P steps do not depend on the variant
 # (metrics rows identical), so this saves P train-mode steps per run and every variant of a
-# seed starts its RL from the same detector. 0 trains each run from scratch.
+# seed starts its RL from the same detector. 0 trains each run from scratch. PREFIX_ONLY=1
+# stops after the shared pretraining.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
@@ -121,6 +122,7 @@ if [ "$shared_pretrain" = 1 ]; then
     [ "$(sed -n 's/.*"step": *\([0-9]*\).*/\1/p' "$work/runs/pre_s$seed/checkpoint.json")" = "$pretrain" ] ||
       { echo "error: the shared pretraining of seed $seed failed: $work/runs/pre_s$seed.log" >&2; exit 1; }
   done
+  [ "${PREFIX_ONLY:-0}" = 1 ] && { echo "shared pretraining done: $work/runs/pre_s*"; exit 0; }
 fi
 for v in $variants; do
   flags="$(flags_of "$v")"
@@ -147,7 +149,8 @@ runs=()
 for n in "${names[@]}"; do runs+=("$work/runs/$n"); done
 "$bin" eval ablation --runs "${runs[@]}" --scenes "$work/scenes/heldout" \
   --out "$work/eval/ablation" --quiet
-"$bin" eval seeds "$work/eval/ablation" --metrics aktl,ate,mte,auc@5,auc@10,auc@20 \
+"$bin" eval seeds "$work/eval/ablation" \
+  --metrics aktl,ate,mte,auc@5,auc@10,auc@20,repeatability,localization_error_px,match_precision \
   --out "$work/eval/seeds_heldout" --quiet
 
 # 5. Data nobody here made: KITTI 00 frames 100-119 and the ScanNet sample.

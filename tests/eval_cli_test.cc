@@ -51,8 +51,18 @@ TEST(EvalAblation, OneRowPerVariantThenBaselinesWithLabelsFromTheRunConfigs) {
   EXPECT_EQ(s["sift"]["label"], "baseline");
   // SIFT tracks on the generated sequence; every row has the table's metrics.
   EXPECT_GT(s["sift"]["aktl"].get<double>(), 1.0);
-  for (const char* k : {"aktl", "ate", "mte", "auc@5", "auc@10", "auc@20"})
+  for (const char* k : {"aktl", "ate", "mte", "auc@5", "auc@10", "auc@20", "repeatability",
+                        "localization_error_px", "match_precision"})
     EXPECT_TRUE(s["full"].contains(k)) << k;
+  // The scenes have depth: detector and matches are judged against the true geometry (by-hand
+  // values: eval/KeypointMetrics.*). At 128 x 96 SIFT has a few dozen keypoints, so only
+  // the ranges are checked here.
+  for (const char* k : {"repeatability", "match_precision"}) {
+    EXPECT_GE(s["sift"][k].get<double>(), 0.0) << k;
+    EXPECT_LE(s["sift"][k].get<double>(), 100.0) << k;
+  }
+  EXPECT_LE(s["sift"]["localization_error_px"].get<double>(), 3.0);
+  EXPECT_NE(ReadFile(out / "summary.md").find("match prec.@3"), std::string::npos);
   // The table keeps the order given on the command line.
   const std::string md = ReadFile(out / "summary.md");
   const auto pf = md.find("| full |"), pp = md.find("| pairwise |"), pn = md.find("| no_rl |"),
@@ -92,6 +102,13 @@ TEST(EvalPose, ScenesLayoutBuildsPairsWithGroundTruth) {
   const Json s = ReadJsonFile(out / "summary.json");
   ASSERT_TRUE(s.contains("sift") && s.contains("full")) << s.dump();
   EXPECT_EQ(s["sift"]["num_pairs"].get<int>(), 3);
+  // Pairs with depth get repeatability, localisation error and match precision, per pair too.
+  for (const char* k : {"repeatability", "localization_error_px", "match_precision"}) {
+    ASSERT_TRUE(s["sift"][k].is_number()) << k << " " << s.dump();
+    EXPECT_GE(s["sift"][k].get<double>(), 0.0) << k;
+  }
+  EXPECT_LE(s["sift"]["repeatability"].get<double>(), 100.0);
+  EXPECT_NE(ReadFile(out / "summary.md").find("match_precision"), std::string::npos);
   const Json c = ReadJsonFile(out / "config.json");
   EXPECT_EQ(c["pairs"]["per_scene"], 3);
 }

@@ -178,7 +178,8 @@ Json RunAblation(const AblationOptions& o) {
     Json row = {{"label", labels[name]}};
     for (const char* k : {"aktl", "ate", "mte"})
       row[k] = counts[name] ? sums[name][k] / counts[name] : NAN;
-    for (const char* k : {"auc@5", "auc@10", "auc@20", "num_matches"})
+    for (const char* k : {"auc@5", "auc@10", "auc@20", "num_matches", "repeatability",
+                          "localization_error_px", "match_precision"})
       row[k] = ps.contains(name) ? Num(ps[name], k) : NAN;
     for (auto& [k, v] : row.items())
       if (v.is_number_float() && !std::isfinite(v.get<double>())) v = nullptr;
@@ -193,17 +194,23 @@ Json RunAblation(const AblationOptions& o) {
 }
 
 std::string AblationTable(const Json& summary, const std::vector<std::string>& order) {
-  std::string s = "| variant | trained as | AKTL | ATE (m) | MTE (m) | AUC@5 | AUC@10 | AUC@20 |\n"
-                  "|---|---|---|---|---|---|---|---|\n";
+  std::string s =
+      "| variant | trained as | AKTL | ATE (m) | MTE (m) | AUC@5 | AUC@10 | AUC@20 | rep@3 (%) | "
+      "loc. err. (px) | match prec.@3 (%) |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& name : order) {
     if (!summary.contains(name)) continue;
     const Json& r = summary[name];
     s += "| " + name + " | " + r.value("label", std::string()) + " |";
-    for (const char* k : {"aktl", "ate", "mte", "auc@5", "auc@10", "auc@20"}) {
+    for (const char* k : {"aktl", "ate", "mte", "auc@5", "auc@10", "auc@20", "repeatability",
+                          "localization_error_px", "match_precision"}) {
       char buf[32];
       const double v = Num(r, k);
+      const std::string key(k);
+      const bool one_digit = key.rfind("auc", 0) == 0 || key == "repeatability" ||
+                             key == "match_precision";
       if (std::isfinite(v)) {
-        std::snprintf(buf, sizeof(buf), " %.*f |", std::string(k).rfind("auc", 0) == 0 ? 1 : 2, v);
+        std::snprintf(buf, sizeof(buf), " %.*f |", one_digit ? 1 : 2, v);
       } else {
         std::snprintf(buf, sizeof(buf), " - |");
       }

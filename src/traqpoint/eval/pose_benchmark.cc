@@ -6,7 +6,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "traqpoint/data/frames.h"
 #include "traqpoint/data/readers.h"
+#include "traqpoint/eval/keypoint_metrics.h"
 #include "traqpoint/data/sequences.h"
 #include "traqpoint/geometry/camera.h"
 #include "traqpoint/util/check.h"
@@ -186,6 +188,7 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
     const std::string name = MethodName(spec);
     Json method_config = config;
     method_config["method"] = spec;
+    method_config["gt_keypoint_metrics"] = 1;  // results cached before them are recomputed
     Json items;
     if (!LoadCachedResults(options.out, name, method_config, &items)) {
       ExtractorOptions eo;
@@ -209,6 +212,19 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
                                T(2, 1), T(2, 2));
         const cv::Vec3d t_gt(T(0, 3), T(1, 3), T(2, 3));
         const double err = RelativePoseErrorDeg(est, R_gt, t_gt);
+        Json gt = Json::object();
+        if (!p.depth0.empty() && !p.depth1.empty()) {
+          // Detector and matcher against the true geometry (keypoint_metrics.h).
+          const DepthView v0{LoadDepthMap(p.depth0), im0.size(),
+                             Eigen::Map<const Eigen::Matrix3d>(K0.val).transpose()};
+          const DepthView v1{LoadDepthMap(p.depth1), im1.size(),
+                             Eigen::Map<const Eigen::Matrix3d>(K1.val).transpose()};
+          const KeypointGtMetrics km = ComputeKeypointGtMetrics(f0, f1, m, v0, v1, T);
+          auto opt = [](double v) { return v >= 0 ? Json(v) : Json(nullptr); };
+          gt = {{"repeatability", opt(km.repeatability)},
+                {"localization_error_px", opt(km.localization_error)},
+                {"match_precision", opt(km.match_precision)}};
+        }
         items.push_back({{"image0", p.image0.filename().string()},
                          {"image1", p.image1.filename().string()},
                          {"error_deg", std::isfinite(err) ? Json(err) : Json(nullptr)},
@@ -219,6 +235,7 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
                          {"num_keypoints", 0.5 * (f0.size() + f1.size())},
                          {"num_matches", int(mp.pts0.size())},
                          {"num_inliers", est.num_inliers}});
+        items.back().update(gt);
         bar.Tick();
       }
       bar.Finish();
@@ -240,16 +257,32 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
     }
     const auto auc = PoseAuc(errors, {5, 10, 20});
     const double n = double(items.size());
+    // Means over the pairs where the ground-truth metric is defined (pairs with depth).
+    MetricRow gt_means;
+    for (const char* k : {"repeatability", "localization_error_px", "match_precision"}) {
+      double sum = 0;
+      int count = 0;
+      for (const auto& it : items)
+        if (it.contains(k) && it[k].is_number()) sum += it[k].get<double>(), ++count;
+      if (count > 0) gt_means[k] = (std::string(k) == "localization_error_px" ? 1 : 100) * sum / count;
+    }
     rows[name] = {{"auc@5", 100 * auc[0]},      {"auc@10", 100 * auc[1]},
                   {"auc@20", 100 * auc[2]},     {"num_keypoints", kpts / n},
                   {"num_matches", matches / n}, {"inlier_ratio", inlier_ratio / n},
                   {"failures", failures},       {"num_pairs", n}};
+    rows[name].insert(gt_means.begin(), gt_means.end());
   }
+  std::vector<std::string> keys{"auc@5",       "auc@10",       "auc@20",  "num_keypoints",
+                                "num_matches", "inlier_ratio", "failures", "num_pairs"};
+  bool with_depth = false;
+  for (const auto& [name, row] : rows) with_depth = with_depth || row.count("repeatability");
+  if (with_depth)
+    for (const char* k : {"repeatability", "localization_error_px", "match_precision"})
+      keys.push_back(k);
   return WriteSummary(
       options.out,
       "Relative pose (" + options.dataset + ", " + std::to_string(pairs.size()) + " pairs)", rows,
-      {"auc@5", "auc@10", "auc@20", "num_keypoints", "num_matches", "inlier_ratio", "failures",
-       "num_pairs"});
+      keys);
 }
 
 }  // namespace traqpoint
