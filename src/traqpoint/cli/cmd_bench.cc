@@ -5,6 +5,7 @@
 
 #include "traqpoint/cli/command.h"
 #include "traqpoint/features/bench.h"
+#include "traqpoint/util/runtime.h"
 
 namespace traqpoint::cli {
 namespace {
@@ -43,6 +44,34 @@ TRAQPOINT_COMMAND(
           a->options.methods.insert(a->options.methods.begin() + 2, "traqpoint-b");
         std::fputs(FormatBenchExtract(BenchExtract(a->options)).c_str(), stdout);
         return 0;
+      };
+    });
+
+int RunBenchFolder(const BenchFolderOptions& o) {
+  const BenchFolderResult r = BenchFolder(o);
+  std::fputs(FormatBenchFolder(o, r).c_str(), stdout);
+  return r.outputs_equal ? 0 : 1;
+}
+
+TRAQPOINT_COMMAND(
+    "bench folder",
+    "Images per second over a folder: one process per image vs one process, serial and overlapped",
+    [](CLI::App& app) {
+      auto o = std::make_shared<BenchFolderOptions>();
+      AddDeviceOption(app);
+      app.add_option("folder", o->folder, "Folder (or list file) of images")->required();
+      app.add_option("--model", o->model, "Extractor (as for `traqpoint extract`)")
+          ->capture_default_str();
+      app.add_option("--max-images", o->max_images, "First N images")->capture_default_str();
+      app.add_option("--max-keypoints", o->max_keypoints, "Keypoints per image")
+          ->capture_default_str();
+      app.add_option("--resize", o->resize, "Long side in pixels (0 = keep)")->capture_default_str();
+      app.add_option("--repeats", o->repeats, "In-process runs per mode (best kept)")
+          ->capture_default_str();
+      app.add_flag("!--no-processes", o->processes, "Skip the one-process-per-image timing");
+      return [o]() {
+        o->threads = NumThreads();
+        return RunBenchFolder(*o);
       };
     });
 

@@ -3,12 +3,20 @@
 
 #include <torch/torch.h>
 
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/features/demo.h"
 #include "traqpoint/features/dense_match.h"
 #include "traqpoint/features/extractor.h"
+#include "traqpoint/features/h5io.h"
 #include "traqpoint/data/render_texture.h"
 #include "traqpoint/features/pipeline.h"
 #include "traqpoint/util/check.h"
@@ -76,6 +84,134 @@ std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
     out.push_back({m, Median(ms), n});
   }
   return out;
+}
+
+bool BenchFolderOptions::Check() const {
+  if (folder.empty()) THROW_USER_ERROR("bench folder: give a folder of images");
+  if (max_images < 2) THROW_USER_ERROR("--max-images must be >= 2, got ", max_images);
+  if (max_keypoints <= 0) THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
+  if (resize < 0) THROW_USER_ERROR("--resize must be >= 0, got ", resize);
+  if (repeats <= 0) THROW_USER_ERROR("--repeats must be > 0, got ", repeats);
+  return true;
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// Runs argv[0] with argv, waits; throws naming the command when it fails.
+void RunProcess(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  // The child's summary line would interleave with the benchmark's output.
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) THROW_USER_ERROR("bench folder: cannot start ", args[0]);
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    THROW_USER_ERROR("bench folder: '", args[0], " ", args[1], " ", args[2], "' failed");
+}
+
+bool SameFeatures(const fs::path& a, const fs::path& b, const std::vector<ImageEntry>& images) {
+  for (const auto& e : images) {
+    const Features fa = ReadFeatures(a, e.name), fb = ReadFeatures(b, e.name);
+    if (fa.size() != fb.size()) return false;
+    if (fa.size() == 0) continue;
+    if (cv::norm(fa.keypoints, fb.keypoints, cv::NORM_INF) != 0 ||
+        cv::norm(fa.scores, fb.scores, cv::NORM_INF) != 0 ||
+        cv::norm(fa.descriptors, fb.descriptors, cv::NORM_INF) != 0)
+      return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+BenchFolderResult BenchFolder(const BenchFolderOptions& o) {
+  o.Check();
+  std::vector<ImageEntry> images = CollectImages(o.folder);
+  if (int(images.size()) > o.max_images) images.resize(o.max_images);
+  if (images.size() < 2) THROW_USER_ERROR("bench folder: ", o.folder, " holds fewer than 2 images");
+  ExtractorOptions eo;
+  eo.model = o.model;
+  eo.max_keypoints = o.max_keypoints;
+  eo.resize = o.resize;
+  const auto ex = CreateExtractor(eo);
+  BenchFolderResult r;
+  r.images = int(images.size());
+  for (const auto& e : images) r.keypoints += double(ex->Extract(ReadImage(e.path)).size());
+  r.keypoints /= r.images;  // (this pass also warms the network up)
+  const fs::path tmp = fs::temp_directory_path() /
+                       ("traqpoint_bench_folder_" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+  struct Cleanup {
+    fs::path dir;
+    ~Cleanup() {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
+    }
+  } cleanup{tmp};
+  r.serial_s = r.overlapped_s = 1e30;
+  for (int k = 0; k < o.repeats; ++k) {  // interleaved, so drift hits both modes alike
+    for (const bool overlap : {false, true}) {
+      ExtractFileOptions fo;
+      fo.overlap = overlap;
+      fo.progress = false;
+      Timer t;
+      ExtractToFile(images, *ex, tmp / (overlap ? "overlapped.h5" : "serial.h5"), fo);
+      double& best = overlap ? r.overlapped_s : r.serial_s;
+      best = std::min(best, t.Seconds());
+    }
+  }
+  r.outputs_equal = SameFeatures(tmp / "serial.h5", tmp / "overlapped.h5", images);
+  if (o.processes) {
+    const std::string self = o.self.empty() ? fs::read_symlink("/proc/self/exe").string() : o.self;
+    Timer t;
+    for (size_t i = 0; i < images.size(); ++i) {
+      std::vector<std::string> args{self, "extract", images[i].path.string(), "--model", o.model,
+                                    "--max-keypoints", std::to_string(o.max_keypoints),
+                                    "--resize", std::to_string(o.resize), "-o",
+                                    (tmp / ("one_" + std::to_string(i) + ".h5")).string(),
+                                    "--quiet"};
+      if (o.threads > 0) args.insert(args.end(), {"--threads", std::to_string(o.threads)});
+      RunProcess(args);
+    }
+    r.per_process_s = t.Seconds();
+  }
+  return r;
+}
+
+std::string FormatBenchFolder(const BenchFolderOptions& o, const BenchFolderResult& r) {
+  char buf[512];
+  std::string s;
+  std::snprintf(buf, sizeof(buf), "bench folder: %d images of %s, model %s, long side %d, %.0f keypoints/image\n",
+                r.images, o.folder.c_str(), o.model.c_str(), o.resize, r.keypoints);
+  s += buf;
+  const double base = r.per_process_s > 0 ? r.images / r.per_process_s : 0;
+  auto line = [&](const char* name, double seconds) {
+    const double ips = r.images / seconds;
+    if (base > 0) {
+      std::snprintf(buf, sizeof(buf), "%-32s %7.2f img/s  %5.2fx one process per image\n", name,
+                    ips, ips / base);
+    } else {
+      std::snprintf(buf, sizeof(buf), "%-32s %7.2f img/s\n", name, ips);
+    }
+    s += buf;
+  };
+  if (r.per_process_s > 0) line("one process per image", r.per_process_s);
+  line("one process, serial", r.serial_s);
+  line("one process, overlapped", r.overlapped_s);
+  std::snprintf(buf, sizeof(buf), "overlapped vs serial: %.2fx; outputs %s\n",
+                r.serial_s / r.overlapped_s, r.outputs_equal ? "identical" : "DIFFER");
+  s += buf;
+  return s;
 }
 
 std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {

@@ -33,6 +33,33 @@ std::vector<BenchLine> BenchExtract(const BenchExtractOptions& options);
 // "NAME  MEDIAN ms  RATIOx SIFT" lines (ratio to the "sift" entry, or "n/a").
 std::string FormatBenchExtract(const std::vector<BenchLine>& lines);
 
+// `traqpoint bench folder`: images per second over a folder, three ways, in one run: one
+// `traqpoint extract IMAGE` process per image (what a shell loop does: start-up and model
+// load every time), one process over the folder with decode, network and HDF5 writing one
+// after another, and the same with them overlapped (pipeline.h). The two in-process outputs
+// are read back and compared.
+struct BenchFolderOptions {
+  std::string folder;             // images (CollectImages: folder, list file or image)
+  std::string model = "auto";
+  int max_images = 16;            // the first N images (sorted)
+  int max_keypoints = 4096;
+  int resize = 640;               // long side, as `extract --resize` (0 = keep)
+  int repeats = 2;                // in-process runs of each mode (best kept)
+  bool processes = true;          // also time one process per image
+  std::string self;               // the traqpoint binary for the process mode ("" = this one)
+  int threads = 0;                // passed to the processes (0 = their default)
+  bool Check() const;
+};
+struct BenchFolderResult {
+  int images = 0;
+  double keypoints = 0;            // mean per image
+  double per_process_s = 0;        // total time of the per-image processes (0: not run)
+  double serial_s = 0, overlapped_s = 0;  // best of `repeats` in-process runs
+  bool outputs_equal = false;      // serial and overlapped features.h5 hold the same features
+};
+BenchFolderResult BenchFolder(const BenchFolderOptions& options);
+std::string FormatBenchFolder(const BenchFolderOptions& options, const BenchFolderResult& r);
+
 struct BenchMatchOptions {
   int num0 = 4096, num1 = 4096, dim = 256;  // descriptor sets
   int repeats = 5, warmup = 1;

@@ -2,8 +2,13 @@
 #include "traqpoint/features/pipeline.h"
 
 #include <algorithm>
+#include <condition_variable>
+#include <deque>
+#include <exception>
 #include <fstream>
 #include <map>
+#include <mutex>
+#include <thread>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -72,26 +77,136 @@ cv::Mat ReadImage(const fs::path& path) {
   return img;
 }
 
+namespace {
+
+// A bounded hand-over between two threads. Close() ends it: Pop() then drains what is left
+// and returns false; Push() on a closed queue drops the item and returns false.
+template <typename T>
+class HandOver {
+ public:
+  explicit HandOver(size_t capacity) : capacity_(std::max<size_t>(capacity, 1)) {}
+  bool Push(T item) {
+    std::unique_lock<std::mutex> lock(mu_);
+    space_.wait(lock, [&] { return closed_ || items_.size() < capacity_; });
+    if (closed_) return false;
+    items_.push_back(std::move(item));
+    ready_.notify_one();
+    return true;
+  }
+  bool Pop(T* item) {
+    std::unique_lock<std::mutex> lock(mu_);
+    ready_.wait(lock, [&] { return closed_ || !items_.empty(); });
+    if (items_.empty()) return false;
+    *item = std::move(items_.front());
+    items_.pop_front();
+    space_.notify_one();
+    return true;
+  }
+  void Close() {
+    std::lock_guard<std::mutex> lock(mu_);
+    closed_ = true;
+    ready_.notify_all();
+    space_.notify_all();
+  }
+
+ private:
+  const size_t capacity_;
+  std::mutex mu_;
+  std::condition_variable ready_, space_;
+  std::deque<T> items_;
+  bool closed_ = false;
+};
+
+Features ExtractNamed(Extractor& extractor, const ImageEntry& e, const cv::Mat& img) {
+  try {
+    return extractor.Extract(img);
+  } catch (const Error& ex) {
+    THROW_USER_ERROR(e.path.string(), ": ", ex.what());
+  }
+}
+
+// Decode -> extract -> write with the decode and the write in their own threads. The first
+// error (from any stage, in image order for decoding) is rethrown after every thread ended.
+void ExtractOverlapped(const std::vector<ImageEntry>& images, Extractor& extractor,
+                       FeatureFileWriter& writer, ProgressBar* bar, int queue) {
+  struct Decoded {
+    size_t index = 0;
+    cv::Mat image;
+    std::exception_ptr error;
+  };
+  struct Extracted {
+    size_t index = 0;
+    Features features;
+  };
+  HandOver<Decoded> decoded(queue);
+  HandOver<Extracted> extracted(queue);
+  std::exception_ptr write_error;
+  std::thread decoder([&] {
+    for (size_t i = 0; i < images.size(); ++i) {
+      Decoded d{i, {}, nullptr};
+      try {
+        d.image = ReadImage(images[i].path);
+      } catch (...) {
+        d.error = std::current_exception();
+      }
+      const bool failed = d.error != nullptr;
+      if (!decoded.Push(std::move(d)) || failed) break;
+    }
+    decoded.Close();
+  });
+  std::thread writer_thread([&] {
+    Extracted x;
+    try {
+      while (extracted.Pop(&x)) {
+        writer.Write(images[x.index].name, x.features);
+        if (bar) bar->Tick();
+      }
+    } catch (...) {
+      write_error = std::current_exception();
+      extracted.Close();
+    }
+  });
+  std::exception_ptr error;
+  try {
+    Decoded d;
+    while (decoded.Pop(&d)) {
+      if (d.error) std::rethrow_exception(d.error);
+      Extracted x{d.index, ExtractNamed(extractor, images[d.index], d.image)};
+      if (!extracted.Push(std::move(x))) break;  // the writer failed
+    }
+  } catch (...) {
+    error = std::current_exception();
+  }
+  decoded.Close();
+  extracted.Close();
+  decoder.join();
+  writer_thread.join();
+  if (error) std::rethrow_exception(error);
+  if (write_error) std::rethrow_exception(write_error);
+}
+
+}  // namespace
+
 void ExtractToFile(const std::vector<ImageEntry>& images, Extractor& extractor,
-                   const fs::path& output) {
+                   const fs::path& output, const ExtractFileOptions& options) {
   THROW_CHECK(!images.empty());
+  THROW_CHECK_GE(options.queue, 1, "queue");
   std::map<std::string, int> seen;
   for (const auto& e : images)
     if (seen[e.name]++) THROW_USER_ERROR("image name '", e.name, "' appears twice");
   WriteFileAtomically(output, [&](const fs::path& tmp) {
     FeatureFileWriter writer(tmp);
     std::unique_ptr<ProgressBar> bar;
-    if (images.size() > 1) bar = std::make_unique<ProgressBar>("extract", images.size(), "img");
-    for (const auto& e : images) {
-      const cv::Mat img = ReadImage(e.path);
-      Features f;
-      try {
-        f = extractor.Extract(img);
-      } catch (const Error& ex) {
-        THROW_USER_ERROR(e.path.string(), ": ", ex.what());
+    if (images.size() > 1 && options.progress)
+      bar = std::make_unique<ProgressBar>("extract", images.size(), "img");
+    if (options.overlap && images.size() > 1) {
+      ExtractOverlapped(images, extractor, writer, bar.get(), options.queue);
+    } else {
+      for (const auto& e : images) {
+        const cv::Mat img = ReadImage(e.path);
+        writer.Write(e.name, ExtractNamed(extractor, e, img));
+        if (bar) bar->Tick();
       }
-      writer.Write(e.name, f);
-      if (bar) bar->Tick();
     }
     if (bar) bar->Finish();
     writer.Close();

@@ -33,9 +33,17 @@ bool IsImageFile(const std::filesystem::path& path);
 cv::Mat ReadImage(const std::filesystem::path& path);
 
 // Extracts every image and writes features.h5 atomically (nothing is left at `output` if
-// any image fails). Shows a progress bar when there is more than one image.
+// any image fails). Shows a progress bar when there is more than one image (unless
+// `progress` is false). With `overlap` (default), decoding runs ahead of the network in one
+// thread and HDF5 writing behind it in another (at most `queue` images in flight each way),
+// so a folder runs at about the network's own rate; the file is the same as without.
+struct ExtractFileOptions {
+  bool overlap = true;
+  int queue = 2;
+  bool progress = true;
+};
 void ExtractToFile(const std::vector<ImageEntry>& images, Extractor& extractor,
-                   const std::filesystem::path& output);
+                   const std::filesystem::path& output, const ExtractFileOptions& options = {});
 
 // Pair list: one "name0 name1" per line ('#' comments); throws naming the file and line.
 std::vector<std::pair<std::string, std::string>> ReadPairs(const std::filesystem::path& path);
