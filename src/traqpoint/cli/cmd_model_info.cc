@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <cstdio>
+#include <fstream>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -98,6 +99,23 @@ cv::Mat TexturedImage(int w, int h) {
   return img;
 }
 
+// Resident-set high-water mark of this process in MiB (/proc/self/status VmHWM); -1 when
+// unknown. ResetPeakRss() starts a new high-water mark at the current RSS (Linux >= 4.0).
+double PeakRssMib(const char* key = "VmHWM:") {
+  std::ifstream in("/proc/self/status");
+  std::string k;
+  while (in >> k) {
+    if (k == key) {
+      double kb = 0;
+      in >> kb;
+      return kb / 1024.0;
+    }
+    std::getline(in, k);
+  }
+  return -1;
+}
+bool ResetPeakRss() { return bool(std::ofstream("/proc/self/clear_refs") << "5"); }
+
 int Run(const ModelInfoOptions& o) {
   int w = 0, h = 0;
   if (std::sscanf(o.size.c_str(), "%dx%d", &w, &h) != 2 || w < 32 || h < 32)
@@ -127,6 +145,8 @@ int Run(const ModelInfoOptions& o) {
   const auto wait = [&](const torch::Tensor& t) {
     if (device.is_cuda()) t.flatten()[0].item<float>();
   };
+  const bool reset = !device.is_cuda() && ResetPeakRss();
+  const double rss_before = PeakRssMib("VmRSS:");
   std::vector<double> t_desc, t_det;
   for (int i = 0; i <= o.runs; ++i) {
     Timer t;
@@ -146,6 +166,17 @@ int Run(const ModelInfoOptions& o) {
   std::printf("forward on %s, %dx%d, %d threads, median of %d: descriptor %.1f ms, detector %.1f ms, "
               "total %.1f ms\n",
               device.str().c_str(), w, h, NumThreads(), o.runs, md, mk, md + mk);
+  if (!device.is_cuda()) {
+    const double peak = reset ? PeakRssMib() : -1;
+    double param_mib = 0;
+    for (const auto& p : model->parameters()) param_mib += p.numel() * p.element_size();
+    param_mib /= 1024.0 * 1024.0;
+    if (peak > 0) {
+      std::printf("memory: peak RSS %.0f MiB during the forward passes (%.0f MiB before them; "
+                  "parameters %.0f MiB)\n",
+                  peak, rss_before, param_mib);
+    }
+  }
   if (o.sift) {
     cv::Mat gray = TexturedImage(w, h);
     auto sift = cv::SIFT::create();
