@@ -385,8 +385,11 @@ NpyArray NpyArray::FromStrings(const std::vector<std::string>& v) {
   a.itemsize = static_cast<int64_t>(4 * width);
   a.shape = {static_cast<int64_t>(v.size())};
   a.bytes.assign(v.size() * a.itemsize, 0);
-  for (size_t i = 0; i < v.size(); ++i)
-    std::memcpy(a.bytes.data() + i * a.itemsize, cps[i].data(), 4 * cps[i].size());
+  for (size_t i = 0; i < v.size(); ++i) {
+    // An empty string has no code points and may have no buffer: memcpy from null is UB.
+    if (!cps[i].empty())
+      std::memcpy(a.bytes.data() + i * a.itemsize, cps[i].data(), 4 * cps[i].size());
+  }
   return a;
 }
 

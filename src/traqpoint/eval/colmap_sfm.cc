@@ -51,7 +51,15 @@ class Db {
     if (sqlite3_open(path.c_str(), &db_) != SQLITE_OK)
       THROW_USER_ERROR("cannot create COLMAP database ", path.string(), ": ", sqlite3_errmsg(db_));
   }
-  ~Db() { sqlite3_close(db_); }
+  // Finalizes every statement it prepared: an error thrown between Prepare and the end of a
+  // function would otherwise leave them open, and sqlite3_close then refuses to close the
+  // connection (SQLITE_BUSY), leaking it and keeping the file open.
+  ~Db() {
+    for (auto* st : statements_) sqlite3_finalize(st);
+    sqlite3_close(db_);
+  }
+  Db(const Db&) = delete;
+  Db& operator=(const Db&) = delete;
   void Exec(const char* sql) {
     char* err = nullptr;
     if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
@@ -64,6 +72,7 @@ class Db {
     sqlite3_stmt* st = nullptr;
     if (sqlite3_prepare_v2(db_, sql, -1, &st, nullptr) != SQLITE_OK)
       THROW_USER_ERROR("sqlite error in ", path_.string(), ": ", sqlite3_errmsg(db_));
+    statements_.push_back(st);  // finalized by the destructor
     return st;
   }
   void Step(sqlite3_stmt* st) {
@@ -76,6 +85,7 @@ class Db {
  private:
   fs::path path_;
   sqlite3* db_ = nullptr;
+  std::vector<sqlite3_stmt*> statements_;
 };
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }
@@ -200,7 +210,6 @@ void WriteColmapDatabaseTo(const fs::path& path, const std::vector<SfmImage>& im
     sqlite3_bind_blob(mt, 3, data.data(), int(data.size() * sizeof(uint32_t)), SQLITE_TRANSIENT);
     db.Step(mt);
   }
-  for (auto* st : {cam, img, kp, desc, mt}) sqlite3_finalize(st);
   db.Exec("COMMIT;");
 }
 
@@ -283,7 +292,6 @@ int CountVerifiedPairs(const fs::path& database) {
   sqlite3_stmt* st = db.Prepare("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0;");
   int n = 0;
   if (sqlite3_step(st) == SQLITE_ROW) n = sqlite3_column_int(st, 0);
-  sqlite3_finalize(st);
   return n;
 }
 

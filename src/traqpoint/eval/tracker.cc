@@ -40,7 +40,11 @@ std::vector<int> Tracker::AddFrame(const cv::Mat& keypoints, const cv::Mat& desc
   const double r = options_.max_displacement_px;
 
   // Bucket the new keypoints on a grid of cell size r: gated pairs lie in adjacent cells.
-  auto key = [](int cx, int cy) { return (int64_t(cx) << 32) ^ uint32_t(cy); };
+  // Cells of negative coordinates (keypoints near or past the left/top border) are valid:
+  // the key packs both as unsigned 32-bit halves (a left shift of a negative value is UB).
+  auto key = [](int cx, int cy) {
+    return int64_t((uint64_t(uint32_t(cx)) << 32) | uint64_t(uint32_t(cy)));
+  };
   std::unordered_map<int64_t, std::vector<int>> grid;
   for (int i = 0; i < n; ++i) {
     const auto* p = keypoints.ptr<float>(i);
