@@ -11,6 +11,7 @@
 #include "traqpoint/data/pickle.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
+#include "traqpoint/util/limits.h"
 
 namespace traqpoint {
 namespace fs = std::filesystem;
@@ -516,6 +517,11 @@ std::map<std::string, NpyArray> ReadNpz(const fs::path& path) {
         THROW_USER_ERROR(path.string(), ": corrupt .npz entry ", i, ": ", zip_strerror(z));
       std::string name = st.name;
       if (!name.empty() && name.back() == '/') continue;
+      // The buffer below is allocated from this header field: bound it first.
+      CheckArchiveMemberSize(
+          st.size, (st.valid & ZIP_STAT_COMP_SIZE) ? static_cast<int64_t>(st.comp_size) : -1,
+          (st.valid & ZIP_STAT_COMP_METHOD) && st.comp_method != ZIP_CM_STORE,
+          path.string() + ": member " + name);
       zip_file_t* f = zip_fopen_index(z, i, 0);
       if (!f) THROW_USER_ERROR(path.string(), ": cannot read member ", name, ": ", zip_strerror(z));
       std::string data(static_cast<size_t>(st.size), '\0');

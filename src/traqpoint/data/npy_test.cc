@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -153,6 +154,43 @@ TEST(Npz, TruncatedFileGivesClearError) {
   WriteTextAtomically(p, full.substr(0, full.size() / 2));
   ExpectErrorContaining([&] { ReadNpz(p); }, {p.string(), "truncated"});
   ExpectErrorContaining([&] { ReadNpz(dir / "missing.npz"); }, {"missing.npz", "not found"});
+}
+
+// A member's uncompressed size comes from the archive's headers and sizes the read buffer:
+// a hostile header must be refused before that allocation, not met with bad_alloc or an OOM.
+TEST(Npz, MemberSizesDeclaredInTheHeaderAreBoundedBeforeAllocating) {
+  const fs::path dir = TempDir("bomb");
+  const fs::path p = dir / "z.npz";
+  WriteNpz(p, {{"a", NpyArray::FromDoubles(std::vector<double>(1000, 0.0), {1000})}}, true);
+  ::unsetenv("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES");
+  ASSERT_NO_THROW(ReadNpz(p));
+  // Under a lower limit the honest archive is refused, naming the variable that raises it.
+  ::setenv("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES", "1000", 1);
+  ExpectErrorContaining([&] { ReadNpz(p); },
+                        {p.string(), "member a.npy", "more than the limit of 1000",
+                         "TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES"});
+  ::unsetenv("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES");
+  // The same archive claiming 4 GB of output from its few compressed bytes (local header and
+  // central directory agree, so only the size bound can catch it).
+  std::string bytes = ReadFile(p);
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    std::memcpy(&v, bytes.data() + at, 4);
+    return v;
+  };
+  auto set_u32 = [&](size_t at, uint32_t v) { std::memcpy(bytes.data() + at, &v, 4); };
+  const size_t eocd = bytes.size() - 22;
+  ASSERT_EQ(u32(eocd), 0x06054b50u);
+  const size_t central = u32(eocd + 16);
+  ASSERT_EQ(u32(central), 0x02014b50u);
+  const size_t local = u32(central + 42);
+  ASSERT_EQ(u32(local), 0x04034b50u);
+  set_u32(central + 24, 0xFFFFFF00u);
+  set_u32(local + 22, 0xFFFFFF00u);
+  WriteTextAtomically(p, bytes);
+  ExpectErrorContaining([&] { ReadNpz(p); },
+                        {p.string(), "member a.npy", "corrupt archive header", "4294967040",
+                         "deflate"});
 }
 
 TEST(Npz, ReadsParityFixturesWhenPresent) {

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -16,6 +17,7 @@
 #include "traqpoint/features/h5io.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
+#include "traqpoint/util/limits.h"
 #include "traqpoint/util/progress.h"
 
 namespace traqpoint {
@@ -68,10 +70,56 @@ std::vector<ImageEntry> CollectImages(const fs::path& input, const fs::path& ima
   return out;
 }
 
+std::optional<std::pair<int64_t, int64_t>> PeekImageSize(const fs::path& path) {
+  std::ifstream f(path, std::ios::binary);
+  auto bytes = [&](int n) {
+    std::string b(size_t(n), '\0');
+    return f.read(b.data(), n) ? b : std::string();
+  };
+  auto be = [](const std::string& b, size_t at, int n) {
+    int64_t v = 0;
+    for (int i = 0; i < n; ++i) v = (v << 8) | uint8_t(b[at + size_t(i)]);
+    return v;
+  };
+  const std::string head = bytes(2);
+  if (head.empty()) return std::nullopt;
+  if (head == "\x89P") {  // PNG: the 8-byte signature, then the IHDR chunk
+    const std::string rest = bytes(22);
+    if (rest.size() == 22 && rest.compare(0, 6, "NG\r\n\x1a\n") == 0 &&
+        rest.compare(10, 4, "IHDR") == 0)
+      return std::make_pair(be(rest, 14, 4), be(rest, 18, 4));
+    return std::nullopt;
+  }
+  if (uint8_t(head[0]) != 0xFF || uint8_t(head[1]) != 0xD8) return std::nullopt;
+  // JPEG: walk the marker segments up to the first frame header (SOFn).
+  for (int segment = 0; segment < 4096; ++segment) {
+    std::string m = bytes(2);
+    while (m.size() == 2 && uint8_t(m[1]) == 0xFF) m = std::string(1, m[1]) + bytes(1);  // fill
+    if (m.size() != 2 || uint8_t(m[0]) != 0xFF) return std::nullopt;
+    const int marker = uint8_t(m[1]);
+    if (marker == 0xD8 || marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;
+    if (marker == 0xD9 || marker == 0xDA) return std::nullopt;  // end, or scan data first
+    const std::string len = bytes(2);
+    if (len.size() != 2 || be(len, 0, 2) < 2) return std::nullopt;
+    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 &&
+                     marker != 0xCC;
+    if (sof) {
+      const std::string frame = bytes(5);
+      if (frame.size() != 5) return std::nullopt;
+      return std::make_pair(be(frame, 3, 2), be(frame, 1, 2));
+    }
+    f.seekg(be(len, 0, 2) - 2, std::ios::cur);
+  }
+  return std::nullopt;
+}
+
 cv::Mat ReadImage(const fs::path& path) {
   if (!fs::exists(path)) THROW_USER_ERROR("image not found: ", path.string());
   if (fs::is_directory(path)) THROW_USER_ERROR("expected an image, got a folder: ", path.string());
   if (fs::file_size(path) == 0) THROW_USER_ERROR("empty image file: ", path.string());
+  // The decoder allocates the size the header declares: bound it before decoding.
+  if (const auto size = PeekImageSize(path))
+    CheckImageLimits(size->first, size->second, path.string() + ": image header declares");
   const cv::Mat img = cv::imread(path.string(), cv::IMREAD_COLOR);
   if (img.empty()) THROW_USER_ERROR("cannot decode image (corrupt or unsupported): ", path.string());
   return img;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -31,6 +32,11 @@ bool IsImageFile(const std::filesystem::path& path);
 
 // cv::imread in colour; throws naming the file when it is missing, empty or undecodable.
 cv::Mat ReadImage(const std::filesystem::path& path);
+
+// The width and height a PNG or JPEG file's header declares (read without decoding), or
+// nullopt for other formats and unreadable headers. ReadImage checks them against the image
+// limits (util/limits.h) before the decoder allocates.
+std::optional<std::pair<int64_t, int64_t>> PeekImageSize(const std::filesystem::path& path);
 
 // Extracts every image and writes features.h5 atomically (nothing is left at `output` if
 // any image fails). Shows a progress bar when there is more than one image (unless

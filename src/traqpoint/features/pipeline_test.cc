@@ -66,6 +66,44 @@ bool NoTemporaryLeft(const fs::path& dir) {
   return true;
 }
 
+TEST(ReadImage, HeaderSizesArePeekedAndAbsurdOnesRefusedBeforeDecoding) {
+  const fs::path dir = FreshDir("peek");
+  const cv::Mat img(37, 53, CV_8UC3, cv::Scalar(10, 20, 30));
+  ASSERT_TRUE(cv::imwrite((dir / "a.png").string(), img));
+  ASSERT_TRUE(cv::imwrite((dir / "a.jpg").string(), img));
+  ASSERT_TRUE(cv::imwrite((dir / "a.bmp").string(), img));
+  EXPECT_EQ(PeekImageSize(dir / "a.png"), std::make_pair(int64_t(53), int64_t(37)));
+  EXPECT_EQ(PeekImageSize(dir / "a.jpg"), std::make_pair(int64_t(53), int64_t(37)));
+  EXPECT_EQ(PeekImageSize(dir / "a.bmp"), std::nullopt);  // left to OpenCV's own bound
+  EXPECT_EQ(ReadImage(dir / "a.jpg").size(), img.size());
+
+  // Headers that declare 60000 x 50000 (3 G pixels), followed by nothing a decoder could use:
+  // without the check the decoder would first allocate for them.
+  auto write = [&](const std::string& name, const std::string& bytes) {
+    std::ofstream(dir / name, std::ios::binary) << bytes;
+    return dir / name;
+  };
+  const std::string png("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR\0\0\xea\x60\0\0\xc3\x50\x08\x02\0\0\0",
+                        33);
+  const std::string jpg("\xff\xd8\xff\xe0\0\x04JF\xff\xc0\0\x11\x08\xc3\x50\xea\x60\x03", 19);
+  for (const auto& p : {write("huge.png", png), write("huge.jpg", jpg)}) {
+    EXPECT_EQ(PeekImageSize(p), std::make_pair(int64_t(60000), int64_t(50000)));
+    try {
+      ReadImage(p);
+      FAIL() << p;
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find(p.string() + ": image header declares: 60000x50000"), std::string::npos)
+          << m;
+      EXPECT_NE(m.find("TRAQPOINT_MAX_IMAGE_SIDE"), std::string::npos) << m;
+    }
+  }
+  // Truncated or foreign headers are left to the decoder, which names the file.
+  EXPECT_EQ(PeekImageSize(write("short.png", png.substr(0, 20))), std::nullopt);
+  EXPECT_EQ(PeekImageSize(write("text.jpg", "not an image")), std::nullopt);
+  EXPECT_THROW(ReadImage(dir / "text.jpg"), Error);
+}
+
 TEST(ExtractToFile, OverlappedWritesTheSameFeaturesAsSerial) {
   const fs::path dir = FreshDir("same");
   WriteImages(dir / "images", 9);

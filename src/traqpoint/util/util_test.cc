@@ -139,6 +139,27 @@ TEST(Limits, DefaultsEnvironmentOverridesAndMessages) {
   ::unsetenv("TRAQPOINT_MAX_IMAGE_PIXELS");
 }
 
+TEST(Limits, ArchiveMembersAreBoundedByTheLimitAndByDeflatesRatio) {
+  ::unsetenv("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES");
+  EXPECT_EQ(CurrentLimits().max_archive_member_bytes, int64_t(4) << 30);
+  EXPECT_NO_THROW(CheckArchiveMemberSize(1000, 1000, false, "a.npz: member x"));
+  EXPECT_NO_THROW(CheckArchiveMemberSize(1000, -1, true, "a.npz: member x"));  // size unknown
+  EXPECT_NO_THROW(CheckArchiveMemberSize(1032 * 100 + 1024, 100, true, "a.npz: member x"));
+  EXPECT_THROW(CheckArchiveMemberSize(1032 * 100 + 1025, 100, true, "a.npz: member x"), Error);
+  EXPECT_THROW(CheckArchiveMemberSize(1001, 1000, false, "a.npz: member x"), Error);  // stored
+  try {
+    CheckArchiveMemberSize(uint64_t(5) << 30, -1, true, "a.npz: member x");
+    FAIL();
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("a.npz: member x: declares 5368709120 bytes"), std::string::npos) << m;
+    EXPECT_NE(m.find("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES"), std::string::npos) << m;
+  }
+  ::setenv("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES", "8589934592", 1);
+  EXPECT_NO_THROW(CheckArchiveMemberSize(uint64_t(5) << 30, -1, true, "a.npz: member x"));
+  ::unsetenv("TRAQPOINT_MAX_ARCHIVE_MEMBER_BYTES");
+}
+
 TEST(Files, MissingFileNamesThePath) {
   try {
     ReadFile("/nonexistent/dir/file.bin");
