@@ -1,5 +1,9 @@
 // End-to-end tests of `traqpoint make-scenes` and `traqpoint make-homographies`.
 #include <gtest/gtest.h>
+#include <filesystem>
+#include <cstdlib>
+#include <cstdio>
+#include <sys/wait.h>
 
 #include "cli_runner.h"
 #include "traqpoint/data/frames.h"
@@ -10,6 +14,7 @@ namespace traqpoint {
 namespace {
 using testing::FreshTempDir;
 using testing::RunCli;
+namespace fs = std::filesystem;
 
 TEST(MakeScenes, WritesReadableDeterministicScenes) {
   const auto dir = FreshTempDir("make_scenes");
@@ -30,6 +35,33 @@ TEST(MakeScenes, WritesReadableDeterministicScenes) {
                         "scene_0000/depth/000001.npy"}) {
     EXPECT_EQ(ReadFile(dir / "a" / f), ReadFile(dir / "b" / f)) << f;
   }
+}
+
+// SIGTERM in the middle: the scenes finished before it are complete, the one being rendered
+// is gone (it was built under a temporary name), and nothing else is left.
+TEST(MakeScenes, SigtermLeavesOnlyCompleteScenesAndNoTemporary) {
+  const auto dir = FreshTempDir("make_scenes_sigterm");
+  const std::string cmd = "timeout -s TERM 4 " + std::string(TRAQPOINT_BIN) +
+                          " make-scenes --out " + (dir / "s").string() +
+                          " --scenes 200 --frames 10 --width 160 --height 120 --threads 1"
+                          " --quiet > /dev/null 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  ASSERT_EQ(WEXITSTATUS(status), 124) << "make-scenes finished before the signal";
+  std::string debris;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.path().string().find(".tmp.") != std::string::npos) debris += e.path().string() + " ";
+  EXPECT_TRUE(debris.empty()) << debris;
+  EXPECT_FALSE(fs::exists(dir / "s" / "manifest.json"));  // written last
+  int complete = 0;
+  for (const auto& e : fs::directory_iterator(dir / "s")) {
+    ASSERT_TRUE(e.is_directory()) << e.path();
+    const FrameList list = ReadFrameList(e.path());  // every scene left reads back whole
+    EXPECT_EQ(list.frames.size(), 10u) << e.path();
+    for (const auto& f : list.frames) EXPECT_TRUE(fs::exists(f.image)) << f.image;
+    ++complete;
+  }
+  std::printf("%d complete scenes before the signal\n", complete);
 }
 
 TEST(MakeScenes, BadFlagsNameTheFlag) {

@@ -587,20 +587,22 @@ MakeScenesStats MakeScenes(const fs::path& out, const SceneGenOptions& options, 
   for (int s = 0; s < num_scenes; ++s) {
     std::vector<RenderCamera> cameras;
     GeneratedScene gen = BuildScene(options, photos, s, &cameras);
-    const fs::path dir = out / gen.name;
     gen.frames.resize(cameras.size());
-    ParallelFor(int(cameras.size()), threads, [&](int i) {
-      SceneFrame f = RenderSceneFrame(options, gen, cameras[i], i);
-      WriteFrameFiles(dir, f);
-      // Keep only what frames.json needs: images and depth are on disk now.
-      f.depth.release();
-      f.primitive.release();
-      f.image = cv::Mat(f.image.rows, f.image.cols, CV_8UC3, cv::Scalar(0));
-      std::lock_guard<std::mutex> lock(mutex);
-      gen.frames[i] = std::move(f);
-      bar.Tick();
+    // A killed or failed run leaves no half-written scene (frames.json paths are relative).
+    WriteFolderAtomically(out / gen.name, [&](const fs::path& dir) {
+      ParallelFor(int(cameras.size()), threads, [&](int i) {
+        SceneFrame f = RenderSceneFrame(options, gen, cameras[i], i);
+        WriteFrameFiles(dir, f);
+        // Keep only what frames.json needs: images and depth are on disk now.
+        f.depth.release();
+        f.primitive.release();
+        f.image = cv::Mat(f.image.rows, f.image.cols, CV_8UC3, cv::Scalar(0));
+        std::lock_guard<std::mutex> lock(mutex);
+        gen.frames[i] = std::move(f);
+        bar.Tick();
+      });
+      WriteFrameList(MakeFrameList(dir, gen, options));
     });
-    WriteFrameList(MakeFrameList(dir, gen, options));
     Json photo_names = Json::array();
     for (const auto& p : gen.photos) {
       photo_names.push_back(p.path.string());

@@ -13,6 +13,13 @@ namespace traqpoint {
 void WriteFileAtomically(const std::filesystem::path& path,
                          const std::function<void(const std::filesystem::path&)>& write);
 
+// The same for a folder: write(tmp_dir) fills a fresh folder next to `path`, which then
+// replaces `path` (an existing folder there is removed first). A throw or a signal (see
+// below) removes the temporary folder; readers see the old folder, nothing, or the new one.
+// Paths written inside should be relative to the folder, as the folder is renamed.
+void WriteFolderAtomically(const std::filesystem::path& path,
+                           const std::function<void(const std::filesystem::path&)>& write);
+
 // Temporary files that must not outlive the process. WriteFileAtomically registers its
 // temporary path while it exists; other writers with temporaries of their own do the same
 // (at most 64 at once; paths up to 1023 bytes, longer ones are not tracked). After
@@ -22,6 +29,10 @@ void WriteFileAtomically(const std::filesystem::path& path,
 // complete, no half-written output.
 void RegisterTempFile(const std::filesystem::path& path);
 void UnregisterTempFile(const std::filesystem::path& path);
+// The same for a folder built under a temporary name and renamed into place when complete
+// (a generated scene): the signal handler removes it with its contents (async-signal-safe).
+void RegisterTempDir(const std::filesystem::path& path);
+void UnregisterTempDir(const std::filesystem::path& path);
 void InstallCleanupOnSignals();
 // Registered temporaries now (for tests).
 int NumRegisteredTempFiles();

@@ -102,6 +102,43 @@ TEST(Files, SignalDuringAtomicWriteLeavesNoTemporary) {
   fs::remove_all(dir);
 }
 
+TEST(Files, SignalRemovesARegisteredTemporaryFolderWithItsContents) {
+  const fs::path dir = fs::temp_directory_path() / "traqpoint_util_signal_dir";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path tmp = dir / "scene_0000.tmp.1";
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    InstallCleanupOnSignals();
+    RegisterTempDir(tmp);
+    // More entries than one 4 KB listing holds, in two levels, as a scene has.
+    for (const char* sub : {"images", "depth"}) {
+      fs::create_directories(tmp / sub);
+      for (int i = 0; i < 300; ++i)
+        std::ofstream(tmp / sub / ("frame_with_a_long_name_" + std::to_string(i) + ".png")) << i;
+    }
+    std::ofstream(tmp / "frames.json") << "{}";
+    if (::write(ready[1], "x", 1) != 1) std::_Exit(3);
+    ::pause();  // killed here
+    std::_Exit(4);
+  }
+  char c;
+  ASSERT_EQ(::read(ready[0], &c, 1), 1);
+  ASSERT_TRUE(fs::exists(tmp / "images" / "frame_with_a_long_name_299.png"));
+  ::kill(child, SIGTERM);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFSIGNALED(status));
+  EXPECT_EQ(WTERMSIG(status), SIGTERM);
+  EXPECT_TRUE(fs::is_empty(dir)) << "left: " << (fs::exists(tmp) ? tmp.string() : "");
+  ::close(ready[0]);
+  ::close(ready[1]);
+  fs::remove_all(dir);
+}
+
 TEST(Files, TemporariesAreRegisteredOnlyWhileTheyExist) {
   const fs::path p = fs::temp_directory_path() / "traqpoint_util_registry.txt";
   const int before = NumRegisteredTempFiles();
