@@ -83,9 +83,12 @@ TEST(ReadImage, HeaderSizesArePeekedAndAbsurdOnesRefusedBeforeDecoding) {
     std::ofstream(dir / name, std::ios::binary) << bytes;
     return dir / name;
   };
-  const std::string png("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR\0\0\xea\x60\0\0\xc3\x50\x08\x02\0\0\0",
-                        33);
-  const std::string jpg("\xff\xd8\xff\xe0\0\x04JF\xff\xc0\0\x11\x08\xc3\x50\xea\x60\x03", 19);
+  static const char kPng[] =
+      "\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR\0\0\xea\x60\0\0\xc3\x50\x08\x02\0\0\0";
+  static const char kJpg[] = "\xff\xd8\xff\xe0\0\x04JF\xff\xc0\0\x11\x08\xc3\x50\xea\x60\x03";
+  const std::string png(kPng, sizeof(kPng) - 1), jpg(kJpg, sizeof(kJpg) - 1);
+  ASSERT_EQ(png.size(), 29u);
+  ASSERT_EQ(jpg.size(), 18u);
   for (const auto& p : {write("huge.png", png), write("huge.jpg", jpg)}) {
     EXPECT_EQ(PeekImageSize(p), std::make_pair(int64_t(60000), int64_t(50000)));
     try {
