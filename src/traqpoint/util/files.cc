@@ -141,45 +141,41 @@ void InstallCleanupOnSignals() {
   for (int sig : {SIGINT, SIGTERM, SIGHUP}) ::sigaction(sig, &sa, nullptr);
 }
 
-void WriteFileAtomically(const fs::path& path,
-                         const std::function<void(const fs::path&)>& write) {
+namespace {
+// Produces `path` through a registered temporary next to it ("<path>.tmp.<pid>.<random>"):
+// fill(tmp) writes it, and it is renamed over `path` (replacing an older folder when
+// `folder`). A throw removes the temporary; a signal's handler does (see CleanupAndReraise).
+void ProduceAtomically(const fs::path& path, bool folder,
+                       const std::function<void(const fs::path&)>& fill) {
   if (path.has_parent_path()) fs::create_directories(path.parent_path());
   std::random_device rd;
   const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid()) + "." +
                        std::to_string(rd() & 0xffffff);
-  RegisterTempFile(tmp);
+  Register(tmp, folder);
   try {
-    write(tmp);
+    if (folder) fs::create_directories(tmp);
+    fill(tmp);
     if (!fs::exists(tmp)) THROW_USER_ERROR("writer produced no file for ", path.string());
+    if (folder) fs::remove_all(path);
     fs::rename(tmp, path);
   } catch (...) {
     std::error_code ec;
-    fs::remove(tmp, ec);
+    fs::remove_all(tmp, ec);
     UnregisterTempFile(tmp);
     throw;
   }
   UnregisterTempFile(tmp);
 }
+}  // namespace
+
+void WriteFileAtomically(const fs::path& path,
+                         const std::function<void(const fs::path&)>& write) {
+  ProduceAtomically(path, false, write);
+}
 
 void WriteFolderAtomically(const fs::path& path,
                            const std::function<void(const fs::path&)>& write) {
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  std::random_device rd;
-  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid()) + "." +
-                       std::to_string(rd() & 0xffffff);
-  RegisterTempDir(tmp);
-  try {
-    fs::create_directories(tmp);
-    write(tmp);
-    fs::remove_all(path);
-    fs::rename(tmp, path);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove_all(tmp, ec);
-    UnregisterTempDir(tmp);
-    throw;
-  }
-  UnregisterTempDir(tmp);
+  ProduceAtomically(path, true, write);
 }
 
 void WriteTextAtomically(const fs::path& path, const std::string& content) {

@@ -1,5 +1,7 @@
 // Tests of the util layer: checks, atomic files, JSON I/O, durations.
 #include <gtest/gtest.h>
+
+#include <functional>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -67,38 +69,48 @@ TEST(Files, FailedWriteLeavesOldContentAndNoTemp) {
   EXPECT_EQ(count, 1);
 }
 
-// A signal during an atomic write removes the temporary file: the child blocks inside the
-// writer, the parent sends SIGTERM; afterwards neither the output nor a temporary exists.
-TEST(Files, SignalDuringAtomicWriteLeavesNoTemporary) {
-  const fs::path dir = fs::temp_directory_path() / "traqpoint_util_signal";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+// Forks a child that installs the signal cleanup and runs `body(ready_fd)`: the body writes
+// one byte to ready_fd when its temporaries exist, then blocks. The parent runs `check` on
+// them, sends SIGTERM and expects the child to end by it.
+void SigtermChildWhenReady(const std::function<void(int)>& body,
+                           const std::function<void()>& check) {
   int ready[2];
   ASSERT_EQ(::pipe(ready), 0);
   const pid_t child = ::fork();
   ASSERT_GE(child, 0);
   if (child == 0) {
     InstallCleanupOnSignals();
-    WriteFileAtomically(dir / "out.bin", [&](const fs::path& tmp) {
-      std::ofstream(tmp) << "partial";
-      if (::write(ready[1], "x", 1) != 1) std::_Exit(3);
-      ::pause();  // killed here
-    });
+    body(ready[1]);
     std::_Exit(4);
   }
   char c;
   ASSERT_EQ(::read(ready[0], &c, 1), 1);
-  bool had_temp = false;
-  for (const auto& e : fs::directory_iterator(dir)) had_temp = true, (void)e;
-  EXPECT_TRUE(had_temp);
+  check();
   ::kill(child, SIGTERM);
   int status = 0;
   ASSERT_EQ(::waitpid(child, &status, 0), child);
   EXPECT_TRUE(WIFSIGNALED(status));
   EXPECT_EQ(WTERMSIG(status), SIGTERM);
-  EXPECT_TRUE(fs::is_empty(dir));
   ::close(ready[0]);
   ::close(ready[1]);
+}
+
+// A signal during an atomic write removes the temporary file: the child blocks inside the
+// writer, the parent sends SIGTERM; afterwards neither the output nor a temporary exists.
+TEST(Files, SignalDuringAtomicWriteLeavesNoTemporary) {
+  const fs::path dir = fs::temp_directory_path() / "traqpoint_util_signal";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  SigtermChildWhenReady(
+      [&](int ready) {
+        WriteFileAtomically(dir / "out.bin", [&](const fs::path& tmp) {
+          std::ofstream(tmp) << "partial";
+          if (::write(ready, "x", 1) != 1) std::_Exit(3);
+          ::pause();  // killed here
+        });
+      },
+      [&] { EXPECT_FALSE(fs::is_empty(dir)); });
+  EXPECT_TRUE(fs::is_empty(dir));
   fs::remove_all(dir);
 }
 
@@ -107,35 +119,22 @@ TEST(Files, SignalRemovesARegisteredTemporaryFolderWithItsContents) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const fs::path tmp = dir / "scene_0000.tmp.1";
-  int ready[2];
-  ASSERT_EQ(::pipe(ready), 0);
-  const pid_t child = ::fork();
-  ASSERT_GE(child, 0);
-  if (child == 0) {
-    InstallCleanupOnSignals();
-    RegisterTempDir(tmp);
-    // More entries than one 4 KB listing holds, in two levels, as a scene has.
-    for (const char* sub : {"images", "depth"}) {
-      fs::create_directories(tmp / sub);
-      for (int i = 0; i < 300; ++i)
-        std::ofstream(tmp / sub / ("frame_with_a_long_name_" + std::to_string(i) + ".png")) << i;
-    }
-    std::ofstream(tmp / "frames.json") << "{}";
-    if (::write(ready[1], "x", 1) != 1) std::_Exit(3);
-    ::pause();  // killed here
-    std::_Exit(4);
-  }
-  char c;
-  ASSERT_EQ(::read(ready[0], &c, 1), 1);
-  ASSERT_TRUE(fs::exists(tmp / "images" / "frame_with_a_long_name_299.png"));
-  ::kill(child, SIGTERM);
-  int status = 0;
-  ASSERT_EQ(::waitpid(child, &status, 0), child);
-  EXPECT_TRUE(WIFSIGNALED(status));
-  EXPECT_EQ(WTERMSIG(status), SIGTERM);
+  SigtermChildWhenReady(
+      [&](int ready) {
+        RegisterTempDir(tmp);
+        // More entries than one 4 KB listing holds, in two levels, as a scene has.
+        for (const char* sub : {"images", "depth"}) {
+          fs::create_directories(tmp / sub);
+          for (int i = 0; i < 300; ++i)
+            std::ofstream(tmp / sub / ("frame_with_a_long_name_" + std::to_string(i) + ".png"))
+                << i;
+        }
+        std::ofstream(tmp / "frames.json") << "{}";
+        if (::write(ready, "x", 1) != 1) std::_Exit(3);
+        ::pause();  // killed here
+      },
+      [&] { ASSERT_TRUE(fs::exists(tmp / "images" / "frame_with_a_long_name_299.png")); });
   EXPECT_TRUE(fs::is_empty(dir)) << "left: " << (fs::exists(tmp) ? tmp.string() : "");
-  ::close(ready[0]);
-  ::close(ready[1]);
   fs::remove_all(dir);
 }
 
