@@ -53,6 +53,20 @@ TEST(Cli, DeviceFlagIsOnNetworkCommandsAndCudaWithoutCudaIsAClearError) {
       << bad.output;
 }
 
+// bench train --bn frozen times the recipe's stage-2 regime and, in the same process, the
+// NCHW detector path it replaced; a bad --bn names the flag.
+TEST(BenchTrain, FrozenBatchNormReportsTheNchwBaselineAndTheRatio) {
+  const auto r = RunCli("bench train --model traqpoint-t --bn frozen --height 64 --width 96 "
+                        "--iters 1 --warmup 0 --max-matches 64 --threads 1");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("stage 2 baseline (frozen BatchNorm, NCHW detector"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("channels-last step"), std::string::npos) << r.output;
+  const auto bad = RunCli("bench train --model traqpoint-t --bn batch --iters 1");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--bn must be sequence or frozen"), std::string::npos) << bad.output;
+}
+
 TEST(Cli, ThreadsFlagIsApplied) {
   const auto r = RunCli("info --threads 1");
   EXPECT_EQ(r.code, 0);

@@ -27,6 +27,11 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--iters", o->iters, "timed steps (median reported)")->capture_default_str();
       app.add_option("--warmup", o->warmup, "untimed steps first")->capture_default_str();
+      app.add_option("--bn", o->bn,
+                     "stage-2 BatchNorm: sequence (batch statistics) or frozen (running "
+                     "statistics, as train-policy --bn frozen after the warm-up; also times the "
+                     "NCHW detector as a baseline)")
+          ->capture_default_str();
       app.add_flag("--profile", o->profile,
                    "print the ops with the most self time per timed step (libtorch profiler)");
       app.add_option("--json", *json_out, "also write the figures to this JSON file");
@@ -39,6 +44,11 @@ TRAQPOINT_COMMAND(
                     "once per frame)\n",
                     o->seq_len, o->num_samples, r.stage2_steps_per_s, r.stage2_forward_ms,
                     r.stage2_reward_ms, r.stage2_backward_ms, r.stage2_descriptor_cache_ms);
+        if (r.stage2_nchw_steps_per_s > 0)
+          std::printf("stage 2 baseline (frozen BatchNorm, NCHW detector as before session 9): "
+                      "%.2f steps/s  -> channels-last step %.2fx faster\n",
+                      r.stage2_nchw_steps_per_s,
+                      r.stage2_steps_per_s / r.stage2_nchw_steps_per_s);
         std::printf("stage 1 (1 pair, %lld matches): %.2f steps/s  forward %.1f ms  loss %.1f ms  "
                     "backward+update %.1f ms\n",
                     static_cast<long long>(r.stage1_matches), r.stage1_steps_per_s,

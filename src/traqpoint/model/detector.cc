@@ -76,11 +76,15 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   const int64_t h = rgb01.size(2), w = rgb01.size(3);
   THROW_CHECK(h % 32 == 0 && w % 32 == 0, "detector input must be a multiple of 32, got ", h,
               "x", w);
-  // Inference runs channels-last: oneDNN's convolutions with few channels are 2-2.5x faster
-  // in it. Training keeps NCHW, whose BatchNorm batch statistics match the reference to
-  // 3e-6 (channels-last reduces in another order: 8e-5).
-  auto x1 = block1(is_training() ? rgb01
-                                 : rgb01.contiguous(torch::MemoryFormat::ChannelsLast));
+  // Channels-last whenever BatchNorm uses its running statistics (inference, and stage 2
+  // with frozen BatchNorm: the same numerics as extraction): oneDNN's convolutions with few
+  // channels are 2-2.5x faster in it. With batch statistics (train-mode BatchNorm) it stays
+  // NCHW, whose statistics match the reference to 3e-6 (channels-last reduces in another
+  // order: 8e-5).
+  const bool batch_statistics =
+      is_training() && (block1->bn1->is_training() || !channels_last_with_running_stats);
+  auto x1 = block1(batch_statistics ? rgb01
+                                    : rgb01.contiguous(torch::MemoryFormat::ChannelsLast));
   auto x2 = block2(torch::max_pool2d(x1, 2, 2));    // stride 2
   auto x3 = block3(torch::max_pool2d(x2, 4, 4));    // stride 8
   auto x4 = block4(torch::max_pool2d(x3, 4, 4));    // stride 32

@@ -237,6 +237,46 @@ TEST(Detector, FastPathEqualsReferenceFormulation) {
   }
 }
 
+// Stage 2 with frozen BatchNorm trains the detector in train mode with its BatchNorm layers
+// in eval mode: that path must compute the map extraction computes, to the bit, and its
+// gradients must match the NCHW path's.
+TEST(Detector, FrozenBatchNormTrainingComputesTheExtractionMapExactly) {
+  torch::manual_seed(12);
+  Detector det(DetectorConfig{});
+  {
+    torch::NoGradGuard ng;
+    for (auto& b : det->buffers())
+      if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
+  }
+  const auto img = torch::rand({2, 3, 64, 96});
+  det->eval();
+  torch::Tensor extraction;
+  {
+    torch::NoGradGuard ng;
+    extraction = det->forward(img);
+  }
+  det->train();
+  for (auto& m : det->modules())
+    if (auto* bn = m->as<torch::nn::BatchNorm2dImpl>()) bn->eval();
+  auto grads = [&](bool channels_last) {
+    det->channels_last_with_running_stats = channels_last;
+    det->zero_grad();
+    const auto y = det->forward(img);
+    (y * y).mean().backward();
+    std::vector<torch::Tensor> g;
+    for (const auto& p : det->parameters()) g.push_back(p.grad().clone());
+    return std::make_pair(y.detach(), g);
+  };
+  const auto [fast, g_fast] = grads(true);
+  const auto [nchw, g_nchw] = grads(false);
+  EXPECT_TRUE(torch::equal(fast, extraction));
+  EXPECT_TRUE(torch::allclose(nchw, extraction, 1e-4, 1e-5));
+  ASSERT_EQ(g_fast.size(), g_nchw.size());
+  for (size_t i = 0; i < g_fast.size(); ++i)
+    EXPECT_TRUE(torch::allclose(g_fast[i], g_nchw[i], 1e-3, 1e-6)) << "parameter " << i;
+  det->channels_last_with_running_stats = true;
+}
+
 void ExpectShapes(const std::string& preset, int64_t h, int64_t w) {
   torch::NoGradGuard no_grad;
   const ModelConfig cfg = ModelConfig::Preset(preset);

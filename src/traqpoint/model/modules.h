@@ -205,6 +205,9 @@ class DetectorImpl : public torch::nn::Module {
   ResBlock block2{nullptr}, block3{nullptr}, block4{nullptr};
   torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr}, conv4{nullptr},
       policy_head{nullptr};
+  // Channels-last whenever the BatchNorm uses running statistics (see forward). false: NCHW
+  // in training whatever the BatchNorm does, as before session 9 (bench train's baseline).
+  bool channels_last_with_running_stats = true;
 };
 TORCH_MODULE(Detector);
 

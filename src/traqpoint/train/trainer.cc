@@ -118,6 +118,8 @@ bool BenchTrainOptions::Check() const {
   if (max_matches < 1) THROW_USER_ERROR("--max-matches must be >= 1");
   if (iters < 1) THROW_USER_ERROR("--iters must be >= 1");
   if (warmup < 0) THROW_USER_ERROR("--warmup must be >= 0");
+  if (bn != "sequence" && bn != "frozen")
+    THROW_USER_ERROR("--bn must be sequence or frozen, got ", bn);
   return true;
 }
 
@@ -133,7 +135,8 @@ Json ProfileJson(const std::vector<OpProfileRow>& rows) {
 Json BenchTrainResult::ToJson() const {
   return {{"stage2", {{"steps_per_s", stage2_steps_per_s}, {"forward_ms", stage2_forward_ms},
                       {"reward_ms", stage2_reward_ms}, {"backward_ms", stage2_backward_ms},
-                      {"descriptor_cache_fill_ms", stage2_descriptor_cache_ms}}},
+                      {"descriptor_cache_fill_ms", stage2_descriptor_cache_ms},
+                      {"nchw_baseline_steps_per_s", stage2_nchw_steps_per_s}}},
           {"stage1", {{"steps_per_s", stage1_steps_per_s}, {"forward_ms", stage1_forward_ms},
                       {"loss_ms", stage1_loss_ms}, {"backward_ms", stage1_backward_ms},
                       {"matches", stage1_matches}}},
@@ -1079,7 +1082,8 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
     r.stage2_descriptor_cache_ms = 1e3 * t.Seconds();
   }
   TrainPolicyOptions po;
-  const Stage2Options s2 = MakeStage2Options(po, h, w);
+  Stage2Options s2 = MakeStage2Options(po, h, w);
+  s2.frozen_bn = o.bn == "frozen";
   model->FreezeDescriptor(true);
   auto params = model->detector()->parameters();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(2e-4).weight_decay(1e-4));
@@ -1090,29 +1094,44 @@ BenchTrainResult BenchTrain(const BenchTrainOptions& o) {
   };
   model->train();
   model->descriptor()->eval();
+  if (s2.frozen_bn) SetBatchNormTraining(*model->detector(), false);
   std::vector<double> fwd, rew, bwd, tot;
   std::unique_ptr<OpProfiler> profiler;
-  for (int it = 0; it < o.warmup + o.iters; ++it) {
-    if (it == o.warmup) profiler = std::make_unique<OpProfiler>(o.profile);
-    Timer t;
-    opt.zero_grad();
-    // Step 1000 of 1000: past the warm-up, the full RL loss.
-    auto res = Stage2Loss(logits_fn, b, 1000, 1000, s2, StepGenerator(0, it));
-    Timer tb;
-    res.loss.backward();
-    torch::nn::utils::clip_grad_norm_(params, 1.0);
-    opt.step();
-    if (it < o.warmup) continue;
-    fwd.push_back(res.seconds_forward);
-    rew.push_back(res.seconds_reward);
-    bwd.push_back(tb.Seconds());
-    tot.push_back(t.Seconds());
+  // Returns the steps per second; `record` fills r's stage-2 figures and profile.
+  auto time_stage2 = [&](bool record) {
+    fwd.clear(), rew.clear(), bwd.clear(), tot.clear();
+    for (int it = 0; it < o.warmup + o.iters; ++it) {
+      if (it == o.warmup) profiler = std::make_unique<OpProfiler>(o.profile && record);
+      Timer t;
+      opt.zero_grad();
+      // Step 1000 of 1000: past the warm-up, the full RL loss.
+      auto res = Stage2Loss(logits_fn, b, 1000, 1000, s2, StepGenerator(0, it));
+      Timer tb;
+      res.loss.backward();
+      torch::nn::utils::clip_grad_norm_(params, 1.0);
+      opt.step();
+      if (it < o.warmup) continue;
+      fwd.push_back(res.seconds_forward);
+      rew.push_back(res.seconds_reward);
+      bwd.push_back(tb.Seconds());
+      tot.push_back(t.Seconds());
+    }
+    if (record) {
+      r.stage2_forward_ms = 1e3 * Median(fwd);
+      r.stage2_reward_ms = 1e3 * Median(rew);
+      r.stage2_backward_ms = 1e3 * Median(bwd);
+      r.stage2_steps_per_s = 1.0 / Median(tot);
+      r.stage2_profile = profiler->Rows(o.iters);
+    }
+    return 1.0 / Median(tot);
+  };
+  if (s2.frozen_bn) {
+    // Baseline in the same process: the NCHW training path that frozen BatchNorm used before.
+    model->detector()->channels_last_with_running_stats = false;
+    r.stage2_nchw_steps_per_s = time_stage2(false);
+    model->detector()->channels_last_with_running_stats = true;
   }
-  r.stage2_forward_ms = 1e3 * Median(fwd);
-  r.stage2_reward_ms = 1e3 * Median(rew);
-  r.stage2_backward_ms = 1e3 * Median(bwd);
-  r.stage2_steps_per_s = 1.0 / Median(tot);
-  r.stage2_profile = profiler->Rows(o.iters);
+  time_stage2(true);
 
   // Stage 1: one pair (frames 0 and 1 of the sequence), backbone and encoder trained.
   model->FreezeDescriptor(false);

@@ -121,6 +121,9 @@ struct BenchTrainOptions {
   int warmup = 1;                     // untimed steps first
   std::string device;                 // "" = DefaultDevice() (util/runtime.h)
   bool profile = false;               // op-level self times of the timed steps (libtorch profiler)
+  // Stage 2's BatchNorm: "sequence" (batch statistics, the warm-up's regime) or "frozen"
+  // (running statistics, the regime of train-policy --bn frozen after the warm-up).
+  std::string bn = "sequence";
   bool Check() const;
 };
 // One row of a profile: an op's self time (its time minus that of the ops it called).
@@ -132,6 +135,8 @@ struct OpProfileRow {
 struct BenchTrainResult {
   double stage2_steps_per_s = 0, stage2_forward_ms = 0, stage2_reward_ms = 0,
          stage2_backward_ms = 0, stage2_descriptor_cache_ms = 0;
+  // --bn frozen: the same step with the detector in NCHW (before session 9); 0 otherwise.
+  double stage2_nchw_steps_per_s = 0;
   double stage1_steps_per_s = 0, stage1_forward_ms = 0, stage1_loss_ms = 0,
          stage1_backward_ms = 0;
   // The same stage-1 step with the loss's positives as the diagonal of the full product (the
