@@ -196,15 +196,21 @@ TEST(Detector, GlobalLogSoftmaxNormalisesOverAllPixels) {
 
 // The detector folds BatchNorm in eval mode and applies the policy head before upsampling;
 // both are exact rewrites of the reference formulation computed here step by step.
-TEST(Detector, FastPathEqualsReferenceFormulation) {
-  torch::manual_seed(11);
+// A detector with seeded random BatchNorm statistics (so that folding them matters) and,
+// when `weight_std` > 0, random weights of that spread.
+Detector RandomDetector(uint64_t seed, double weight_std) {
+  torch::manual_seed(seed);
   Detector det(DetectorConfig{});
-  {
-    torch::NoGradGuard ng;
-    for (auto& b : det->buffers())
-      if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
-    for (auto& p : det->parameters()) p.normal_(0.0, 0.3);
-  }
+  torch::NoGradGuard ng;
+  for (auto& b : det->buffers())
+    if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
+  if (weight_std > 0)
+    for (auto& p : det->parameters()) p.normal_(0.0, weight_std);
+  return det;
+}
+
+TEST(Detector, FastPathEqualsReferenceFormulation) {
+  Detector det = RandomDetector(11, 0.3);
   auto naive = [&](const torch::Tensor& x) {
     namespace F = torch::nn::functional;
     auto b1 = det->block1;
@@ -241,13 +247,7 @@ TEST(Detector, FastPathEqualsReferenceFormulation) {
 // in eval mode: that path must compute the map extraction computes, to the bit, and its
 // gradients must match the NCHW path's.
 TEST(Detector, FrozenBatchNormTrainingComputesTheExtractionMapExactly) {
-  torch::manual_seed(12);
-  Detector det(DetectorConfig{});
-  {
-    torch::NoGradGuard ng;
-    for (auto& b : det->buffers())
-      if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
-  }
+  Detector det = RandomDetector(12, 0.0);
   const auto img = torch::rand({2, 3, 64, 96});
   det->eval();
   torch::Tensor extraction;
