@@ -33,7 +33,7 @@ methods="$methods,sift,orb"
   --out "$out/scenes" --threads "$threads"
 
 rgbd="$shared/slambook2_rgbd/ch5/rgbd"
-/usr/bin/python3 "$root/scripts/slambook2-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
+/usr/bin/python3 "$root/scripts/rgbd-pose-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
 [ -f "$out/slambook2/summary.json" ] || "$bin" eval pose --pairs "$out/slambook2_pairs.txt" --images "$rgbd/color" --methods "$methods" \
   --out "$out/slambook2" --threads "$threads"
 

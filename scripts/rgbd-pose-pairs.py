@@ -7,7 +7,7 @@ cx 325.5, cy 253.5). Every pair (i < j) becomes one line of the format `traqpoin
 --layout text` reads: name0 name1 rot0 rot1 K0(9) K1(9) T_0to1(16), T_0to1 mapping camera-i
 points to camera j.
 
-    python3 scripts/slambook2-pairs.py ../shared/data/slambook2_rgbd/ch5/rgbd > pairs.txt
+    python3 scripts/rgbd-pose-pairs.py ../shared/data/slambook2_rgbd/ch5/rgbd > pairs.txt
     traqpoint eval pose --pairs pairs.txt --images ../shared/data/slambook2_rgbd/ch5/rgbd/color \
         --methods auto,sift,orb --out out/slambook2
 """
