@@ -182,8 +182,10 @@ PYBIND11_MODULE(traqpoint, m) {
   m.doc() = "TraqPoint: learned keypoints trained with track-aware policy gradients";
   m.attr("__version__") = Version();
   py::register_exception<traqpoint::Error>(m, "Error", PyExc_RuntimeError);
-  // As the CLI: libtorch's and OpenCV's intra-op threads on every core.
+  // As the CLI: libtorch's and OpenCV's intra-op threads on every core, and freed tensor
+  // memory kept for reuse (util/runtime.h; TRAQPOINT_MALLOC=system before import: off).
   SetNumThreads(0);
+  ReuseFreedMemory();
 
   m.def("set_num_threads", &SetNumThreads, py::arg("n"),
         "Intra-op threads of libtorch and OpenCV (n <= 0: all cores).");

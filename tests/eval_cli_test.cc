@@ -128,6 +128,14 @@ TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
                            "--methods orb --quiet");
   ASSERT_EQ(proc.code, 0) << proc.output;
   EXPECT_NE(proc.output.find("orb  "), std::string::npos) << proc.output;
+  // --ops: one more extraction with the op table (libtorch methods only).
+  const auto ops = RunCli("bench extract --procedural --width 128 --height 96 --repeats 1 "
+                          "--methods traqpoint-t,orb --ops 4 --quiet");
+  ASSERT_EQ(ops.code, 0) << ops.output;
+  const auto table = ops.output.find("one extraction ");
+  ASSERT_NE(table, std::string::npos) << ops.output;
+  EXPECT_NE(ops.output.find(" calls ", table), std::string::npos) << ops.output;
+  EXPECT_LT(table, ops.output.find("orb  ")) << ops.output;  // under traqpoint-t's line
   const auto bad = RunCli("bench extract --image /nonexistent.png --repeats 1 --quiet");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("/nonexistent.png"), std::string::npos) << bad.output;

@@ -210,6 +210,30 @@ TEST(ModelInfo, ImageReportsTheLogitRangeAndKeypointCount) {
   EXPECT_TRUE(Contains(bad.output, "nope.png")) << bad.output;
 }
 
+TEST(ModelInfo, CountsTheForwardsFlopsAgainstTheMatrixProduct) {
+  const auto r = RunCli("model-info --model traqpoint-t --size 96x64 --runs 1 --ops 3 "
+                        "--gemm 64 --ops-by-shape");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto at = r.output.find("arithmetic: ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  EXPECT_GT(std::stod(r.output.substr(at + 12)), 0.0) << r.output;  // GFLOP per forward
+  EXPECT_TRUE(Contains(r.output, "torch::mm 64x64x64 in this run: ")) << r.output;
+  // Three op rows, each naming its input shapes.
+  const auto table = r.output.find("ops with the most time");
+  ASSERT_NE(table, std::string::npos) << r.output;
+  int rows = 0;
+  for (size_t p = r.output.find("\n  aten::", table); p != std::string::npos;
+       p = r.output.find("\n  aten::", p + 1)) {
+    ++rows;
+    EXPECT_EQ(r.output[r.output.find(' ', p + 3) + 1], '[') << r.output;
+  }
+  for (size_t p = r.output.find("\n  traqpoint::", table); p != std::string::npos;
+       p = r.output.find("\n  traqpoint::", p + 1))
+    ++rows;
+  EXPECT_EQ(rows, 3) << r.output;
+  EXPECT_NE(RunCli("model-info --model traqpoint-t --runs 1 --ops -1").code, 0);
+}
+
 TEST(ModelInfo, BnFramesReportTheTrainEvalRankCorrelation) {
   const fs::path dir = MakeImages("model_info_bn");
   const std::string one = (dir / "imgs" / "one.png").string();

@@ -31,6 +31,10 @@ TRAQPOINT_COMMAND(
                      "Photo(s) to time on, resized to WxH (default: the installed Debian "
                      "photographs, up to --max-photos)")
           ->delimiter(',');
+      app.add_option("--ops", a->options.ops,
+                     "Also print the N libtorch ops with the most time in one more "
+                     "extraction per method (model/op_count.h)")
+          ->capture_default_str();
       app.add_option("--max-photos", a->options.max_photos, "Installed photos used by default")
           ->capture_default_str();
       app.add_flag("--procedural", a->options.procedural,

@@ -3,6 +3,7 @@
 // over-smoothed policy shows as few keypoints).
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <opencv2/features2d.hpp>
@@ -13,6 +14,7 @@
 #include "traqpoint/features/traqpoint_extractor.h"
 #include "traqpoint/model/bn_check.h"
 #include "traqpoint/model/model_io.h"
+#include "traqpoint/model/op_count.h"
 #include "traqpoint/train/stage2.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/runtime.h"
@@ -29,6 +31,9 @@ struct ModelInfoOptions {
   std::string image;                  // report the detector's map on this image
   std::vector<std::string> bn_frames; // a sequence: train- vs eval-mode BatchNorm correlation
   int max_keypoints = 4096;           // top-k for the --image keypoint count
+  int ops = 10;                       // op table rows (0 = no FLOP count)
+  int gemm = 2048;                    // n of the n x n x n reference product
+  bool ops_by_shape = false;          // op table rows per op and input shapes
 };
 
 // Logit statistics and the number of keypoints the extractor keeps (top-k, threshold 0).
@@ -116,6 +121,38 @@ double PeakRssMib(const char* key = "VmHWM:") {
 }
 bool ResetPeakRss() { return bool(std::ofstream("/proc/self/clear_refs") << "5"); }
 
+// One more forward with OpCounter: the counted GFLOP, the rate they were done at, the plain
+// matrix product's rate in the same run, and the ops with the most time.
+void ReportOps(TraqPoint model, const torch::Tensor& img, double forward_ms,
+               const ModelInfoOptions& o) {
+  std::vector<OpStat> rows;
+  double flops = 0, counted_ms = 0;
+  {
+    OpCounter counter(o.ops_by_shape);
+    model->Describe(img);
+    model->DetectorLogits(img);
+    rows = counter.Stats();
+    flops = counter.TotalFlops();
+  }
+  for (const auto& r : rows) counted_ms += r.ms;
+  const double gemm = MatmulGflops(o.gemm, 3);
+  const double rate = flops / (forward_ms * 1e-3) / 1e9;
+  std::printf("arithmetic: %.4g GFLOP per forward (convolutions, matrix products, deformable "
+              "attention), %.1f GFLOP/s at the median forward time; torch::mm %dx%dx%d in this "
+              "run: %.1f GFLOP/s, so the forward runs at %.0f%% of it\n",
+              flops / 1e9, rate, o.gemm, o.gemm, o.gemm, gemm, 100.0 * rate / gemm);
+  std::printf("ops with the most time (one counted forward, %.0f ms in its outermost ops):\n",
+              counted_ms);
+  const int width = o.ops_by_shape ? 72 : 34;
+  std::printf("  %-*s %6s %9s %6s %9s %9s\n", width, "op", "calls", "ms", "share", "GFLOP", "GFLOP/s");
+  for (size_t i = 0; i < rows.size() && int(i) < o.ops; ++i) {
+    const OpStat& r = rows[i];
+    std::printf("  %-*s %6lld %9.1f %5.1f%% %9.2f %9s\n", width, r.name.c_str(), (long long)r.calls,
+                r.ms, 100.0 * r.ms / std::max(counted_ms, 1e-9), r.flops / 1e9,
+                r.flops > 0 ? std::to_string(int(r.flops / (r.ms * 1e-3) / 1e9)).c_str() : "-");
+  }
+}
+
 int Run(const ModelInfoOptions& o) {
   int w = 0, h = 0;
   if (std::sscanf(o.size.c_str(), "%dx%d", &w, &h) != 2 || w < 32 || h < 32)
@@ -166,6 +203,7 @@ int Run(const ModelInfoOptions& o) {
   std::printf("forward on %s, %dx%d, %d threads, median of %d: descriptor %.1f ms, detector %.1f ms, "
               "total %.1f ms\n",
               device.str().c_str(), w, h, NumThreads(), o.runs, md, mk, md + mk);
+  if (o.ops > 0 && !device.is_cuda()) ReportOps(model, img, md + mk, o);
   if (!device.is_cuda()) {
     const double peak = reset ? PeakRssMib() : -1;
     double param_mib = 0;
@@ -212,6 +250,16 @@ TRAQPOINT_COMMAND("model-info", "Print a model's config, parameter counts and fo
                                    "Frames of a sequence (reference first): rank correlation "
                                    "of the reference's logits with train-mode BatchNorm over "
                                    "them vs eval mode");
+                    app.add_option("--ops", o->ops,
+                                   "Count the forward's FLOPs and print the N ops with the "
+                                   "most time (default 10, 0 = off)")
+                        ->check(CLI::NonNegativeNumber);
+                    app.add_flag("--ops-by-shape", o->ops_by_shape,
+                                 "One op-table row per op and input shapes");
+                    app.add_option("--gemm", o->gemm,
+                                   "n of the n x n x n torch::mm whose GFLOP/s the forward is "
+                                   "compared with (default 2048)")
+                        ->check(CLI::Range(16, 16384));
                     app.add_option("--max-keypoints", o->max_keypoints,
                                    "Top-k for the --image keypoint count (default 4096)");
                     return [o]() { return Run(*o); };

@@ -116,6 +116,7 @@ int main(int argc, char** argv) {
       SetProgressQuiet(true);
     }
     SetNumThreads(g_threads);
+    ReuseFreedMemory();
     SetDefaultDevice(g_device);
     return run();
   } catch (const CLI::ParseError& e) {

@@ -81,7 +81,16 @@ std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
         if (i == 0) n += double(k) / images.size();
       }
     }
-    out.push_back({m, Median(ms), n});
+    BenchLine line{m, Median(ms), n, {}, 0};
+    if (o.ops > 0) {  // OpCounter sees the libtorch ops only; OpenCV baselines show none
+      OpCounter counter;
+      Timer t;
+      ex->Extract(images[0]);
+      line.ops_ms = t.Millis();
+      line.ops = counter.Stats();
+      if (int(line.ops.size()) > o.ops) line.ops.resize(o.ops);
+    }
+    out.push_back(line);
   }
   return out;
 }
@@ -229,6 +238,15 @@ std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
                     l.median_ms, l.keypoints);
     }
     s += buf;
+    if (l.ops.empty()) continue;
+    std::snprintf(buf, sizeof(buf), "  one extraction %.1f ms; libtorch ops with the most time:\n",
+                  l.ops_ms);
+    s += buf;
+    for (const OpStat& r : l.ops) {
+      std::snprintf(buf, sizeof(buf), "    %-32s %5lld calls %8.1f ms %5.1f%%\n", r.name.c_str(),
+                    (long long)r.calls, r.ms, 100.0 * r.ms / std::max(l.ops_ms, 1e-9));
+      s += buf;
+    }
   }
   return s;
 }

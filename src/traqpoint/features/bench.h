@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include "traqpoint/model/op_count.h"
+
 namespace traqpoint {
 
 struct BenchExtractOptions {
@@ -18,6 +20,7 @@ struct BenchExtractOptions {
   std::vector<std::string> images;
   int max_photos = 8;
   bool procedural = false;  // force the demo's procedural image
+  int ops = 0;              // > 0: one more extraction per method with OpCounter, N rows
   bool Check() const;
 };
 
@@ -25,6 +28,8 @@ struct BenchLine {
   std::string name;
   double median_ms = 0;
   double keypoints = 0;  // mean over the images
+  std::vector<OpStat> ops;  // the counted extraction's ops, most time first (options.ops)
+  double ops_ms = 0;        // that extraction's wall time
 };
 
 // Times every method on the same procedural image, each with options.max_keypoints.

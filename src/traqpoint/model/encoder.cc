@@ -1,6 +1,7 @@
 // Multi-scale deformable transformer encoder (Deformable-DETR, grid_sample formulation),
 // sine position encoding and reference points.
 #include <ATen/Parallel.h>
+#include <ATen/record_function.h>
 
 #include <algorithm>
 #include <cmath>
@@ -308,6 +309,8 @@ torch::Tensor MSDeformAttnCoreFused(const torch::Tensor& value, const Shapes& sh
     hw.push_back(w);
   }
   THROW_CHECK_EQ(int64_t(shapes.size()), loc.size(3));
+  // Visible to profilers and OpCounter (model/op_count.h) like an aten op.
+  RECORD_FUNCTION("traqpoint::ms_deform_attn", std::vector<c10::IValue>({value, loc, weights}));
   return DeformAttnFunction::apply(value.contiguous(), loc.contiguous(), weights.contiguous(), hw);
 }
 

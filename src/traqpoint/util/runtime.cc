@@ -3,8 +3,13 @@
 
 #include <ATen/Parallel.h>
 
+#include <malloc.h>
+
+#include <cstdlib>
+#include <cstring>
 #include <opencv2/core.hpp>
 #include <mutex>
+#include <limits>
 #include <thread>
 
 namespace traqpoint {
@@ -21,6 +26,16 @@ void SetNumThreads(int n) {
 }
 
 int NumThreads() { return at::get_num_threads(); }
+
+bool ReuseFreedMemory() {
+  const char* env = std::getenv("TRAQPOINT_MALLOC");
+  if (env != nullptr && std::strcmp(env, "system") == 0) return false;
+  // mallopt returns 1 on success. The trim threshold is a signed int: INT_MAX (2 GiB) keeps
+  // every freed top of the heap below that, i.e. all of it in practice.
+  const bool mmap_off = mallopt(M_MMAP_MAX, 0) == 1;
+  const bool trim_off = mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max()) == 1;
+  return mmap_off && trim_off;
+}
 
 namespace {
 std::mutex g_device_mutex;

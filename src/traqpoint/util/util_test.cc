@@ -2,6 +2,9 @@
 #include <gtest/gtest.h>
 
 #include <functional>
+#include <malloc.h>
+#include <cstdlib>
+#include <cstring>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -234,6 +237,27 @@ TEST(Runtime, SetNumThreads) {
   EXPECT_EQ(NumThreads(), 1);
   SetNumThreads(0);
   EXPECT_EQ(NumThreads(), HardwareThreads());
+}
+
+TEST(Runtime, ReuseFreedMemoryKeepsLargeBlocksInTheHeap) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer replaces malloc";
+#else
+  ASSERT_EQ(setenv("TRAQPOINT_MALLOC", "system", 1), 0);
+  EXPECT_FALSE(ReuseFreedMemory());  // the opt-out
+  ASSERT_EQ(unsetenv("TRAQPOINT_MALLOC"), 0);
+  ASSERT_TRUE(ReuseFreedMemory());
+  // 64 MiB is above glibc's largest default mmap threshold (32 MiB): without the call it
+  // would be a fresh mapping, given back to the kernel on free.
+  const size_t n = size_t(64) << 20;
+  const size_t mapped_before = mallinfo2().hblkhd;
+  char* p = static_cast<char*>(std::malloc(n));
+  ASSERT_NE(p, nullptr);
+  std::memset(p, 1, n);
+  EXPECT_EQ(mallinfo2().hblkhd, mapped_before);  // from the heap, not a new mapping
+  std::free(p);
+  EXPECT_GE(mallinfo2().arena, n);  // still held for the next large tensor
+#endif
 }
 
 TEST(Timer, Median) {
