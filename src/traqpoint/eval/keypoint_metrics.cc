@@ -4,9 +4,9 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <limits>
-#include <unordered_map>
 #include <vector>
 
+#include "traqpoint/geometry/point_grid.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -28,44 +28,31 @@ bool Inside(const cv::Size& s, const cv::Point2f& p) {
   return p.x >= 0 && p.y >= 0 && p.x <= s.width - 1 && p.y <= s.height - 1;
 }
 
-// The nearest keypoint of a set within `radius` px of a point: the keypoints are bucketed on
-// a grid of cell `radius`, so only the 3 x 3 cells around the point are searched (a brute-force
-// search is quadratic in the keypoint count, 16 M distances per pair at 4096 keypoints).
+// The nearest keypoint of a set within `radius` px of a point, searched on a PointGrid of
+// cell `radius` (3 x 3 cells around the point instead of every keypoint).
 struct Nearest {
   int index = -1;
   double distance = std::numeric_limits<double>::infinity();
 };
 class NearestWithin {
  public:
-  NearestWithin(const cv::Mat& kpts, double radius) : kpts_(kpts), radius_(radius) {
-    for (int j = 0; j < kpts.rows; ++j)
-      cells_[Key(Cell(kpts.at<float>(j, 0)), Cell(kpts.at<float>(j, 1)))].push_back(j);
-  }
+  NearestWithin(const cv::Mat& kpts, double radius)
+      : kpts_(kpts), radius_(radius), grid_(kpts, radius) {}
   Nearest Find(const cv::Point2f& p) const {
     Nearest n;
-    const int64_t cx = Cell(p.x), cy = Cell(p.y);
-    for (int64_t dx = -1; dx <= 1; ++dx)
-      for (int64_t dy = -1; dy <= 1; ++dy) {
-        const auto it = cells_.find(Key(cx + dx, cy + dy));
-        if (it == cells_.end()) continue;
-        for (const int j : it->second) {
-          const double ex = kpts_.at<float>(j, 0) - p.x, ey = kpts_.at<float>(j, 1) - p.y;
-          const double d = std::sqrt(ex * ex + ey * ey);
-          if (d < n.distance) n = {j, d};
-        }
-      }
+    grid_.ForEachNear(p.x, p.y, [&](int j) {
+      const double ex = kpts_.at<float>(j, 0) - p.x, ey = kpts_.at<float>(j, 1) - p.y;
+      const double d = std::sqrt(ex * ex + ey * ey);
+      if (d < n.distance) n = {j, d};
+    });
     if (n.distance > radius_) n = Nearest();
     return n;
   }
 
  private:
-  int64_t Cell(double v) const { return int64_t(std::floor(v / radius_)); }
-  static int64_t Key(int64_t cx, int64_t cy) {
-    return int64_t((uint64_t(uint32_t(cx)) << 32) | uint64_t(uint32_t(cy)));
-  }
   const cv::Mat& kpts_;
   double radius_;
-  std::unordered_map<int64_t, std::vector<int>> cells_;
+  PointGrid grid_;
 };
 
 }  // namespace

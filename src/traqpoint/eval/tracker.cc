@@ -2,8 +2,8 @@
 #include "traqpoint/eval/tracker.h"
 
 #include <cmath>
-#include <unordered_map>
 
+#include "traqpoint/geometry/point_grid.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -40,16 +40,7 @@ std::vector<int> Tracker::AddFrame(const cv::Mat& keypoints, const cv::Mat& desc
   const double r = options_.max_displacement_px;
 
   // Bucket the new keypoints on a grid of cell size r: gated pairs lie in adjacent cells.
-  // Cells of negative coordinates (keypoints near or past the left/top border) are valid:
-  // the key packs both as unsigned 32-bit halves (a left shift of a negative value is UB).
-  auto key = [](int cx, int cy) {
-    return int64_t((uint64_t(uint32_t(cx)) << 32) | uint64_t(uint32_t(cy)));
-  };
-  std::unordered_map<int64_t, std::vector<int>> grid;
-  for (int i = 0; i < n; ++i) {
-    const auto* p = keypoints.ptr<float>(i);
-    grid[key(int(std::floor(p[0] / r)), int(std::floor(p[1] / r)))].push_back(i);
-  }
+  const PointGrid grid(n > 0 ? keypoints : cv::Mat(), r);
   std::vector<int> best_track_of_kp(n, -1);
   std::vector<double> best_sim_of_kp(n, -2);
   std::vector<std::pair<int, double>> best_kp_of_track;  // (track, kp) per candidate track
@@ -59,26 +50,20 @@ std::vector<int> Tracker::AddFrame(const cv::Mat& keypoints, const cv::Mat& desc
     if (t - 1 - last.frame > options_.max_missing_frames) continue;
     int best_kp = -1;
     double best_sim = -2;
-    const int cx = int(std::floor(last.xy.x / r)), cy = int(std::floor(last.xy.y / r));
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy) {
-        const auto it = grid.find(key(cx + dx, cy + dy));
-        if (it == grid.end()) continue;
-        for (int i : it->second) {
-          const auto* p = keypoints.ptr<float>(i);
-          const double d = std::hypot(p[0] - last.xy.x, p[1] - last.xy.y);
-          if (d > r) continue;
-          const double s = Similarity(head_desc_[id], descriptors.row(i));
-          if (s > best_sim) {
-            best_sim = s;
-            best_kp = i;
-          }
-          if (s > best_sim_of_kp[i]) {
-            best_sim_of_kp[i] = s;
-            best_track_of_kp[i] = id;
-          }
-        }
+    grid.ForEachNear(last.xy.x, last.xy.y, [&](int i) {
+      const auto* p = keypoints.ptr<float>(i);
+      const double d = std::hypot(p[0] - last.xy.x, p[1] - last.xy.y);
+      if (d > r) return;
+      const double s = Similarity(head_desc_[id], descriptors.row(i));
+      if (s > best_sim) {
+        best_sim = s;
+        best_kp = i;
       }
+      if (s > best_sim_of_kp[i]) {
+        best_sim_of_kp[i] = s;
+        best_track_of_kp[i] = id;
+      }
+    });
     if (best_kp >= 0) {
       candidate_tracks.push_back(id);
       best_kp_of_track.emplace_back(best_kp, best_sim);

@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <functional>
 #include <random>
 
 #include "traqpoint/geometry/camera.h"
+#include "traqpoint/geometry/point_grid.h"
 #include "traqpoint/geometry/pose.h"
 #include "traqpoint/geometry/projection.h"
 
@@ -227,6 +229,48 @@ TEST(Correspondences, MutualCheckDropsOccludedPoints) {
     const double y_world = (m.px0.y() - cam.cy) / cam.fy * z;
     if (z > 9 && std::abs(y_world) < 1.6) EXPECT_FALSE(x_world > -3.9 && x_world < -1.8);
   }
+}
+
+}  // namespace
+}  // namespace traqpoint
+
+namespace traqpoint {
+namespace {
+
+// Every point within the cell size of a query is visited, once, in the documented order; points
+// left of and above the origin bucket correctly; far points are not visited.
+TEST(PointGrid, VisitsEveryPointWithinTheCellSizeIncludingNegativeCells) {
+  cv::RNG rng(4);
+  cv::Mat pts(400, 2, CV_32F);
+  rng.fill(pts, cv::RNG::UNIFORM, -30.0, 60.0);
+  const double r = 4.5;
+  const PointGrid grid(pts, r);
+  for (int q = 0; q < 200; ++q) {
+    const double x = rng.uniform(-35.0, 65.0), y = rng.uniform(-35.0, 65.0);
+    std::vector<int> visited;
+    grid.ForEachNear(x, y, [&](int i) { visited.push_back(i); });
+    std::vector<int> sorted = visited;
+    std::sort(sorted.begin(), sorted.end());
+    EXPECT_EQ(std::adjacent_find(sorted.begin(), sorted.end()), sorted.end()) << "twice";
+    for (int i = 0; i < pts.rows; ++i) {
+      const double dx = pts.at<float>(i, 0) - x, dy = pts.at<float>(i, 1) - y;
+      const bool near = std::sqrt(dx * dx + dy * dy) <= r;
+      const bool seen = std::binary_search(sorted.begin(), sorted.end(), i);
+      if (near) EXPECT_TRUE(seen) << "point " << i << " within " << r << " of query " << q;
+      // Visited points lie in the 3 x 3 cells: at most 2 cells away on each axis.
+      if (seen) EXPECT_LT(std::max(std::abs(dx), std::abs(dy)), 2 * r) << i;
+    }
+  }
+  // The order: cell column offset, then row offset, then index.
+  // Cells (0,-1), (0,0), (-1,0) around the query's (0,0).
+  cv::Mat three = (cv::Mat_<float>(3, 2) << 5.f, -0.5f, 1.f, 1.f, -0.5f, 5.f);
+  std::vector<int> order;
+  PointGrid(three, 10.0).ForEachNear(0.0, 0.0, [&](int i) { order.push_back(i); });
+  EXPECT_EQ(order, (std::vector<int>{2, 0, 1}));
+  order.clear();
+  PointGrid(cv::Mat(), 1.0).ForEachNear(0, 0, [&](int i) { order.push_back(i); });
+  EXPECT_TRUE(order.empty());
+  EXPECT_THROW(PointGrid(three, 0.0), std::exception);
 }
 
 }  // namespace

@@ -187,6 +187,54 @@ TEST(DeformableAttention, FusedCoreInFloatMatchesAndPropagatesNaN) {
   EXPECT_FALSE(std::isnan(out[0][4][2 * D].item<float>()));
 }
 
+// The fused forward rounds exactly as a plain float loop that adds the weighted corners one
+// after another: its AVX2 version (no FMA) must not change a bit. Head sizes 16 and 32 take
+// the compile-time paths, 12 the run-time one.
+TEST(DeformableAttention, FusedForwardIsBitExactForEveryHeadSize) {
+  torch::NoGradGuard ng;
+  const std::vector<std::pair<int64_t, int64_t>> shapes{{9, 11}, {5, 6}};
+  for (const int64_t D : {12, 16, 32}) {
+    torch::manual_seed(D);
+    const int64_t B = 1, M = 2, L = 2, P = 3, Lq = 40, Lin = 99 + 30;
+    const auto value = torch::randn({B, Lin, M, D});
+    const auto loc = torch::rand({B, Lq, M, L, P, 2}) * 1.2 - 0.1;  // some corners outside
+    const auto w = torch::rand({B, Lq, M, L, P});
+    const auto out = MSDeformAttnCoreFused(value, shapes, loc, w);
+    auto expected = torch::zeros({B, Lq, M * D});
+    const auto v = value.accessor<float, 4>();
+    const auto lc = loc.accessor<float, 6>();
+    const auto wa = w.accessor<float, 5>();
+    auto e = expected.accessor<float, 3>();
+    for (int64_t q = 0; q < Lq; ++q) {
+      for (int64_t m = 0; m < M; ++m) {
+        std::vector<float> acc(D, 0.0f);
+        int64_t start = 0;
+        for (int64_t l = 0; l < L; ++l) {
+          const int64_t h = shapes[l].first, wd = shapes[l].second;
+          for (int64_t p = 0; p < P; ++p) {
+            const float x = lc[0][q][m][l][p][0] * float(wd) - 0.5f;
+            const float y = lc[0][q][m][l][p][1] * float(h) - 0.5f;
+            const float x0 = std::floor(x), y0 = std::floor(y);
+            for (int dy = 0; dy < 2; ++dy) {
+              for (int dx = 0; dx < 2; ++dx) {
+                const int64_t xi = int64_t(x0) + dx, yi = int64_t(y0) + dy;
+                if (xi < 0 || xi >= wd || yi < 0 || yi >= h) continue;
+                const float fx = x - x0, fy = y - y0;
+                const float wgt = wa[0][q][m][l][p] * (dx ? fx : 1.0f - fx) * (dy ? fy : 1.0f - fy);
+                for (int64_t j = 0; j < D; ++j) acc[j] += wgt * v[0][start + yi * wd + xi][m][j];
+              }
+            }
+          }
+          start += h * wd;
+        }
+        for (int64_t j = 0; j < D; ++j) e[0][q][m * D + j] = acc[j];
+      }
+    }
+    EXPECT_TRUE(torch::equal(out, expected))
+        << "D " << D << ": max difference " << (out - expected).abs().max().item<float>();
+  }
+}
+
 TEST(Detector, GlobalLogSoftmaxNormalisesOverAllPixels) {
   auto logits = torch::randn({2, 1, 8, 6});
   auto lp = GlobalLogSoftmax(logits);
