@@ -3,6 +3,7 @@
 # $work/eval_b/<batch>; BASELINES (default sift,orb) are evaluated alongside. The batches are
 # merged by `eval seeds` afterwards.
 set -euo pipefail
+export GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=2147483647
 batch="$1"; shift
 bin=/work/s9/traqpoint_bin3; work=/work/s8/t6; shared=/work/shared/data
 base="${BASELINES-sift,orb}"

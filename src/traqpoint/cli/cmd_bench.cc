@@ -35,6 +35,8 @@ TRAQPOINT_COMMAND(
                      "Also print the N libtorch ops with the most time in one more "
                      "extraction per method (model/op_count.h)")
           ->capture_default_str();
+      app.add_flag("--ops-by-shape", a->options.ops_by_shape,
+                   "One --ops row per op and input shapes");
       app.add_option("--max-photos", a->options.max_photos, "Installed photos used by default")
           ->capture_default_str();
       app.add_flag("--procedural", a->options.procedural,

@@ -83,7 +83,7 @@ std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
     }
     BenchLine line{m, Median(ms), n, {}, 0};
     if (o.ops > 0) {  // OpCounter sees the libtorch ops only; OpenCV baselines show none
-      OpCounter counter;
+      OpCounter counter(o.ops_by_shape);
       Timer t;
       ex->Extract(images[0]);
       line.ops_ms = t.Millis();
@@ -228,7 +228,7 @@ std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
   for (const auto& l : lines)
     if (l.name == "sift") sift = l.median_ms;
   std::string s;
-  char buf[256];
+  char buf[512];
   for (const auto& l : lines) {
     if (sift > 0) {
       std::snprintf(buf, sizeof(buf), "%s  %.1f ms  %.2fx SIFT  (%.0f keypoints)\n",
@@ -243,7 +243,7 @@ std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
                   l.ops_ms);
     s += buf;
     for (const OpStat& r : l.ops) {
-      std::snprintf(buf, sizeof(buf), "    %-32s %5lld calls %8.1f ms %5.1f%%\n", r.name.c_str(),
+      std::snprintf(buf, sizeof(buf), "    %-40s %5lld calls %8.1f ms %5.1f%%\n", r.name.c_str(),
                     (long long)r.calls, r.ms, 100.0 * r.ms / std::max(l.ops_ms, 1e-9));
       s += buf;
     }

@@ -21,6 +21,7 @@ struct BenchExtractOptions {
   int max_photos = 8;
   bool procedural = false;  // force the demo's procedural image
   int ops = 0;              // > 0: one more extraction per method with OpCounter, N rows
+  bool ops_by_shape = false;  // op rows per op and input shapes
   bool Check() const;
 };
 

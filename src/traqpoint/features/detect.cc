@@ -3,7 +3,11 @@
 
 #include <torch/torch.h>
 
+#include <ATen/Parallel.h>
+
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/util/check.h"
@@ -145,6 +149,83 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
   return out;
 }
 
+namespace {
+
+// Keys' cubic convolution weights (A = -0.75, as grid_sample's bicubic mode) of the 4 taps
+// at offsets -1, 0, 1, 2 from floor(x), for t = x - floor(x).
+inline void CubicWeights(float t, float w[4]) {
+  constexpr float A = -0.75f;
+  const auto near = [](float x) { return ((A + 2) * x - (A + 3)) * x * x + 1; };           // |x| <= 1
+  const auto far = [](float x) { return ((A * x - 5 * A) * x + 8 * A) * x - 4 * A; };  // 1 < |x| < 2
+  w[0] = far(t + 1);
+  w[1] = near(t);
+  w[2] = near(1 - t);
+  w[3] = far(2 - t);
+}
+
+// SampleDescriptors on the CPU without torch::grid_sampler, which gathers one channel at a
+// time (10 ms for 4096 keypoints of a 64-channel map at 640x480, a sixth of an extraction).
+// Here the map is pixel-major [B,h,w,D] (free when the fusion left it channels-last), every
+// pixel normalised once, and each of a keypoint's 16 taps adds D contiguous channels. Same
+// coordinates, weights and row-then-column order as grid_sample; the result differs from it
+// by rounding only (1e-7; test SampleDescriptors.CpuPathEqualsGridSample).
+torch::Tensor SampleNormalisedBicubicCpu(const torch::Tensor& desc_map, const torch::Tensor& kpts,
+                                         int image_width, int image_height) {
+  const int64_t B = desc_map.size(0), D = desc_map.size(1), h = desc_map.size(2),
+                w = desc_map.size(3), K = kpts.size(1);
+  const torch::Tensor src = desc_map.permute({0, 2, 3, 1}).contiguous();  // [B,h,w,D]
+  torch::Tensor normed = torch::empty_like(src);
+  const float* in = src.data_ptr<float>();
+  float* m = normed.data_ptr<float>();
+  at::parallel_for(0, B * h * w, 256, [&](int64_t begin, int64_t end) {
+    for (int64_t p = begin; p < end; ++p) {
+      const float* v = in + p * D;
+      float ss = 0;
+      for (int64_t j = 0; j < D; ++j) ss += v[j] * v[j];
+      const float n = std::max(std::sqrt(ss), 1e-12f);  // F::normalize's eps
+      for (int64_t j = 0; j < D; ++j) m[p * D + j] = v[j] / n;
+    }
+  });
+  const torch::Tensor pts = kpts.to(torch::kFloat).contiguous();
+  const float* k = pts.data_ptr<float>();
+  torch::Tensor out = torch::zeros({B, K, D});
+  float* o = out.data_ptr<float>();
+  const float iw = float(image_width - 1), ih = float(image_height - 1);
+  at::parallel_for(0, B * K, 64, [&](int64_t begin, int64_t end) {
+    std::vector<float> row(D);
+    for (int64_t bk = begin; bk < end; ++bk) {
+      const int64_t b = bk / K;
+      // The grid coordinate and its unnormalisation, as SampleDescriptors' grid_sample path.
+      const float gx = 2 * (k[2 * bk] / iw) - 1, gy = 2 * (k[2 * bk + 1] / ih) - 1;
+      const float x = (gx + 1) / 2 * float(w - 1), y = (gy + 1) / 2 * float(h - 1);
+      // Non-finite or far outside: every tap is padding, the descriptor stays 0.
+      if (!std::isfinite(x) || !std::isfinite(y) || std::abs(x) > 1e7f || std::abs(y) > 1e7f)
+        continue;
+      const float x0 = std::floor(x), y0 = std::floor(y);
+      float wx[4], wy[4];
+      CubicWeights(x - x0, wx);
+      CubicWeights(y - y0, wy);
+      float* acc = o + bk * D;
+      for (int i = 0; i < 4; ++i) {
+        const int64_t yi = int64_t(y0) - 1 + i;
+        std::fill(row.begin(), row.end(), 0.0f);
+        if (yi >= 0 && yi < h) {
+          for (int j = 0; j < 4; ++j) {
+            const int64_t xi = int64_t(x0) - 1 + j;
+            if (xi < 0 || xi >= w) continue;  // zero padding
+            const float* v = m + ((b * h + yi) * w + xi) * D;
+            for (int64_t c = 0; c < D; ++c) row[c] += wx[j] * v[c];
+          }
+        }
+        for (int64_t c = 0; c < D; ++c) acc[c] += wy[i] * row[c];
+      }
+    }
+  });
+  return out;
+}
+
+}  // namespace
+
 torch::Tensor SampleDescriptors(const torch::Tensor& desc_map, const torch::Tensor& kpts,
                                 int image_width, int image_height) {
   CheckMap(desc_map, "SampleDescriptors: desc_map");
@@ -153,6 +234,11 @@ torch::Tensor SampleDescriptors(const torch::Tensor& desc_map, const torch::Tens
   THROW_CHECK_GT(image_width, 1);
   THROW_CHECK_GT(image_height, 1);
   torch::NoGradGuard no_grad;
+  if (desc_map.device().is_cpu() && desc_map.scalar_type() == torch::kFloat &&
+      kpts.device().is_cpu() && desc_map.size(2) > 1 && desc_map.size(3) > 1) {
+    const torch::Tensor desc = SampleNormalisedBicubicCpu(desc_map, kpts, image_width, image_height);
+    return F::normalize(desc, F::NormalizeFuncOptions().dim(-1)).contiguous();
+  }
   const torch::Tensor map = F::normalize(desc_map, F::NormalizeFuncOptions().dim(1));
   const torch::Tensor wh = torch::tensor({float(image_width - 1), float(image_height - 1)},
                                          kpts.options().dtype(torch::kFloat));

@@ -169,6 +169,37 @@ TEST(SampleDescriptors, BicubicDiffersFromBilinearBetweenNodes) {
   EXPECT_NEAR(d.norm().item<float>(), 1.0f, 1e-5);
 }
 
+// The CPU path (pixel-major, one normalisation per pixel) against grid_sample on the
+// normalised map, as SampleDescriptors computed it before: NCHW and channels-last maps, two
+// images, keypoints on the border, between nodes and just outside the image.
+TEST(SampleDescriptors, CpuPathEqualsGridSample) {
+  namespace F = torch::nn::functional;
+  torch::manual_seed(3);
+  for (const int64_t d : {5, 64}) {
+    for (const bool channels_last : {false, true}) {
+      torch::Tensor map = torch::randn({2, d, 30, 40});
+      if (channels_last) map = map.contiguous(torch::MemoryFormat::ChannelsLast);
+      const torch::Tensor before = map.clone();
+      const int W = 160, H = 120;
+      torch::Tensor kpts = torch::rand({2, 300, 2}) * torch::tensor({float(W - 1), float(H - 1)});
+      kpts[0][0] = torch::tensor({0.0f, 0.0f});
+      kpts[0][1] = torch::tensor({float(W - 1), float(H - 1)});
+      kpts[1][2] = torch::tensor({-1.5f, 60.0f});    // outside: taps partly padding
+      kpts[1][3] = torch::tensor({80.0f, H + 3.0f});
+      const torch::Tensor got = SampleDescriptors(map, kpts, W, H);
+      const torch::Tensor n = F::normalize(map, F::NormalizeFuncOptions().dim(1));
+      const torch::Tensor grid =
+          (2 * (kpts / torch::tensor({float(W - 1), float(H - 1)})) - 1).unsqueeze(1);
+      const torch::Tensor ref = F::normalize(
+          torch::grid_sampler(n, grid, 2, 0, true).squeeze(2).permute({0, 2, 1}),
+          F::NormalizeFuncOptions().dim(-1));
+      ASSERT_EQ(got.sizes(), ref.sizes());
+      EXPECT_LT((got - ref).abs().max().item<float>(), 2e-6) << d << " " << channels_last;
+      EXPECT_TRUE(torch::equal(map, before)) << "the caller's map was modified";
+    }
+  }
+}
+
 TEST(MapToOriginal, GeometricAndQuirk) {
   const torch::Tensor p = torch::tensor({0.0f, 0.0f, 223.0f, 159.0f}).view({2, 2});
   // No resize: geometric mapping is the identity.

@@ -235,6 +235,33 @@ TEST(DeformableAttention, FusedForwardIsBitExactForEveryHeadSize) {
   }
 }
 
+// Without autograd on the CPU, the descriptor fusion (FuseLevelsCpu) and the detector's
+// upsample-and-sum (SumUpsampledCpu) run in one pass each; with autograd the ATen ops do.
+// Both paths give the same maps, for a preset with a bypassed level (traqpoint-s) and one
+// without (traqpoint-t).
+TEST(TraqPoint, InferenceKernelsEqualTheAutogradPath) {
+  for (const char* preset : {"traqpoint-s", "traqpoint-t"}) {
+    torch::manual_seed(11);
+    TraqPoint model(ModelConfig::Preset(preset));
+    model->eval();
+    const auto img = torch::rand({2, 3, 64, 96});
+    torch::Tensor desc_grad, logits_grad;
+    {
+      torch::AutoGradMode grad(true);
+      desc_grad = model->Describe(img).descriptors.detach();
+      logits_grad = model->DetectorLogits(img).detach();
+    }
+    torch::NoGradGuard no_grad;
+    const auto desc = model->Describe(img).descriptors;
+    const auto logits = model->DetectorLogits(img);
+    ASSERT_EQ(desc.sizes(), desc_grad.sizes()) << preset;
+    EXPECT_TRUE(desc.is_contiguous()) << preset;
+    EXPECT_LT((desc - desc_grad).abs().max().item<float>(), 1e-5) << preset;
+    ASSERT_EQ(logits.sizes(), logits_grad.sizes()) << preset;
+    EXPECT_LT((logits - logits_grad).abs().max().item<float>(), 1e-5) << preset;
+  }
+}
+
 TEST(Detector, GlobalLogSoftmaxNormalisesOverAllPixels) {
   auto logits = torch::randn({2, 1, 8, 6});
   auto lp = GlobalLogSoftmax(logits);

@@ -3,6 +3,9 @@
 // normally use only the TraqPoint module.
 #pragma once
 
+#include <algorithm>
+#include <vector>
+
 #include <torch/torch.h>
 
 #include <vector>
@@ -210,5 +213,22 @@ class DetectorImpl : public torch::nn::Module {
   bool channels_last_with_running_stats = true;
 };
 TORCH_MODULE(Detector);
+
+// Source pixels and weights of bilinear upsampling with align_corners=True along one axis,
+// as upsample_bilinear2d computes them: src = (in - 1) / (out - 1) * dst.
+struct LinearTaps {  // used by the CPU inference kernels of the detector and the fusion
+  std::vector<int64_t> i0, i1;
+  std::vector<float> w1;
+  LinearTaps(int64_t in, int64_t out) : i0(out), i1(out), w1(out) {
+    const float scale = out > 1 ? float(in - 1) / float(out - 1) : 0.0f;
+    for (int64_t d = 0; d < out; ++d) {
+      const float src = scale * float(d);
+      i0[d] = std::min<int64_t>(int64_t(src), in - 1);
+      i1[d] = i0[d] + (i0[d] < in - 1 ? 1 : 0);
+      w1[d] = std::min(std::max(src - float(i0[d]), 0.0f), 1.0f);
+    }
+  }
+};
+
 
 }  // namespace traqpoint

@@ -1,6 +1,8 @@
 // The TraqPoint network: descriptor branch assembly, detector, and the public entry points.
 #include "traqpoint/model/traqpoint.h"
 
+#include <ATen/Parallel.h>
+
 #include <set>
 
 #include "traqpoint/util/check.h"
@@ -25,6 +27,64 @@ class BasicLayerImpl : public nn::Module {
   nn::Sequential layer{nullptr};
 };
 TORCH_MODULE(BasicLayer);
+
+// The descriptor fusion at inference on the CPU: sum_l up(level_l) at the finest level's
+// size (H x W), each up() bilinear with align_corners=True (identity at H x W), summed in
+// level order as the autograd path does. Levels are pixel-major [B,h,w,C] (the channels-last
+// bypass projection and the token-major encoder output already are); the result is NCHW
+// [B,C,H,W] as `fused.contiguous()` was. One pass instead of an upsampled map and a sum per
+// level: 4-6 ms of a 60 ms extraction at 640x480.
+torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H, int64_t W) {
+  const int64_t B = levels[0].size(0), C = levels[0].size(3);
+  std::vector<torch::Tensor> maps;
+  std::vector<LinearTaps> rows, cols;
+  for (const auto& l : levels) {
+    THROW_CHECK(l.size(0) == B && l.size(3) == C, "FuseLevelsCpu: level shapes disagree");
+    maps.push_back(l.contiguous());
+    rows.emplace_back(l.size(1), H);
+    cols.emplace_back(l.size(2), W);
+  }
+  auto out = torch::empty({B, C, H, W}, levels[0].options());
+  float* o = out.data_ptr<float>();
+  at::parallel_for(0, B * H, 4, [&](int64_t begin, int64_t end) {
+    std::vector<float> row(W * C);  // one output row, pixel-major
+    for (int64_t by = begin; by < end; ++by) {
+      const int64_t b = by / H, y = by % H;
+      for (size_t k = 0; k < maps.size(); ++k) {
+        const int64_t h = maps[k].size(1), w = maps[k].size(2);
+        const float* m = maps[k].data_ptr<float>() + b * h * w * C;
+        if (h == H && w == W) {
+          const float* src = m + y * W * C;
+          if (k == 0) {
+            std::copy(src, src + W * C, row.begin());
+          } else {
+            for (int64_t i = 0; i < W * C; ++i) row[i] += src[i];
+          }
+          continue;
+        }
+        const float wy1 = rows[k].w1[y], wy0 = 1.0f - wy1;
+        const float* r0 = m + rows[k].i0[y] * w * C;
+        const float* r1 = m + rows[k].i1[y] * w * C;
+        const LinearTaps& t = cols[k];
+        for (int64_t x = 0; x < W; ++x) {
+          const float wx1 = t.w1[x], wx0 = 1.0f - wx1;
+          const float *a = r0 + t.i0[x] * C, *bb = r0 + t.i1[x] * C;
+          const float *c = r1 + t.i0[x] * C, *d = r1 + t.i1[x] * C;
+          float* dst = row.data() + x * C;
+          for (int64_t j = 0; j < C; ++j) {
+            const float v = (a[j] * wx0 + bb[j] * wx1) * wy0 + (c[j] * wx0 + d[j] * wx1) * wy1;
+            dst[j] = k == 0 ? v : dst[j] + v;
+          }
+        }
+      }
+      for (int64_t j = 0; j < C; ++j) {  // transpose the row into the NCHW output
+        float* dst = o + ((b * C + j) * H + y) * W;
+        for (int64_t x = 0; x < W; ++x) dst[x] = row[x * C + j];
+      }
+    }
+  });
+  return out;
+}
 
 const float kMean[3] = {0.485f, 0.456f, 0.406f};
 const float kStd[3] = {0.229f, 0.224f, 0.225f};
@@ -120,6 +180,22 @@ DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01,
   // The whole fusion runs in channels-last layout: the encoder output already is
   // token-major, and mixing layouts made bilinear upsampling and the sums copy (3x slower).
   const auto cl = torch::MemoryFormat::ChannelsLast;
+  if (!torch::GradMode::is_enabled() && rgb01.device().is_cpu() &&
+      rgb01.scalar_type() == torch::kFloat) {
+    std::vector<torch::Tensor> levels;
+    for (int l = 0; l < bypass; ++l) levels.push_back(out.srcs[l].permute({0, 2, 3, 1}));
+    int64_t at = 0;
+    for (size_t l = 0; l < out.spatial_shapes.size(); ++l) {
+      const auto [h, w] = out.spatial_shapes[l];
+      out.level_start_index.push_back(at);
+      levels.push_back(out.encoder_out.narrow(1, at, h * w).reshape({B, h, w, d}));
+      at += h * w;
+    }
+    out.dense.descriptors = FuseLevelsCpu(levels, fine[0], fine[1]);
+    if (with_matchability)
+      out.dense.matchability = matchibility_head->forward(out.dense.descriptors);
+    return out;
+  }
   torch::Tensor fused;
   auto add = [&](const torch::Tensor& m) { fused = fused.defined() ? fused + upsample(m) : m; };
   for (int l = 0; l < bypass; ++l) add(out.srcs[l].contiguous(cl));
