@@ -132,7 +132,7 @@ TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
   const auto ops = RunCli("bench extract --procedural --width 128 --height 96 --repeats 1 "
                           "--methods traqpoint-t,orb --ops 4 --quiet");
   ASSERT_EQ(ops.code, 0) << ops.output;
-  const auto table = ops.output.find("one extraction ");
+  const auto table = ops.output.find("ms per extraction");
   ASSERT_NE(table, std::string::npos) << ops.output;
   EXPECT_NE(ops.output.find(" calls ", table), std::string::npos) << ops.output;
   EXPECT_LT(table, ops.output.find("orb  ")) << ops.output;  // under traqpoint-t's line

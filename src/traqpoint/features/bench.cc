@@ -85,9 +85,14 @@ std::vector<BenchLine> BenchExtract(const BenchExtractOptions& o) {
     if (o.ops > 0) {  // OpCounter sees the libtorch ops only; OpenCV baselines show none
       OpCounter counter(o.ops_by_shape);
       Timer t;
-      ex->Extract(images[0]);
-      line.ops_ms = t.Millis();
+      for (const cv::Mat& image : images) ex->Extract(image);
+      const double n_images = double(images.size());
+      line.ops_ms = t.Millis() / n_images;  // per extraction, averaged over the images
       line.ops = counter.Stats();
+      for (OpStat& r : line.ops) {
+        r.ms /= n_images;
+        r.flops /= n_images;
+      }
       if (int(line.ops.size()) > o.ops) line.ops.resize(o.ops);
     }
     out.push_back(line);
@@ -239,7 +244,9 @@ std::string FormatBenchExtract(const std::vector<BenchLine>& lines) {
     }
     s += buf;
     if (l.ops.empty()) continue;
-    std::snprintf(buf, sizeof(buf), "  one extraction %.1f ms; libtorch ops with the most time:\n",
+    std::snprintf(buf, sizeof(buf),
+                  "  one more pass over the images, %.1f ms per extraction; libtorch ops with the "
+                  "most time per extraction (calls: in all):\n",
                   l.ops_ms);
     s += buf;
     for (const OpStat& r : l.ops) {

@@ -20,7 +20,7 @@ struct BenchExtractOptions {
   std::vector<std::string> images;
   int max_photos = 8;
   bool procedural = false;  // force the demo's procedural image
-  int ops = 0;              // > 0: one more extraction per method with OpCounter, N rows
+  int ops = 0;              // > 0: one more pass over the images per method with OpCounter, N rows
   bool ops_by_shape = false;  // op rows per op and input shapes
   bool Check() const;
 };
@@ -29,8 +29,8 @@ struct BenchLine {
   std::string name;
   double median_ms = 0;
   double keypoints = 0;  // mean over the images
-  std::vector<OpStat> ops;  // the counted extraction's ops, most time first (options.ops)
-  double ops_ms = 0;        // that extraction's wall time
+  std::vector<OpStat> ops;  // the counted pass's ops per extraction, most time first (options.ops)
+  double ops_ms = 0;        // that pass's wall time per extraction
 };
 
 // Times every method on the same procedural image, each with options.max_keypoints.

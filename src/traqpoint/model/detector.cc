@@ -73,6 +73,56 @@ torch::Tensor SumUpsampledCpu(const torch::Tensor& fine, const std::vector<torch
   return out;
 }
 
+// head . relu(W . x) for every pixel of a channels-last map, C -> K -> 1 channels, compile-time
+// sizes. 16 pixels at a time are transposed to planes, so the products vectorise over pixels.
+template <int C, int K>
+__attribute__((target_clones("avx2", "default"))) void PointwiseHeadRange(
+    const float* in, const float* weight, const float* head, float* out, int64_t begin,
+    int64_t end) {
+  constexpr int kBlock = 16;
+  float plane[C][kBlock];
+  float sum[kBlock];
+  for (int64_t p0 = begin; p0 < end; p0 += kBlock) {
+    const int n = int(std::min<int64_t>(kBlock, end - p0));
+    for (int j = 0; j < kBlock; ++j)
+      for (int c = 0; c < C; ++c) plane[c][j] = j < n ? in[(p0 + j) * C + c] : 0.0f;
+    for (int j = 0; j < kBlock; ++j) sum[j] = 0.0f;
+    for (int k = 0; k < K; ++k) {
+      for (int j = 0; j < kBlock; ++j) {
+        float z = 0.0f;
+        for (int c = 0; c < C; ++c) z += weight[k * C + c] * plane[c][j];
+        sum[j] += head[k] * std::max(z, 0.0f);
+      }
+    }
+    std::copy(sum, sum + n, out + p0);
+  }
+}
+
+// conv2d(relu(conv1x1(x, weight)), head) without autograd for the channel counts of our
+// presets (false otherwise: the caller uses the ATen ops). oneDNN runs traqpoint-s's
+// full-resolution 4 -> 8 channel 1x1 conv at about 3 GFLOP/s (6 ms of a 55 ms extraction at
+// 640x480), a matrix product at 4 GFLOP/s.
+bool PointwiseHeadCpu(const torch::Tensor& x, const torch::Tensor& weight,
+                      const torch::Tensor& head, torch::Tensor* out) {
+  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  const int64_t K = weight.size(0);
+  using Range = void (*)(const float*, const float*, const float*, float*, int64_t, int64_t);
+  Range range = nullptr;
+  if (C == 4 && K == 8) range = &PointwiseHeadRange<4, 8>;
+  if (C == 8 && K == 8) range = &PointwiseHeadRange<8, 8>;
+  if (C == 8 && K == 16) range = &PointwiseHeadRange<8, 16>;
+  if (range == nullptr) return false;
+  const torch::Tensor px = x.permute({0, 2, 3, 1}).contiguous();  // free: x is channels-last
+  const torch::Tensor wc = weight.reshape({K, C}).contiguous();
+  const torch::Tensor wh = head.reshape({K}).contiguous();
+  *out = torch::empty({B, 1, H, W}, x.options().memory_format(torch::MemoryFormat::Contiguous));
+  const float *in = px.data_ptr<float>(), *a = wc.data_ptr<float>(), *hp = wh.data_ptr<float>();
+  float* o = out->data_ptr<float>();
+  at::parallel_for(0, B * H * W, 8192,
+                   [&](int64_t begin, int64_t end) { range(in, a, hp, o, begin, end); });
+  return true;
+}
+
 }  // namespace
 
 ConvBlockImpl::ConvBlockImpl(int in_ch, int out_ch) {
@@ -83,8 +133,9 @@ ConvBlockImpl::ConvBlockImpl(int in_ch, int out_ch) {
 }
 
 torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
-  auto y = torch::relu(ConvBn(x, conv1, bn1));
-  return torch::relu(ConvBn(y, conv2, bn2));
+  // ReLUs in place: conv and BatchNorm backward do not need their outputs.
+  auto y = ConvBn(x, conv1, bn1).relu_();
+  return ConvBn(y, conv2, bn2).relu_();
 }
 
 ResBlockImpl::ResBlockImpl(int in_ch, int out_ch) {
@@ -96,9 +147,9 @@ ResBlockImpl::ResBlockImpl(int in_ch, int out_ch) {
 }
 
 torch::Tensor ResBlockImpl::forward(const torch::Tensor& x) {
-  auto y = torch::relu(ConvBn(x, conv1, bn1));
+  auto y = ConvBn(x, conv1, bn1).relu_();
   y = ConvBn(y, conv2, bn2);
-  return torch::relu(y + downsample(x));
+  return (y + downsample(x)).relu_();
 }
 
 DetectorImpl::DetectorImpl(const DetectorConfig& cfg) {
@@ -135,10 +186,18 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   // sum_k up(W_k * f_k), because bilinear upsampling is linear: applying each slice of the
   // head before upsampling moves 1 instead of head_dim channels at full resolution.
   auto wk = policy_head->weight.chunk(4, 1);
-  auto s1 = torch::conv2d(torch::relu(conv1(x1)), wk[0]);
-  auto s2 = torch::conv2d(torch::relu(conv2(x2)), wk[1]);
-  auto s3 = torch::conv2d(torch::relu(conv3(x3)), wk[2]);
-  auto s4 = torch::conv2d(torch::relu(conv4(x4)), wk[3]);
+  torch::Tensor s1;
+  if (!torch::GradMode::is_enabled() && x1.device().is_cpu() &&
+      x1.scalar_type() == torch::kFloat && !conv1->bias.defined() &&
+      x1.is_contiguous(torch::MemoryFormat::ChannelsLast) &&
+      PointwiseHeadCpu(x1, conv1->weight, wk[0], &s1)) {
+    // s1 computed by the kernel (traqpoint-s's 4 -> 8 channels)
+  } else {
+    s1 = torch::conv2d(conv1(x1).relu_(), wk[0]);
+  }
+  auto s2 = torch::conv2d(conv2(x2).relu_(), wk[1]);
+  auto s3 = torch::conv2d(conv3(x3).relu_(), wk[2]);
+  auto s4 = torch::conv2d(conv4(x4).relu_(), wk[3]);
   if (!torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat)
     return SumUpsampledCpu(s1, {s2, s3, s4});
   return (s1 + Upsample(s2, h, w) + Upsample(s3, h, w) + Upsample(s4, h, w)).contiguous();

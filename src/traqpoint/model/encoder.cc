@@ -6,6 +6,10 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <mutex>
+#include <string>
+#include <tuple>
 
 #include "traqpoint/model/modules.h"
 #include "traqpoint/util/check.h"
@@ -33,6 +37,31 @@ torch::Tensor SinePositionEncoding(int64_t h, int64_t w, int d_model,
   auto py = enc(y).view({h, 1, npf}).expand({h, w, npf});
   auto px = enc(x).view({1, w, npf}).expand({h, w, npf});
   return torch::cat({py, px}, 2).permute({2, 0, 1}).unsqueeze(0).contiguous().to(opts);
+}
+
+torch::Tensor CachedSinePositionEncoding(int64_t h, int64_t w, int d_model,
+                                         const torch::TensorOptions& opts) {
+  // A few dozen small ops per level and forward (about 2 ms of an extraction) for a constant
+  // of (h, w, d_model, dtype, device): computed once. Bounded: cleared past 64 entries.
+  static std::mutex mutex;
+  static std::map<std::tuple<int64_t, int64_t, int, int, std::string>, torch::Tensor> cache;
+  const auto key = std::make_tuple(h, w, d_model, int(c10::typeMetaToScalarType(opts.dtype())),
+                                   opts.device().str());
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    const auto it = cache.find(key);
+    if (it != cache.end()) return it->second;
+  }
+  torch::Tensor pos;
+  {
+    c10::InferenceMode off(false);  // a normal tensor, usable in training as well
+    torch::NoGradGuard no_grad;
+    pos = SinePositionEncoding(h, w, d_model, opts);
+  }
+  std::lock_guard<std::mutex> lock(mutex);
+  if (cache.size() >= 64) cache.clear();
+  cache.emplace(key, pos);
+  return pos;
 }
 
 torch::Tensor EncoderReferencePoints(const Shapes& shapes, const torch::TensorOptions& opts) {

@@ -116,6 +116,23 @@ TEST(PositionEncoding, MatchesDeformableDetrSine) {
   EXPECT_NEAR(pos[0][129][2][3].item<float>(), -1.0, 1e-5);
 }
 
+TEST(PositionEncoding, CachedIsComputedOnceAndUsableOutsideInferenceMode) {
+  torch::Tensor first;
+  {
+    c10::InferenceMode inference;  // as extraction creates it
+    first = CachedSinePositionEncoding(6, 9, 32, torch::kFloat32);
+  }
+  EXPECT_FALSE(first.is_inference());
+  EXPECT_TRUE(torch::equal(first, SinePositionEncoding(6, 9, 32, torch::kFloat32)));
+  const auto again = CachedSinePositionEncoding(6, 9, 32, torch::kFloat32);
+  EXPECT_EQ(again.data_ptr(), first.data_ptr());  // the same tensor, not recomputed
+  EXPECT_NE(CachedSinePositionEncoding(6, 9, 64, torch::kFloat32).size(1), first.size(1));
+  // A training forward may add it to a tensor that requires grad.
+  auto x = torch::rand({1, 32, 6, 9}, torch::requires_grad());
+  (x + again).sum().backward();
+  EXPECT_TRUE(x.grad().defined());
+}
+
 TEST(DeformableAttention, SamplesAtPixelCentresAndOffsets) {
   torch::NoGradGuard no_grad;
   // One level, one head, one point: with zero offsets each query samples its own pixel.

@@ -175,6 +175,9 @@ TORCH_MODULE(DeformableTransformer);
 // Sine position encoding (normalised, Deformable-DETR style) for a [H,W] map: [1,d,H,W].
 torch::Tensor SinePositionEncoding(int64_t h, int64_t w, int d_model,
                                    const torch::TensorOptions& opts);
+// The same, computed once per (h, w, d_model, dtype, device) and shared (never modify it).
+torch::Tensor CachedSinePositionEncoding(int64_t h, int64_t w, int d_model,
+                                         const torch::TensorOptions& opts);
 
 // Reference points ((i+0.5)/W_l, (j+0.5)/H_l) of every level, repeated per level: [1,Len,L,2].
 torch::Tensor EncoderReferencePoints(const std::vector<std::pair<int64_t, int64_t>>& shapes,

@@ -165,7 +165,7 @@ DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01,
   std::vector<torch::Tensor> attended(out.srcs.begin() + bypass, out.srcs.end());
   for (const auto& s : attended) {
     out.spatial_shapes.emplace_back(s.size(2), s.size(3));
-    out.pos.push_back(SinePositionEncoding(s.size(2), s.size(3), cfg_.encoder.d_model,
+    out.pos.push_back(CachedSinePositionEncoding(s.size(2), s.size(3), cfg_.encoder.d_model,
                                            s.options()));
   }
   out.encoder_out = transformer(attended, out.pos);
