@@ -225,7 +225,8 @@ TEST(ModelInfo, CountsTheForwardsFlopsAgainstTheMatrixProduct) {
   for (size_t p = r.output.find("\n  aten::", table); p != std::string::npos;
        p = r.output.find("\n  aten::", p + 1)) {
     ++rows;
-    EXPECT_EQ(r.output[r.output.find(' ', p + 3) + 1], '[') << r.output;
+    const std::string line = r.output.substr(p + 1, r.output.find('\n', p + 1) - p - 1);
+    EXPECT_NE(line.find(" ["), std::string::npos) << line;  // e.g. "aten::conv2d [1,3,64,96] ..."
   }
   for (size_t p = r.output.find("\n  traqpoint::", table); p != std::string::npos;
        p = r.output.find("\n  traqpoint::", p + 1))

@@ -451,9 +451,15 @@ torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
     norm_v.push_back(float(w));
     norm_v.push_back(float(h));
   }
-  auto normalizer = torch::tensor(norm_v, query.options()).view({1, 1, 1, L, 1, 2});
-  auto loc = reference_points.view({reference_points.size(0), Lq, 1, L, 1, 2}) +
-             offsets / normalizer;
+  // offsets / (w_l, h_l) with the divisor laid out over the whole contiguous (level, point,
+  // xy) row: the same divisions as broadcasting a [1,1,1,L,1,2] divisor, but a 2-d
+  // broadcast that TensorIterator vectorises (the 6-d one took 2 ms per extraction).
+  auto normalizer = torch::tensor(norm_v, query.options())
+                        .view({L, 1, 2})
+                        .expand({L, P, 2})
+                        .reshape({1, L * P * 2});
+  auto scaled = (offsets.reshape({B * Lq * M, L * P * 2}) / normalizer).view({B, Lq, M, L, P, 2});
+  auto loc = reference_points.view({reference_points.size(0), Lq, 1, L, 1, 2}) + scaled;
   const auto out = use_grid_sample_ ? MSDeformAttnCoreGridSample(value, shapes, loc, weights)
                                     : MSDeformAttnCore(value, shapes, loc, weights);
   return output_proj(out);

@@ -239,8 +239,17 @@ TEST(Runtime, SetNumThreads) {
   EXPECT_EQ(NumThreads(), HardwareThreads());
 }
 
-TEST(Runtime, ReuseFreedMemoryKeepsLargeBlocksInTheHeap) {
+// AddressSanitizer replaces malloc (gcc defines the first macro, clang has the feature).
 #if defined(__SANITIZE_ADDRESS__)
+#define TRAQPOINT_TEST_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define TRAQPOINT_TEST_ASAN 1
+#endif
+#endif
+
+TEST(Runtime, ReuseFreedMemoryKeepsLargeBlocksInTheHeap) {
+#if defined(TRAQPOINT_TEST_ASAN)
   GTEST_SKIP() << "AddressSanitizer replaces malloc";
 #else
   ASSERT_EQ(setenv("TRAQPOINT_MALLOC", "system", 1), 0);
