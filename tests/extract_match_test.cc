@@ -211,27 +211,31 @@ TEST(ModelInfo, ImageReportsTheLogitRangeAndKeypointCount) {
 }
 
 TEST(ModelInfo, CountsTheForwardsFlopsAgainstTheMatrixProduct) {
-  const auto r = RunCli("model-info --model traqpoint-t --size 96x64 --runs 1 --ops 3 "
+  const auto r = RunCli("model-info --model traqpoint-t --size 96x64 --runs 1 --ops 500 "
                         "--gemm 64 --ops-by-shape");
   ASSERT_EQ(r.code, 0) << r.output;
   const auto at = r.output.find("arithmetic: ");
   ASSERT_NE(at, std::string::npos) << r.output;
   EXPECT_GT(std::stod(r.output.substr(at + 12)), 0.0) << r.output;  // GFLOP per forward
   EXPECT_TRUE(Contains(r.output, "torch::mm 64x64x64 in this run: ")) << r.output;
-  // Three op rows, each naming its input shapes.
+  // By shape: the stem's convolution of the 96x64 input has its own row, and so does the
+  // deformable attention; tensor lists (cat) show as {...}.
   const auto table = r.output.find("ops with the most time");
   ASSERT_NE(table, std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("aten::conv2d [1,3,64,96]", table), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("traqpoint::ms_deform_attn [", table), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("aten::cat {[", table), std::string::npos) << r.output;
+  // --ops N limits the rows.
+  const auto few = RunCli("model-info --model traqpoint-t --size 96x64 --runs 1 --ops 2");
+  ASSERT_EQ(few.code, 0) << few.output;
+  const auto t2 = few.output.find("GFLOP/s\n", few.output.find("ops with the most time"));
+  ASSERT_NE(t2, std::string::npos) << few.output;
+  const auto end = few.output.find("memory:", t2);
   int rows = 0;
-  for (size_t p = r.output.find("\n  aten::", table); p != std::string::npos;
-       p = r.output.find("\n  aten::", p + 1)) {
+  for (size_t p = few.output.find("\n  ", t2); p != std::string::npos && p < end;
+       p = few.output.find("\n  ", p + 1))
     ++rows;
-    const std::string line = r.output.substr(p + 1, r.output.find('\n', p + 1) - p - 1);
-    EXPECT_NE(line.find(" ["), std::string::npos) << line;  // e.g. "aten::conv2d [1,3,64,96] ..."
-  }
-  for (size_t p = r.output.find("\n  traqpoint::", table); p != std::string::npos;
-       p = r.output.find("\n  traqpoint::", p + 1))
-    ++rows;
-  EXPECT_EQ(rows, 3) << r.output;
+  EXPECT_EQ(rows, 2) << few.output;
   EXPECT_NE(RunCli("model-info --model traqpoint-t --runs 1 --ops -1").code, 0);
 }
 

@@ -101,12 +101,20 @@ std::unique_ptr<at::ObserverContext> OnStart(const at::RecordFunction& fn) {
   ctx->name = fn.name();
   ctx->flops = CountFlops(fn, ctx->name);
   if (s->by_shape) {
+    const auto shape = [](const at::Tensor& t) {
+      std::string out = "[";
+      const auto sizes = t.sizes();
+      for (size_t i = 0; i < sizes.size(); ++i) out += (i ? "," : "") + std::to_string(sizes[i]);
+      return out + "]";
+    };
     for (const auto& v : fn.inputs()) {
-      if (!v.isTensor()) continue;
-      ctx->name += " [";
-      const auto sizes = v.toTensor().sizes();
-      for (size_t i = 0; i < sizes.size(); ++i) ctx->name += (i ? "," : "") + std::to_string(sizes[i]);
-      ctx->name += "]";
+      if (v.isTensor()) {
+        ctx->name += " " + shape(v.toTensor());
+      } else if (v.isTensorList()) {  // cat, stack: {[..][..]}
+        ctx->name += " {";
+        for (const at::Tensor& t : v.toTensorVector()) ctx->name += shape(t);
+        ctx->name += "}";
+      }
     }
   }
   ctx->start = Clock::now();

@@ -28,7 +28,8 @@ struct OpStat {
 class OpCounter {
  public:
   // Starts counting on this thread. by_shape: one row per op and input shapes
-  // ("aten::matmul [1,30,40,512] [512,2048]") instead of one per op.
+  // ("aten::matmul [1,30,40,512] [512,2048]", tensor lists as "aten::cat {[2,3][2,3]}")
+  // instead of one per op.
   explicit OpCounter(bool by_shape = false);
   ~OpCounter();  // stops
   OpCounter(const OpCounter&) = delete;
