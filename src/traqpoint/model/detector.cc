@@ -34,45 +34,6 @@ torch::Tensor ConvBn(const torch::Tensor& x, nn::Conv2d& conv, nn::BatchNorm2d& 
   auto b = bn->bias - bn->running_mean * scale;
   return torch::conv2d(x, w, b, conv->options.stride(), 1);
 }
-// fine + up(coarse[0]) + up(coarse[1]) + ... for 1-channel float maps on the CPU, in one pass
-// over the full-resolution output instead of one upsampled map and one sum per level (three
-// 640x480 upsamplings took 6-7 ms of a 70 ms extraction). Inference only: no autograd.
-torch::Tensor SumUpsampledCpu(const torch::Tensor& fine, const std::vector<torch::Tensor>& coarse) {
-  const int64_t B = fine.size(0), H = fine.size(2), W = fine.size(3);
-  const torch::Tensor f = fine.contiguous();  // 1 channel: channels-last is already this layout
-  std::vector<torch::Tensor> maps;
-  std::vector<LinearTaps> rows, cols;
-  for (const auto& c : coarse) {
-    maps.push_back(c.contiguous());
-    rows.emplace_back(c.size(2), H);
-    cols.emplace_back(c.size(3), W);
-  }
-  auto out = torch::empty({B, 1, H, W}, fine.options().memory_format(torch::MemoryFormat::Contiguous));
-  float* o = out.data_ptr<float>();
-  const float* fp = f.data_ptr<float>();
-  at::parallel_for(0, B * H, 16, [&](int64_t begin, int64_t end) {
-    for (int64_t by = begin; by < end; ++by) {
-      const int64_t b = by / H, y = by % H;
-      float* orow = o + by * W;
-      std::copy(fp + by * W, fp + (by + 1) * W, orow);
-      for (size_t k = 0; k < maps.size(); ++k) {
-        const int64_t h = maps[k].size(2), w = maps[k].size(3);
-        const float* m = maps[k].data_ptr<float>() + b * h * w;
-        const float wy1 = rows[k].w1[y], wy0 = 1.0f - wy1;
-        const float* r0 = m + rows[k].i0[y] * w;
-        const float* r1 = m + rows[k].i1[y] * w;
-        const LinearTaps& c = cols[k];
-        for (int64_t x = 0; x < W; ++x) {
-          const float wx1 = c.w1[x], wx0 = 1.0f - wx1;
-          orow[x] += (r0[c.i0[x]] * wx0 + r0[c.i1[x]] * wx1) * wy0 +
-                     (r1[c.i0[x]] * wx0 + r1[c.i1[x]] * wx1) * wy1;
-        }
-      }
-    }
-  });
-  return out;
-}
-
 // head . relu(W . x) for every pixel of a channels-last map, C -> K -> 1 channels, compile-time
 // sizes. 16 pixels at a time are transposed to planes, so the products vectorise over pixels.
 template <int C, int K>
@@ -199,7 +160,9 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   auto s3 = torch::conv2d(conv3(x3).relu_(), wk[2]);
   auto s4 = torch::conv2d(conv4(x4).relu_(), wk[3]);
   if (!torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat)
-    return SumUpsampledCpu(s1, {s2, s3, s4});
+    return FuseLevelsCpu({s1.permute({0, 2, 3, 1}), s2.permute({0, 2, 3, 1}),
+                          s3.permute({0, 2, 3, 1}), s4.permute({0, 2, 3, 1})},
+                         h, w);  // 1 channel: pixel-major is the NCHW layout
   return (s1 + Upsample(s2, h, w) + Upsample(s3, h, w) + Upsample(s4, h, w)).contiguous();
 }
 

@@ -253,7 +253,7 @@ TEST(DeformableAttention, FusedForwardIsBitExactForEveryHeadSize) {
 }
 
 // Without autograd on the CPU, the descriptor fusion (FuseLevelsCpu) and the detector's
-// upsample-and-sum (SumUpsampledCpu) run in one pass each; with autograd the ATen ops do.
+// upsample-and-sum (FuseLevelsCpu with 1 channel) run in one pass each; with autograd the ATen ops do.
 // Both paths give the same maps, for a preset with a bypassed level (traqpoint-s) and one
 // without (traqpoint-t).
 TEST(TraqPoint, InferenceKernelsEqualTheAutogradPath) {

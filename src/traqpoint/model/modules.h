@@ -234,4 +234,12 @@ struct LinearTaps {  // used by the CPU inference kernels of the detector and th
 };
 
 
+// Inference on the CPU (float, no autograd): sum_l up(levels[l]) at H x W, each up()
+// bilinear with align_corners=True (the identity for a level already H x W), added in level
+// order as the ATen path (upsample, then +) does. Levels are pixel-major [B,h,w,C]; the
+// result is NCHW [B,C,H,W]. One pass instead of an upsampled map and a sum per level: the
+// descriptor fusion (C = d_model, 4-6 ms of a 60 ms extraction at 640x480) and the
+// detector's per-scale score maps (C = 1, 6-7 ms).
+torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H, int64_t W);
+
 }  // namespace traqpoint

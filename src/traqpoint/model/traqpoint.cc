@@ -28,12 +28,11 @@ class BasicLayerImpl : public nn::Module {
 };
 TORCH_MODULE(BasicLayer);
 
-// The descriptor fusion at inference on the CPU: sum_l up(level_l) at the finest level's
-// size (H x W), each up() bilinear with align_corners=True (identity at H x W), summed in
-// level order as the autograd path does. Levels are pixel-major [B,h,w,C] (the channels-last
-// bypass projection and the token-major encoder output already are); the result is NCHW
-// [B,C,H,W] as `fused.contiguous()` was. One pass instead of an upsampled map and a sum per
-// level: 4-6 ms of a 60 ms extraction at 640x480.
+const float kMean[3] = {0.485f, 0.456f, 0.406f};
+const float kStd[3] = {0.229f, 0.224f, 0.225f};
+
+}  // namespace
+
 torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H, int64_t W) {
   const int64_t B = levels[0].size(0), C = levels[0].size(3);
   std::vector<torch::Tensor> maps;
@@ -86,10 +85,6 @@ torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H,
   return out;
 }
 
-const float kMean[3] = {0.485f, 0.456f, 0.406f};
-const float kStd[3] = {0.229f, 0.224f, 0.225f};
-
-}  // namespace
 
 void CheckModelInput(const torch::Tensor& rgb01) {
   THROW_CHECK(rgb01.defined(), "model input is undefined");
@@ -180,31 +175,26 @@ DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01,
   // The whole fusion runs in channels-last layout: the encoder output already is
   // token-major, and mixing layouts made bilinear upsampling and the sums copy (3x slower).
   const auto cl = torch::MemoryFormat::ChannelsLast;
+  std::vector<torch::Tensor> levels;  // pixel-major [B,h,w,d], bypassed levels first
+  for (int l = 0; l < bypass; ++l) levels.push_back(out.srcs[l].permute({0, 2, 3, 1}));
+  int64_t start = 0;
+  for (size_t l = 0; l < out.spatial_shapes.size(); ++l) {
+    const auto [h, w] = out.spatial_shapes[l];
+    out.level_start_index.push_back(start);
+    levels.push_back(out.encoder_out.narrow(1, start, h * w).reshape({B, h, w, d}));
+    start += h * w;
+  }
   if (!torch::GradMode::is_enabled() && rgb01.device().is_cpu() &&
       rgb01.scalar_type() == torch::kFloat) {
-    std::vector<torch::Tensor> levels;
-    for (int l = 0; l < bypass; ++l) levels.push_back(out.srcs[l].permute({0, 2, 3, 1}));
-    int64_t at = 0;
-    for (size_t l = 0; l < out.spatial_shapes.size(); ++l) {
-      const auto [h, w] = out.spatial_shapes[l];
-      out.level_start_index.push_back(at);
-      levels.push_back(out.encoder_out.narrow(1, at, h * w).reshape({B, h, w, d}));
-      at += h * w;
-    }
     out.dense.descriptors = FuseLevelsCpu(levels, fine[0], fine[1]);
     if (with_matchability)
       out.dense.matchability = matchibility_head->forward(out.dense.descriptors);
     return out;
   }
   torch::Tensor fused;
-  auto add = [&](const torch::Tensor& m) { fused = fused.defined() ? fused + upsample(m) : m; };
-  for (int l = 0; l < bypass; ++l) add(out.srcs[l].contiguous(cl));
-  int64_t start = 0;
-  for (size_t l = 0; l < out.spatial_shapes.size(); ++l) {
-    const auto [h, w] = out.spatial_shapes[l];
-    out.level_start_index.push_back(start);
-    add(out.encoder_out.narrow(1, start, h * w).reshape({B, h, w, d}).permute({0, 3, 1, 2}));
-    start += h * w;
+  for (const auto& level : levels) {
+    const torch::Tensor m = level.permute({0, 3, 1, 2}).contiguous(cl);
+    fused = fused.defined() ? fused + upsample(m) : m;
   }
   out.dense.descriptors = fused.contiguous();
   if (with_matchability)
