@@ -8,8 +8,8 @@ namespace traqpoint {
 namespace nn = torch::nn;
 
 namespace {
-// Forward: the fused exact GELU (3x faster than erf written out; erf is scalar in this
-// build). Backward: the derivative written out with erf, correct for any gradient layout.
+// The fused exact GELU both ways (erf is scalar in this build, so the formula written out
+// costs 3x more). Its backward kernel is given a contiguous gradient, the layout it handles.
 struct GeluFunction : public torch::autograd::Function<GeluFunction> {
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x) {
     ctx->save_for_backward({x});
@@ -18,9 +18,7 @@ struct GeluFunction : public torch::autograd::Function<GeluFunction> {
   static torch::autograd::tensor_list backward(torch::autograd::AutogradContext* ctx,
                                                torch::autograd::tensor_list grads) {
     const auto x = ctx->get_saved_variables()[0];
-    const auto cdf = 0.5 * (1.0 + torch::erf(x * M_SQRT1_2));
-    const auto pdf = torch::exp(-0.5 * x * x) * (0.5 * M_2_SQRTPI * M_SQRT1_2);
-    return {grads[0] * (cdf + x * pdf)};
+    return {torch::gelu_backward(grads[0].contiguous(), x.contiguous())};
   }
 };
 }  // namespace
@@ -53,7 +51,7 @@ ConvNeXtBlockImpl::ConvNeXtBlockImpl(int dim, float layer_scale_init) {
 
 torch::Tensor ConvNeXtBlockImpl::forward(const torch::Tensor& x) {
   auto y = dwconv(x).permute({0, 2, 3, 1});  // NHWC
-  y = pwconv2(GeluErf(pwconv1(norm(y))));
+  y = LinearRows(pwconv2, GeluErf(LinearRows(pwconv1, norm(y))));
   y = y * gamma;
   return x + y.permute({0, 3, 1, 2});
 }

@@ -1,5 +1,6 @@
 // Multi-scale deformable transformer encoder (Deformable-DETR, grid_sample formulation),
 // sine position encoding and reference points.
+#include <ATen/CPUGeneratorImpl.h>
 #include <ATen/Parallel.h>
 #include <ATen/record_function.h>
 
@@ -380,6 +381,48 @@ class DeformAttnFunction : public torch::autograd::Function<DeformAttnFunction> 
   }
 };
 
+// torch::dropout on CPU draws its mask with bernoulli_ (one 64-bit draw per element, in
+// element order, from the default generator), divides it by 1 - p and multiplies: three
+// passes, and bernoulli_'s serial loop alone costs about 15 ns per element. This draws the
+// same numbers from the same generator state in one pass, so the masks, the outputs and the
+// generator state afterwards are the ones torch::dropout gives (test: Dropout.*).
+struct DropoutFunction : public torch::autograd::Function<DropoutFunction> {
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x,
+                               double p) {
+    const auto xc = x.contiguous();
+    auto noise = torch::empty_like(xc);
+    auto out = torch::empty_like(xc);
+    // The kept value as dropout computes it: a mask of ones divided by 1 - p.
+    const double keep = 1.0 - p;
+    AT_DISPATCH_FLOATING_TYPES(xc.scalar_type(), "traqpoint_dropout", [&] {
+      const scalar_t scale = torch::ones({1}, xc.options()).div_(keep).item<scalar_t>();
+      const scalar_t* in = xc.data_ptr<scalar_t>();
+      scalar_t* nz = noise.data_ptr<scalar_t>();
+      scalar_t* o = out.data_ptr<scalar_t>();
+      const int64_t n = xc.numel();
+      auto* gen = at::check_generator<at::CPUGeneratorImpl>(at::detail::getDefaultCPUGenerator());
+      std::lock_guard<std::mutex> lock(gen->mutex_);
+      at::mt19937 engine = gen->engine();  // a local copy: its draws inline
+      constexpr uint64_t kMask = (uint64_t(1) << 53) - 1;
+      constexpr double kUnit = 1.0 / double(uint64_t(1) << 53);
+      for (int64_t i = 0; i < n; ++i) {
+        const uint64_t hi = engine(), lo = engine();
+        const double u = double(((hi << 32) | lo) & kMask) * kUnit;
+        nz[i] = u < keep ? scale : scalar_t(0);
+        o[i] = in[i] * nz[i];
+      }
+      gen->set_engine(engine);
+    });
+    ctx->save_for_backward({noise});
+    return out;
+  }
+  static torch::autograd::tensor_list backward(torch::autograd::AutogradContext* ctx,
+                                               torch::autograd::tensor_list grads) {
+    const auto noise = ctx->get_saved_variables()[0];
+    return {grads[0] * noise, torch::Tensor()};
+  }
+};
+
 }  // namespace
 
 torch::Tensor MSDeformAttnCoreFused(const torch::Tensor& value, const Shapes& shapes,
@@ -442,10 +485,10 @@ torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
   const int64_t B = query.size(0), Lq = query.size(1), Lin = value_in.size(1);
   const int64_t M = n_heads_, L = n_levels_, P = n_points_, D = d_model_ / n_heads_;
   THROW_CHECK_EQ(int64_t(shapes.size()), L);
-  auto value = value_proj(value_in).view({B, Lin, M, D});
-  auto offsets = sampling_offsets(query).view({B, Lq, M, L, P, 2});
-  auto weights =
-      torch::softmax(attention_weights(query).view({B, Lq, M, L * P}), -1).view({B, Lq, M, L, P});
+  auto value = LinearRows(value_proj, value_in).view({B, Lin, M, D});
+  auto offsets = LinearRows(sampling_offsets, query).view({B, Lq, M, L, P, 2});
+  auto weights = torch::softmax(LinearRows(attention_weights, query).view({B, Lq, M, L * P}), -1)
+                     .view({B, Lq, M, L, P});
   std::vector<float> norm_v;
   for (const auto& [h, w] : shapes) {
     norm_v.push_back(float(w));
@@ -462,18 +505,24 @@ torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
   auto loc = reference_points.view({reference_points.size(0), Lq, 1, L, 1, 2}) + scaled;
   const auto out = use_grid_sample_ ? MSDeformAttnCoreGridSample(value, shapes, loc, weights)
                                     : MSDeformAttnCore(value, shapes, loc, weights);
-  return output_proj(out);
+  return LinearRows(output_proj, out);
+}
+
+torch::Tensor Dropout(const torch::Tensor& x, double p, bool training) {
+  if (!training || p == 0) return x;
+  THROW_CHECK(p > 0 && p < 1, "dropout probability ", p, " is not in [0, 1)");
+  if (x.device().is_cpu() && x.is_floating_point() && x.numel() > 0)
+    return DropoutFunction::apply(x, p);
+  return torch::dropout(x, p, true);
 }
 
 EncoderLayerImpl::EncoderLayerImpl(const EncoderConfig& cfg) {
   self_attn = register_module(
       "self_attn", MSDeformAttn(cfg.d_model, cfg.num_levels, cfg.num_heads, cfg.num_points));
-  dropout1 = register_module("dropout1", nn::Dropout(cfg.dropout));
+  dropout = cfg.dropout;
   norm1 = register_module("norm1", nn::LayerNorm(nn::LayerNormOptions({cfg.d_model})));
   linear1 = register_module("linear1", nn::Linear(cfg.d_model, cfg.ffn_dim));
-  dropout2 = register_module("dropout2", nn::Dropout(cfg.dropout));
   linear2 = register_module("linear2", nn::Linear(cfg.ffn_dim, cfg.d_model));
-  dropout3 = register_module("dropout3", nn::Dropout(cfg.dropout));
   norm2 = register_module("norm2", nn::LayerNorm(nn::LayerNormOptions({cfg.d_model})));
 }
 
@@ -481,10 +530,11 @@ torch::Tensor EncoderLayerImpl::forward(const torch::Tensor& src, const torch::T
                                         const torch::Tensor& reference_points,
                                         const Shapes& shapes) {
   // Post-norm: attention on (src + pos) queries over src values, then a ReLU FFN.
-  auto x = norm1(src + dropout1(self_attn(src + pos, reference_points, src, shapes)));
+  const bool tr = is_training();
+  auto x = norm1(src + Dropout(self_attn(src + pos, reference_points, src, shapes), dropout, tr));
   // In place: the FFN activation is the largest tensor of the encoder (tokens x ffn_dim).
-  auto y = linear2(dropout2(linear1(x).relu_()));
-  return norm2(x + dropout3(y));
+  auto y = LinearRows(linear2, Dropout(LinearRows(linear1, x).relu_(), dropout, tr));
+  return norm2(x + Dropout(y, dropout, tr));
 }
 
 EncoderImpl::EncoderImpl(const EncoderConfig& cfg) {

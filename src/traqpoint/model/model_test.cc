@@ -102,6 +102,40 @@ TEST(Gelu, GradientMatchesFiniteDifferencesOnNonContiguousInput) {
   EXPECT_LT((GeluErf(v) - torch::gelu(v)).abs().max().item<float>(), 1e-6);
 }
 
+// The fused dropout draws what torch::dropout draws: same outputs, same gradients and the
+// same generator state afterwards, for contiguous and transposed inputs, float and double.
+TEST(Dropout, EqualsTorchDropoutDrawForDraw) {
+  for (const auto dtype : {torch::kFloat32, torch::kFloat64}) {
+    for (const double p : {0.1, 0.5}) {
+      for (const bool transposed : {false, true}) {
+        torch::manual_seed(11);
+        auto x = torch::randn({37, 129}, dtype);
+        if (transposed) x = x.t();
+        auto w = torch::randn(x.sizes(), dtype);
+        auto xa = x.detach().requires_grad_(true), xb = x.detach().requires_grad_(true);
+        torch::manual_seed(5);
+        const auto ya = torch::dropout(xa, p, true);
+        const auto after_a = torch::randint(1 << 30, {4}, torch::kInt64);
+        torch::manual_seed(5);
+        const auto yb = Dropout(xb, p, true);
+        const auto after_b = torch::randint(1 << 30, {4}, torch::kInt64);
+        EXPECT_TRUE(torch::equal(ya, yb)) << "p " << p << " transposed " << transposed;
+        EXPECT_TRUE(torch::equal(after_a, after_b)) << "generator state differs afterwards";
+        (ya * w).sum().backward();
+        (yb * w).sum().backward();
+        EXPECT_TRUE(torch::equal(xa.grad(), xb.grad()));
+        const double kept = (yb != 0).to(torch::kFloat64).mean().item<double>();
+        EXPECT_NEAR(kept, 1 - p, 0.05);
+      }
+    }
+  }
+  // Evaluation mode and p = 0 pass the input through; p = 1 is refused.
+  auto x = torch::randn({8});
+  EXPECT_TRUE(Dropout(x, 0.3, false).is_same(x));
+  EXPECT_TRUE(Dropout(x, 0.0, true).is_same(x));
+  EXPECT_THROW(Dropout(x, 1.0, true), Error);
+}
+
 TEST(PositionEncoding, MatchesDeformableDetrSine) {
   auto pos = SinePositionEncoding(5, 7, 256, torch::kFloat32);
   ASSERT_EQ(pos.sizes(), (std::vector<int64_t>{1, 256, 5, 7}));

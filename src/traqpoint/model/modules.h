@@ -14,8 +14,22 @@
 
 namespace traqpoint {
 
-// Exact GELU written with erf. libtorch 1.13's fused GELU backward is wrong for
-// non-contiguous incoming gradients (DESIGN.md section 6), so the fused op is avoided.
+// Exact GELU. libtorch 1.13's fused GELU backward is wrong for non-contiguous incoming
+// gradients (DESIGN.md section 6), so this one hands it contiguous ones.
+// A Linear over the last dimension of a contiguous N-d tensor as one addmm on its rows:
+// libtorch 1.13 runs N-d inputs (N > 2) as matmul and then a separate pass adding the bias.
+inline torch::Tensor LinearRows(torch::nn::Linear& l, const torch::Tensor& x) {
+  if (x.dim() <= 2 || !x.is_contiguous() || !l->bias.defined()) return l(x);
+  auto sizes = x.sizes().vec();
+  const int64_t k = sizes.back();
+  sizes.back() = l->weight.size(0);
+  return torch::addmm(l->bias, x.view({-1, k}), l->weight.t()).view(sizes);
+}
+
+// torch::dropout(x, p, training), the same masks drawn from the same generator (CPU: one
+// fused pass instead of bernoulli_, div_ and mul).
+torch::Tensor Dropout(const torch::Tensor& x, double p, bool training);
+
 torch::Tensor GeluErf(const torch::Tensor& x);
 
 // LayerNorm over the channel dimension of an NCHW tensor (ConvNeXt "channels_first").
@@ -147,7 +161,7 @@ class EncoderLayerImpl : public torch::nn::Module {
   MSDeformAttn self_attn{nullptr};
   torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
   torch::nn::Linear linear1{nullptr}, linear2{nullptr};
-  torch::nn::Dropout dropout1{nullptr}, dropout2{nullptr}, dropout3{nullptr};
+  double dropout = 0;  // after the attention, inside the FFN and after it (no parameters)
 };
 TORCH_MODULE(EncoderLayer);
 
