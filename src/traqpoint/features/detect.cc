@@ -59,7 +59,7 @@ void CheckMap(const torch::Tensor& map, const char* what) {
 
 }  // namespace
 
-torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds) {
+torch::Tensor SimpleNmsTensors(const torch::Tensor& scores, int radius, int rounds) {
   CheckMap(scores, "SimpleNms: scores");
   THROW_CHECK_EQ(scores.size(1), 1);
   const torch::Tensor zeros = torch::zeros_like(scores);
@@ -73,6 +73,50 @@ torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds) {
     is_max = is_max | (new_max & suppressed.logical_not());
   }
   return torch::where(is_max, scores, zeros);
+}
+
+namespace {
+
+// SimpleNms on one CPU float plane with OpenCV's SIMD dilations and 8-bit masks: the same
+// comparisons as the tensor version below, in a few passes instead of about 20 tensor ops.
+void SimpleNmsPlane(const float* scores, float* out, int h, int w, int radius, int rounds) {
+  const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT,
+                                                   cv::Size(2 * radius + 1, 2 * radius + 1));
+  const cv::Mat s(h, w, CV_32F, const_cast<float*>(scores));
+  cv::Mat mx, is_max, supp, rest, new_max;
+  cv::dilate(s, mx, kernel);  // -inf border: the maximum over in-image pixels
+  cv::compare(s, mx, is_max, cv::CMP_EQ);
+  for (int i = 0; i < rounds; ++i) {
+    cv::dilate(is_max, supp, kernel);  // 0 border; > 0 where a kept maximum is near
+    s.copyTo(rest);
+    rest.setTo(0.0f, supp);
+    cv::dilate(rest, mx, kernel);
+    cv::compare(rest, mx, new_max, cv::CMP_EQ);
+    cv::bitwise_not(supp, supp);
+    cv::bitwise_and(new_max, supp, new_max);
+    cv::bitwise_or(is_max, new_max, is_max);
+  }
+  cv::Mat o(h, w, CV_32F, out);
+  o.setTo(0.0f);
+  s.copyTo(o, is_max);
+}
+
+}  // namespace
+
+torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds) {
+  CheckMap(scores, "SimpleNms: scores");
+  THROW_CHECK_EQ(scores.size(1), 1);
+  if (!scores.requires_grad() && scores.device().is_cpu() &&
+      scores.scalar_type() == torch::kFloat && radius > 0 && scores.numel() > 0) {
+    const auto in = scores.contiguous();
+    auto out = torch::empty_like(in);
+    const int64_t h = in.size(2), w = in.size(3);
+    for (int64_t b = 0; b < in.size(0); ++b)
+      SimpleNmsPlane(in.data_ptr<float>() + b * h * w, out.data_ptr<float>() + b * h * w,
+                     int(h), int(w), radius, rounds);
+    return out;
+  }
+  return SimpleNmsTensors(scores, radius, rounds);
 }
 
 void ZeroBorder(torch::Tensor& map, int top_left, int bottom_right) {

@@ -25,7 +25,10 @@ struct DetectOptions {
 // Simple NMS: keeps a pixel when it is the maximum of its (2r+1)^2 window, then runs
 // `rounds` rounds that re-admit maxima hidden by a suppressed neighbour.
 // scores: [B,1,H,W] float. Returns the map with non-maxima set to 0.
+// CPU float maps without gradients go through OpenCV dilations and 8-bit masks; the result
+// equals SimpleNmsTensors, the tensor-op version (any device and dtype).
 torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds);
+torch::Tensor SimpleNmsTensors(const torch::Tensor& scores, int radius, int rounds);
 
 // Zeroes `top_left` rows/cols at the top and left and `bottom_right` at the bottom and
 // right, in place. map: [B,1,H,W].

@@ -6,6 +6,11 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <limits>
+
+#include "traqpoint/features/traqpoint_extractor.h"
+#include "traqpoint/util/check.h"
 
 namespace traqpoint {
 namespace {
@@ -28,6 +33,54 @@ TEST(SimpleNms, KeepsMaximaAndReadmitsPeaksHiddenBySuppressedNeighbours) {
   const torch::Tensor plain = SimpleNms(s, 2, 0);
   EXPECT_FLOAT_EQ(plain[0][0][2][6].item<float>(), 0.0f);
   EXPECT_EQ((plain > 0).sum().item<int64_t>(), 2);
+}
+
+// The OpenCV path equals the tensor ops on maps with plateaus (ties), maxima at the border,
+// -inf and exact zeros, for every radius and round count the options allow.
+TEST(SimpleNms, OpenCvPathEqualsTheTensorOps) {
+  torch::manual_seed(4);
+  auto s = (torch::rand({2, 1, 37, 53}) * 8).floor() / 8;  // many equal neighbours
+  s[0][0][0][0] = 2.0f;
+  s[1][0][36][52] = 2.0f;
+  s[0][0][10].fill_(0.0f);
+  s[1][0][20][7] = -std::numeric_limits<float>::infinity();
+  for (int radius : {1, 2, 4}) {
+    for (int rounds : {0, 1, 2, 3}) {
+      const auto fast = SimpleNms(s, radius, rounds);
+      const auto ref = SimpleNmsTensors(s, radius, rounds);
+      EXPECT_TRUE(torch::equal(fast, ref)) << "radius " << radius << " rounds " << rounds;
+    }
+  }
+  // A transposed (non-contiguous) batch goes through the same path.
+  const auto t = s.transpose(2, 3);
+  EXPECT_TRUE(torch::equal(SimpleNms(t, 2, 2), SimpleNmsTensors(t, 2, 2)));
+}
+
+// The one-pass image conversion equals converting with OpenCV and tensor ops (cvtColor to
+// RGB, float, / 255), bit for bit, for every byte value and 1, 3 and 4 channels.
+TEST(ImageToTensor, EqualsCvtColorAndTensorOps) {
+  for (const int channels : {1, 3, 4}) {
+    cv::Mat img(16, 19, CV_8UC(channels));
+    for (int y = 0; y < img.rows; ++y)
+      for (int x = 0; x < img.cols; ++x)
+        for (int c = 0; c < channels; ++c)
+          img.ptr<uint8_t>(y)[x * channels + c] = uint8_t((y * img.cols + x + 85 * c) % 256);
+    cv::Mat rgb;
+    const int code = channels == 1 ? cv::COLOR_GRAY2RGB
+                                   : (channels == 3 ? cv::COLOR_BGR2RGB : cv::COLOR_BGRA2RGB);
+    cv::cvtColor(img, rgb, code);
+    const auto ref = torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kUInt8)
+                         .permute({2, 0, 1})
+                         .unsqueeze(0)
+                         .to(torch::kFloat)
+                         .div_(255.0f);
+    const auto t = ImageToTensor(img);
+    ASSERT_EQ(t.sizes(), ref.sizes());
+    EXPECT_TRUE(t.is_contiguous());
+    EXPECT_TRUE(torch::equal(t, ref)) << channels << " channels";
+  }
+  EXPECT_THROW(ImageToTensor(cv::Mat(4, 4, CV_8UC2)), Error);
+  EXPECT_THROW(ImageToTensor(cv::Mat(4, 4, CV_32FC3)), Error);
 }
 
 TEST(ZeroBorder, ZeroesAsymmetricBorders) {

@@ -3,6 +3,8 @@
 
 #include <torch/torch.h>
 
+#include <ATen/Parallel.h>
+
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/features/baselines.h"
@@ -15,16 +17,33 @@ namespace traqpoint {
 torch::Tensor ImageToTensor(const cv::Mat& image) {
   if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
   if (image.depth() != CV_8U) THROW_USER_ERROR("extractor needs an 8-bit image");
-  cv::Mat rgb;
-  switch (image.channels()) {
-    case 1: cv::cvtColor(image, rgb, cv::COLOR_GRAY2RGB); break;
-    case 3: cv::cvtColor(image, rgb, cv::COLOR_BGR2RGB); break;
-    case 4: cv::cvtColor(image, rgb, cv::COLOR_BGRA2RGB); break;
-    default: THROW_USER_ERROR("extractor: unsupported channel count ", image.channels());
-  }
-  const torch::Tensor t =
-      torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kUInt8).clone();
-  return t.permute({2, 0, 1}).unsqueeze(0).to(torch::kFloat).div_(255.0f).contiguous();
+  const int channels = image.channels();
+  if (channels != 1 && channels != 3 && channels != 4)
+    THROW_USER_ERROR("extractor: unsupported channel count ", channels);
+  // One pass from interleaved BGR(A)/gray bytes to planar RGB floats in [0,1]: the same
+  // value (byte as float, divided by 255) as converting, permuting and dividing as tensors.
+  const int h = image.rows, w = image.cols;
+  auto t = torch::empty({1, 3, h, w}, torch::kFloat);
+  float* r = t.data_ptr<float>();
+  float* g = r + int64_t(h) * w;
+  float* b = g + int64_t(h) * w;
+  at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
+    for (int64_t y = y0; y < y1; ++y) {
+      const uint8_t* src = image.ptr<uint8_t>(int(y));
+      const int64_t o = y * w;
+      for (int64_t x = 0; x < w; ++x) {
+        const uint8_t* px = src + x * channels;
+        if (channels == 1) {
+          r[o + x] = g[o + x] = b[o + x] = float(px[0]) / 255.0f;
+        } else {
+          r[o + x] = float(px[2]) / 255.0f;
+          g[o + x] = float(px[1]) / 255.0f;
+          b[o + x] = float(px[0]) / 255.0f;
+        }
+      }
+    }
+  });
+  return t;
 }
 
 TraqPointExtractor::TraqPointExtractor(TraqPoint model, const ExtractorOptions& options,

@@ -3,6 +3,7 @@
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include "traqpoint/model/modules.h"
 #include "traqpoint/util/check.h"
@@ -84,7 +85,41 @@ bool PointwiseHeadCpu(const torch::Tensor& x, const torch::Tensor& weight,
   return true;
 }
 
+
 }  // namespace
+
+// k x k max pooling with stride k (no padding, floor) of a channels-last CPU float map
+// without autograd: ATen's channels-last kernel vectorises over channels, and the detector
+// has 4-16 of them, so its full-resolution pool cost 2.4 ms of an extraction. Same values as
+// torch::max_pool2d, NaN included (a NaN in the window wins, as in ATen).
+torch::Tensor MaxPoolStride(const torch::Tensor& x, int64_t k) {
+  if (torch::GradMode::is_enabled() || !x.device().is_cpu() ||
+      x.scalar_type() != torch::kFloat || !x.is_contiguous(torch::MemoryFormat::ChannelsLast))
+    return torch::max_pool2d(x, k, k);
+  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  const int64_t Ho = H / k, Wo = W / k;
+  auto out = torch::empty({B, C, Ho, Wo}, x.options().memory_format(torch::MemoryFormat::ChannelsLast));
+  const float* in = x.data_ptr<float>();
+  float* o = out.data_ptr<float>();
+  at::parallel_for(0, B * Ho, 1, [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int64_t b = row / Ho, yo = row % Ho;
+      for (int64_t xo = 0; xo < Wo; ++xo) {
+        float* dst = o + ((b * Ho + yo) * Wo + xo) * C;
+        const float* first = in + ((b * H + yo * k) * W + xo * k) * C;
+        std::copy(first, first + C, dst);
+        for (int64_t dy = 0; dy < k; ++dy)
+          for (int64_t dx = 0; dx < k; ++dx) {
+            if (dy == 0 && dx == 0) continue;
+            const float* src = in + ((b * H + yo * k + dy) * W + xo * k + dx) * C;
+            for (int64_t c = 0; c < C; ++c)
+              if (src[c] > dst[c] || std::isnan(src[c])) dst[c] = src[c];
+          }
+      }
+    }
+  });
+  return out;
+}
 
 ConvBlockImpl::ConvBlockImpl(int in_ch, int out_ch) {
   conv1 = register_module("conv1", Conv3x3(in_ch, out_ch));
@@ -140,9 +175,9 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
       is_training() && (block1->bn1->is_training() || !channels_last_with_running_stats);
   auto x1 = block1(batch_statistics ? rgb01
                                     : rgb01.contiguous(torch::MemoryFormat::ChannelsLast));
-  auto x2 = block2(torch::max_pool2d(x1, 2, 2));    // stride 2
-  auto x3 = block3(torch::max_pool2d(x2, 4, 4));    // stride 8
-  auto x4 = block4(torch::max_pool2d(x3, 4, 4));    // stride 32
+  auto x2 = block2(MaxPoolStride(x1, 2));  // stride 2
+  auto x3 = block3(MaxPoolStride(x2, 4));  // stride 8
+  auto x4 = block4(MaxPoolStride(x3, 4));  // stride 32
   // policy_head(cat(f1, up(f2), up(f3), up(f4))) with a bias-free 1x1 head equals
   // sum_k up(W_k * f_k), because bilinear upsampling is linear: applying each slice of the
   // head before upsampling moves 1 instead of head_dim channels at full resolution.

@@ -136,6 +136,27 @@ TEST(Dropout, EqualsTorchDropoutDrawForDraw) {
   EXPECT_THROW(Dropout(x, 1.0, true), Error);
 }
 
+// The detector's strided max pooling equals torch::max_pool2d on channels-last maps, NaN
+// windows, ties and sizes that do not divide included.
+TEST(MaxPoolStride, EqualsMaxPool2d) {
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(8);
+  for (const int64_t c : {1, 3, 4, 16}) {
+    for (const int64_t k : {2, 4}) {
+      auto x = (torch::randn({2, c, 19, 26}) * 4).round();  // ties
+      x[0][0][3][5] = std::numeric_limits<float>::quiet_NaN();
+      x[1][c - 1][18][25] = std::numeric_limits<float>::quiet_NaN();  // in the cut-off rim
+      x = x.contiguous(torch::MemoryFormat::ChannelsLast);
+      const auto fast = MaxPoolStride(x, k);
+      const auto ref = torch::max_pool2d(x, k, k);
+      ASSERT_EQ(fast.sizes(), ref.sizes());
+      EXPECT_TRUE(fast.is_contiguous(torch::MemoryFormat::ChannelsLast));
+      EXPECT_TRUE(torch::equal(fast.isnan(), ref.isnan())) << "c " << c << " k " << k;
+      EXPECT_TRUE(torch::equal(fast.nan_to_num(-1e9), ref.nan_to_num(-1e9))) << "c " << c;
+    }
+  }
+}
+
 TEST(PositionEncoding, MatchesDeformableDetrSine) {
   auto pos = SinePositionEncoding(5, 7, 256, torch::kFloat32);
   ASSERT_EQ(pos.sizes(), (std::vector<int64_t>{1, 256, 5, 7}));

@@ -256,4 +256,8 @@ struct LinearTaps {  // used by the CPU inference kernels of the detector and th
 // detector's per-scale score maps (C = 1, 6-7 ms).
 torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H, int64_t W);
 
+// torch::max_pool2d(x, k, k); for a channels-last CPU float map without autograd, a direct
+// loop with the same values (NaN wins a window, as in ATen).
+torch::Tensor MaxPoolStride(const torch::Tensor& x, int64_t k);
+
 }  // namespace traqpoint
