@@ -189,9 +189,11 @@ struct Corners {
 // and point, summed over the head's kD channels (kD = 0: d.D, known only at run time). The
 // sum is kept in a local array (registers for a compile-time kD) and stored once; corners add
 // in the same order as before (dy, dx), so the result does not depend on kD.
+// `plane` is the (batch, head) plane of the head-major value copy [B,M,Lin,D], so the
+// neighbouring pixels of a corner are D values apart.
 template <typename T, int kD>
-inline void DeformForwardRow(const DeformDims& d, int64_t b, const T* value, const T* lp,
-                             const T* ap, int64_t m, T* o) {
+inline void DeformForwardRow(const DeformDims& d, const T* plane, const T* lp, const T* ap,
+                             T* o) {
   constexpr int kMax = kD > 0 ? kD : 1;
   const int64_t D = kD > 0 ? kD : d.D;
   T acc_fixed[kMax];
@@ -199,10 +201,10 @@ inline void DeformForwardRow(const DeformDims& d, int64_t b, const T* value, con
   T* acc = kD > 0 ? acc_fixed : acc_dynamic.data();
   for (int64_t j = 0; j < D; ++j) acc[j] = T(0);
   bool nan = false;
-  const int64_t row_stride = d.M * D;  // between neighbouring pixels of one head
+  const int64_t row_stride = D;  // between neighbouring pixels of one head
   for (int64_t l = 0; l < d.L; ++l) {
     const int64_t h = d.h[l], w = d.w[l];
-    const T* level = value + ((b * d.Lin + d.start[l]) * d.M + m) * D;
+    const T* level = plane + d.start[l] * D;
     for (int64_t p = 0; p < d.P; ++p) {
       const int64_t k = l * d.P + p;
       const Corners<T> c(lp[2 * k], lp[2 * k + 1], w, h);
@@ -239,23 +241,25 @@ template <typename T, int kD>
 __attribute__((target_clones("avx2", "default"))) void DeformForwardRange(
     const DeformDims& d, const T* value, const T* loc, const T* wts, T* out, int64_t begin,
     int64_t end) {
-  for (int64_t bq = begin; bq < end; ++bq) {
-    const int64_t b = bq / d.Lq;
-    for (int64_t m = 0; m < d.M; ++m) {
-      DeformForwardRow<T, kD>(d, b, value, loc + (bq * d.M + m) * d.L * d.P * 2,
-                              wts + (bq * d.M + m) * d.L * d.P, m, out + (bq * d.M + m) * d.D);
-    }
+  for (int64_t i = begin; i < end; ++i) {  // i = (b * M + m) * Lq + q
+    const int64_t bm = i / d.Lq, q = i % d.Lq, b = bm / d.M, m = bm % d.M;
+    const int64_t bqm = (b * d.Lq + q) * d.M + m;
+    DeformForwardRow<T, kD>(d, value + bm * d.Lin * d.D, loc + bqm * d.L * d.P * 2,
+                            wts + bqm * d.L * d.P, out + bqm * d.D);
   }
 }
 
 template <typename T, int kD>
 void DeformForwardRows(const DeformDims& d, const T* value, const T* loc, const T* wts, T* out) {
-  at::parallel_for(0, d.B * d.Lq, 1, [&](int64_t begin, int64_t end) {
+  // Head by head: a thread's queries read one head's value plane (Lin x D), which stays in
+  // cache, instead of every head's channels of each pixel.
+  at::parallel_for(0, d.B * d.M * d.Lq, 1, [&](int64_t begin, int64_t end) {
     DeformForwardRange<T, kD>(d, value, loc, wts, out, begin, end);
   });
 }
 
-// The head sizes of our presets and the reference get a compile-time channel count.
+// The head sizes of our presets and the reference get a compile-time channel count. value:
+// the head-major copy [B,M,Lin,D] of the value tensor.
 template <typename T>
 void DeformForward(const DeformDims& d, const T* value, const T* loc, const T* wts, T* out) {
   switch (d.D) {
@@ -352,8 +356,9 @@ class DeformAttnFunction : public torch::autograd::Function<DeformAttnFunction> 
                                std::vector<int64_t> hw) {
     const DeformDims d = MakeDeformDims(value, hw, loc);
     auto out = torch::empty({d.B, d.Lq, d.M * d.D}, value.options());
+    const auto head_major = value.permute({0, 2, 1, 3}).contiguous();  // [B,M,Lin,D]
     AT_DISPATCH_FLOATING_TYPES(value.scalar_type(), "DeformForward", [&] {
-      DeformForward<scalar_t>(d, value.data_ptr<scalar_t>(), loc.data_ptr<scalar_t>(),
+      DeformForward<scalar_t>(d, head_major.data_ptr<scalar_t>(), loc.data_ptr<scalar_t>(),
                               weights.data_ptr<scalar_t>(), out.data_ptr<scalar_t>());
     });
     ctx->save_for_backward({value, loc, weights});
