@@ -78,7 +78,7 @@ torch::Tensor SimpleNmsTensors(const torch::Tensor& scores, int radius, int roun
 namespace {
 
 // SimpleNms on one CPU float plane with OpenCV's SIMD dilations and 8-bit masks: the same
-// comparisons as the tensor version below, in a few passes instead of about 20 tensor ops.
+// comparisons as SimpleNmsTensors above, in a few passes instead of about 20 tensor ops.
 void SimpleNmsPlane(const float* scores, float* out, int h, int w, int radius, int rounds) {
   const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT,
                                                    cv::Size(2 * radius + 1, 2 * radius + 1));
