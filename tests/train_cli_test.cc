@@ -278,6 +278,44 @@ TEST(TrainDescriptor, ResumeAfterAKillRepeatsTheUninterruptedRun) {
   for (size_t i = 0; i < ra.size(); ++i) EXPECT_EQ(ra[i]["loss"], rb[i]["loss"]) << "row " << i;
 }
 
+// --homography-fraction: that share of the pairs are warped photo crops with correspondences
+// from the homography; the demo's photos are held out (naming the flag when nothing is left).
+TEST(TrainDescriptor, WarpedPhotoPairsReplaceTheirShareOfThePairs) {
+  const auto dir = FreshTempDir("train_descriptor_warped");
+  auto run = [&](const fs::path& out, const std::string& extra) {
+    return RunCli("train-descriptor --data " + Scenes().string() + " --out " + out.string() +
+                  " --init traqpoint-t --height 96 --width 128 --batch 2 --steps 6"
+                  " --log-every 1 --lr 1e-3 --seed 2 --workers 1 --min-overlap 0.05"
+                  " --max-overlap 0.95 --quiet --threads 1 " + extra);
+  };
+  const std::string mate = " --homography-packages mate-backgrounds";
+  const auto all = run(dir / "all", "--homography-fraction 1" + mate);
+  ASSERT_EQ(all.code, 0) << all.output;
+  for (const auto& row : Rows(dir / "all")) {
+    EXPECT_EQ(row["warped_pairs"].get<double>(), 2.0);
+    EXPECT_GT(row["matches"].get<double>(), 100);  // most of the 32 x 24 cells
+    EXPECT_TRUE(std::isfinite(row["loss"].get<double>()));
+  }
+  const Json config = ReadJsonFile(dir / "all" / "config.json");
+  EXPECT_GT(config["homography_photos"].get<int>(), 0);
+
+  const auto half = run(dir / "half", "--homography-fraction 0.5" + mate);
+  ASSERT_EQ(half.code, 0) << half.output;
+  double warped = 0;
+  for (const auto& row : Rows(dir / "half")) warped += row["warped_pairs"].get<double>();
+  EXPECT_GT(warped, 0);
+  EXPECT_LT(warped, 12);
+
+  // lomiri-wallpapers-16.04 installs its photos straight into the demo's folder.
+  const auto held = run(dir / "held", "--homography-fraction 0.5 "
+                                      "--homography-packages lomiri-wallpapers-16.04");
+  EXPECT_NE(held.code, 0);
+  EXPECT_NE(held.output.find("--homography-holdout"), std::string::npos) << held.output;
+  const auto bad = run(dir / "bad", "--homography-fraction 1.5" + mate);
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--homography-fraction"), std::string::npos) << bad.output;
+}
+
 // The tensors of a model file whose names start with prefix ("detector." / "descriptor.").
 std::map<std::string, std::vector<float>> Branch(const fs::path& model, const std::string& prefix) {
   std::map<std::string, std::vector<float>> out;

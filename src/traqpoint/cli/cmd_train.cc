@@ -151,6 +151,26 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--max-matches", o->max_matches, "correspondences kept per pair")
           ->capture_default_str();
+      app.add_option("--homography-fraction", o->homography_fraction,
+                     "share of pairs replaced by warped, relit photo crops (correspondences "
+                     "from the homography; 0 = generated scenes only)")
+          ->capture_default_str();
+      auto* level = app.add_option_function<std::vector<double>>(
+          "--homography-level",
+          [o](const std::vector<double>& v) {
+            o->homography_level_min = v[0];
+            o->homography_level_max = v[1];
+          },
+          "MIN MAX viewpoint difficulty of the warped pairs, in (0, 1] (default 0.2 1)");
+      level->expected(2);
+      app.add_option("--homography-packages", o->homography_packages,
+                     "Debian packages whose photos are warped (default: every known one)");
+      app.add_option("--homography-photos", o->homography_dirs,
+                     "extra folders of photos to warp");
+      app.add_option("--homography-holdout", o->homography_holdout,
+                     "photos directly in these folders are never warped (default: the "
+                     "demo's /usr/share/backgrounds)")
+          ->capture_default_str();
       return [o]() { return Report(TrainDescriptor(*o), o->common, o->common.max_nan_steps); };
     });
 

@@ -111,6 +111,28 @@ void AddNoise(cv::Mat* img, double sigma, uint64_t seed) {
 
 }  // namespace
 
+namespace {
+
+// A crop of `photo` the size of the images, resized so the crop maps 1:1 onto image 1 (no
+// aliasing) and covering `frac` of it, so warped views still see real content around it.
+// Returns the resized photo and A, its pixels -> the crop's pixels.
+cv::Mat CropOfPhoto(const HomographyGenOptions& o, const PhotoInfo& info, SceneRng& rng,
+                    Matrix3d* A) {
+  const double frac = rng.Uniform(0.5, 0.7);
+  const cv::Mat photo = LoadPhoto(info.path, 2 * std::max(o.width, o.height));
+  const double s = std::min(o.width / (frac * photo.cols), o.height / (frac * photo.rows));
+  cv::Mat scaled;
+  cv::resize(photo, scaled, cv::Size(), s, s, s < 1 ? cv::INTER_AREA : cv::INTER_CUBIC);
+  const double x0 = rng.Uniform(0, std::max(0.0, scaled.cols - double(o.width)));
+  const double y0 = rng.Uniform(0, std::max(0.0, scaled.rows - double(o.height)));
+  *A = Matrix3d::Identity();
+  (*A)(0, 2) = -x0;
+  (*A)(1, 2) = -y0;
+  return scaled;
+}
+
+}  // namespace
+
 HomographySequence MakeHomographySequence(const HomographyGenOptions& o,
                                           const std::vector<PhotoInfo>& photos, int index) {
   THROW_CHECK(o.Check(), "invalid HomographyGenOptions");
@@ -122,20 +144,8 @@ HomographySequence MakeHomographySequence(const HomographyGenOptions& o,
   std::snprintf(name, sizeof(name), "%s_synth_%04d", seq.illumination ? "i" : "v", index);
   seq.name = name;
   seq.photo = photos[rng.Next() % photos.size()];
-
-  // Image 1 is a crop covering `frac` of the photo, so warped views still see real content
-  // around it. The photo is resized so the crop maps 1:1 onto image 1 (no aliasing).
-  const double frac = rng.Uniform(0.5, 0.7);
-  cv::Mat photo = LoadPhoto(seq.photo.path, 2 * std::max(o.width, o.height));
-  const double s = std::min(o.width / (frac * photo.cols), o.height / (frac * photo.rows));
-  cv::Mat scaled;
-  cv::resize(photo, scaled, cv::Size(), s, s, s < 1 ? cv::INTER_AREA : cv::INTER_CUBIC);
-  const double x0 = rng.Uniform(0, std::max(0.0, scaled.cols - double(o.width)));
-  const double y0 = rng.Uniform(0, std::max(0.0, scaled.rows - double(o.height)));
-  Matrix3d A = Matrix3d::Identity();  // scaled-photo pixels -> image 1 pixels
-  A(0, 2) = -x0;
-  A(1, 2) = -y0;
-
+  Matrix3d A;
+  const cv::Mat scaled = CropOfPhoto(o, seq.photo, rng, &A);
   for (int k = 0; k < o.images; ++k) {
     Matrix3d H = Matrix3d::Identity();
     if (!seq.illumination && k > 0) H = RandomHomography(o, double(k) / (o.images - 1), rng);
@@ -148,6 +158,33 @@ HomographySequence MakeHomographySequence(const HomographyGenOptions& o,
     seq.H.push_back(H);
   }
   return seq;
+}
+
+WarpedPhotoPair MakeWarpedPhotoPair(const HomographyGenOptions& o,
+                                    const std::vector<PhotoInfo>& photos, uint64_t seed,
+                                    double level, bool relight) {
+  THROW_CHECK(o.Check(), "invalid HomographyGenOptions");
+  THROW_CHECK(!photos.empty(), "no photos for warped pairs");
+  THROW_CHECK(level > 0 && level <= 1, "level must be in (0, 1]");
+  SceneRng rng(MixSeed(o.seed, seed, 79));
+  WarpedPhotoPair pair;
+  pair.photo = photos[rng.Next() % photos.size()];
+  Matrix3d A;
+  const cv::Mat scaled = CropOfPhoto(o, pair.photo, rng, &A);
+  pair.H = RandomHomography(o, level, rng);
+  const cv::Size size(o.width, o.height);
+  cv::warpPerspective(scaled, pair.image0, ToCv(A), size, cv::INTER_LINEAR,
+                      cv::BORDER_CONSTANT, cv::Scalar(0, 0, 0));
+  cv::warpPerspective(scaled, pair.image1, ToCv(pair.H * A), size, cv::INTER_LINEAR,
+                      cv::BORDER_CONSTANT, cv::Scalar(0, 0, 0));
+  if (relight) {
+    // Either image may be the brighter one; image 0 keeps its light half of the time.
+    if (rng.Bernoulli(0.5)) pair.image0 = Relight(pair.image0, o, rng);
+    pair.image1 = Relight(pair.image1, o, rng);
+  }
+  AddNoise(&pair.image0, o.noise_sigma, MixSeed(o.seed, seed, 200));
+  AddNoise(&pair.image1, o.noise_sigma, MixSeed(o.seed, seed, 201));
+  return pair;
 }
 
 void WriteHomographySequence(const fs::path& dir, const HomographySequence& seq) {

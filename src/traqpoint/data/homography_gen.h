@@ -42,6 +42,20 @@ struct HomographySequence {
 HomographySequence MakeHomographySequence(const HomographyGenOptions& options,
                                           const std::vector<PhotoInfo>& photos, int index);
 
+// A stage-1 training pair from one photo (`train-descriptor --homography-fraction`): image 0
+// is a crop of the photo, image 1 a view of it under a random viewpoint change of difficulty
+// `level` in (0, 1] (HomographyGenOptions' ranges scaled by it) and, when `relight`, the
+// lighting changes of the i_ sequences; both get noise. H maps image-0 pixels to image 1.
+// Deterministic in (options, photos, seed). Image 1's pixels outside the photo are black.
+struct WarpedPhotoPair {
+  cv::Mat image0, image1;  // CV_8UC3 BGR, options.width x options.height
+  Eigen::Matrix3d H = Eigen::Matrix3d::Identity();
+  PhotoInfo photo;
+};
+WarpedPhotoPair MakeWarpedPhotoPair(const HomographyGenOptions& options,
+                                    const std::vector<PhotoInfo>& photos, uint64_t seed,
+                                    double level = 1.0, bool relight = true);
+
 // Writes DIR/1.png..N.png and DIR/H_1_2..H_1_N (3 rows of 3 numbers, HPatches format).
 void WriteHomographySequence(const std::filesystem::path& dir, const HomographySequence& seq);
 // Reads an HPatches H file (3x3 text); throws naming the file when malformed.

@@ -70,6 +70,40 @@ TEST(HomographyGen, HFilesMapImageOneOntoImageK) {
   }
 }
 
+// The stage-1 pairs: H explains image 1 from image 0 (lighting off), a seed gives the same
+// pair twice, another seed another pair, and relighting changes the pixels but not H.
+TEST(HomographyGen, WarpedPhotoPairsAreExplainedByTheirHomography) {
+  const auto photos = FindPhotos();
+  HomographyGenOptions o = Tiny();
+  o.noise_sigma = 0;
+  const WarpedPhotoPair a = MakeWarpedPhotoPair(o, photos, 11, 1.0, false);
+  ASSERT_EQ(a.image0.size(), cv::Size(96, 72));
+  ASSERT_EQ(a.image1.size(), cv::Size(96, 72));
+  EXPECT_GT((a.H - Eigen::Matrix3d::Identity()).norm(), 1e-3);
+  const double err = WarpError(a.image0, a.image1, a.H);
+  Eigen::Matrix3d shifted = Eigen::Matrix3d::Identity();
+  shifted(0, 2) = 2.0;
+  EXPECT_LT(err, 6.0);
+  EXPECT_GT(WarpError(a.image0, a.image1, shifted * a.H), 1.3 * err);
+  const WarpedPhotoPair again = MakeWarpedPhotoPair(o, photos, 11, 1.0, false);
+  EXPECT_EQ(cv::norm(a.image1, again.image1, cv::NORM_L1), 0.0);
+  const WarpedPhotoPair other = MakeWarpedPhotoPair(o, photos, 12, 1.0, false);
+  EXPECT_GT((other.H - a.H).norm(), 1e-3);
+  const WarpedPhotoPair lit = MakeWarpedPhotoPair(o, photos, 11, 1.0, true);
+  EXPECT_EQ((lit.H - a.H).norm(), 0.0);
+  EXPECT_GT(cv::norm(lit.image1, a.image1, cv::NORM_L1) / a.image1.total(), 5.0);
+  // A lower level is a smaller change of viewpoint.
+  double small = 0, large = 0;
+  for (uint64_t seed = 0; seed < 8; ++seed) {
+    small += (MakeWarpedPhotoPair(o, photos, seed, 0.2, false).H - Eigen::Matrix3d::Identity())
+                 .norm();
+    large += (MakeWarpedPhotoPair(o, photos, seed, 1.0, false).H - Eigen::Matrix3d::Identity())
+                 .norm();
+  }
+  EXPECT_LT(small, 0.5 * large);
+  EXPECT_THROW(MakeWarpedPhotoPair(o, {}, 0), std::exception);
+}
+
 TEST(HomographyGen, IlluminationSequencesKeepGeometry) {
   const auto photos = FindPhotos();
   const HomographySequence seq = MakeHomographySequence(Tiny(), photos, 1);

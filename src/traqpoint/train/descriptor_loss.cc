@@ -1,6 +1,9 @@
 // Stage-1 losses and ground-truth coarse correspondences.
 #include "traqpoint/train/descriptor_loss.h"
 
+#include <cmath>
+#include <vector>
+
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -89,6 +92,78 @@ Correspondences CoarseCorrespondences(const torch::Tensor& depth0, const torch::
   c.cells0 = torch::stack({torch::remainder(idx, w0), torch::div(idx, w0, "floor")}, 1);
   const auto fj = flat_j.reshape({-1}).index({idx});
   c.cells1 = torch::stack({torch::remainder(fj, w1), torch::div(fj, w1, "floor")}, 1);
+  return c;
+}
+
+Correspondences HomographyCorrespondences(const std::array<double, 9>& H, int height, int width,
+                                          const CoarseCorrespondenceOptions& o,
+                                          c10::optional<at::Generator> gen) {
+  o.Check();
+  THROW_CHECK(height > 0 && width > 0, "image size ", width, "x", height);
+  const double det = H[0] * (H[4] * H[8] - H[5] * H[7]) - H[1] * (H[3] * H[8] - H[5] * H[6]) +
+                     H[2] * (H[3] * H[7] - H[4] * H[6]);
+  THROW_CHECK(std::isfinite(det) && std::abs(det) > 1e-12, "singular homography");
+  // Inverse by the adjugate (the scale of a homography does not matter).
+  const std::array<double, 9> G = {H[4] * H[8] - H[5] * H[7], H[2] * H[7] - H[1] * H[8],
+                                    H[1] * H[5] - H[2] * H[4], H[5] * H[6] - H[3] * H[8],
+                                    H[0] * H[8] - H[2] * H[6], H[2] * H[3] - H[0] * H[5],
+                                    H[3] * H[7] - H[4] * H[6], H[1] * H[6] - H[0] * H[7],
+                                    H[0] * H[4] - H[1] * H[3]};
+  // Maps a pixel by M; false when it goes to or behind infinity.
+  const auto apply = [](const std::array<double, 9>& M, double x, double y, double* u,
+                        double* v) {
+    const double z = M[6] * x + M[7] * y + M[8];
+    if (!(std::abs(z) > 1e-12)) return false;
+    *u = (M[0] * x + M[1] * y + M[2]) / z;
+    *v = (M[3] * x + M[4] * y + M[5]) / z;
+    return std::isfinite(*u) && std::isfinite(*v);
+  };
+  // H and G may differ in sign: w of a visible point must be positive under H.
+  const auto in_front = [](const std::array<double, 9>& M, double x, double y) {
+    return M[6] * x + M[7] * y + M[8] > 0;
+  };
+  const double sign = in_front(H, 0.5 * width, 0.5 * height) ? 1.0 : -1.0;
+  std::array<double, 9> Hs = H, Gs = G;
+  for (double& v : Hs) v *= sign;
+  const double gsign = in_front(G, 0.5 * width, 0.5 * height) ? 1.0 : -1.0;
+  for (double& v : Gs) v *= gsign;
+
+  const int s = o.stride;
+  const int64_t h = height / s, w = width / s;
+  const double off = (s - 1) / 2.0;
+  std::vector<int64_t> idx, target;
+  for (int64_t cy = 0; cy < h; ++cy) {
+    for (int64_t cx = 0; cx < w; ++cx) {
+      double u, v;
+      if (!in_front(Hs, s * cx + off, s * cy + off) ||
+          !apply(Hs, s * cx + off, s * cy + off, &u, &v))
+        continue;
+      const double fx = (u - off) / s, fy = (v - off) / s;  // coarse position in image 1
+      const double jx = std::round(fx), jy = std::round(fy);
+      if (jx < 0 || jy < 0 || jx >= w || jy >= h) continue;
+      if (std::hypot(fx - jx, fy - jy) >= o.max_error) continue;
+      double bx, by;
+      if (!in_front(Gs, s * jx + off, s * jy + off) ||
+          !apply(Gs, s * jx + off, s * jy + off, &bx, &by))
+        continue;
+      const double ex = (bx - off) / s, ey = (by - off) / s;  // back in image 0, coarse
+      if (std::round(ex) != cx || std::round(ey) != cy) continue;
+      if (std::hypot(ex - cx, ey - cy) >= o.max_error) continue;
+      idx.push_back(cy * w + cx);
+      target.push_back(int64_t(jy) * w + int64_t(jx));
+    }
+  }
+  const auto opts = torch::TensorOptions().dtype(torch::kLong);
+  torch::Tensor i0 = torch::tensor(idx, opts), i1 = torch::tensor(target, opts);
+  if (i0.numel() > o.max_matches) {
+    const auto keep =
+        std::get<0>(torch::randperm(i0.numel(), gen, opts).slice(0, 0, o.max_matches).sort());
+    i0 = i0.index({keep});
+    i1 = i1.index({keep});
+  }
+  Correspondences c;
+  c.cells0 = torch::stack({torch::remainder(i0, w), torch::div(i0, w, "floor")}, 1);
+  c.cells1 = torch::stack({torch::remainder(i1, w), torch::div(i1, w, "floor")}, 1);
   return c;
 }
 

@@ -5,6 +5,7 @@
 
 #include <torch/torch.h>
 
+#include <array>
 #include <cstdint>
 
 namespace traqpoint {
@@ -31,6 +32,16 @@ Correspondences CoarseCorrespondences(const torch::Tensor& depth0, const torch::
                                       const torch::Tensor& T_1from0,
                                       const CoarseCorrespondenceOptions& options,
                                       c10::optional<at::Generator> gen = c10::nullopt);
+
+// Coarse correspondences of a pair related by a homography: H (row-major 3x3, image-0
+// pixels -> image-1 pixels) for images of height x width. A cell of image 0 matches the
+// image-1 cell nearest to where H takes its centre when that cell lies inside image 1, its
+// centre maps back (H^-1) inside image 0 and to the start cell when rounded (so the matches
+// are one-to-one under any scale change), and both errors are below max_error. Same output
+// and subsetting as CoarseCorrespondences.
+Correspondences HomographyCorrespondences(const std::array<double, 9>& H, int height, int width,
+                                          const CoarseCorrespondenceOptions& options,
+                                          c10::optional<at::Generator> gen = c10::nullopt);
 
 struct DescriptorLossOptions {
   double temperature = 20.0;        // dual-softmax scale on the cosine similarities

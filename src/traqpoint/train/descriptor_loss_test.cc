@@ -3,7 +3,11 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <array>
 #include <cmath>
+#include <set>
 
 namespace traqpoint {
 namespace {
@@ -92,6 +96,75 @@ TEST(DescriptorLoss, CorrespondencesOfAShiftedCamera) {
   o.max_matches = 5;
   auto gen = at::detail::createCPUGenerator(1);
   EXPECT_EQ(CoarseCorrespondences(depth, depth1, K, K, T, o, gen).cells0.size(0), 5);
+}
+
+// The set of (cell0, cell1) rows of a correspondence list.
+std::set<std::array<int64_t, 4>> MatchSet(const Correspondences& c) {
+  std::set<std::array<int64_t, 4>> s;
+  for (int64_t i = 0; i < c.cells0.size(0); ++i) {
+    s.insert({c.cells0[i][0].item<int64_t>(), c.cells0[i][1].item<int64_t>(),
+              c.cells1[i][0].item<int64_t>(), c.cells1[i][1].item<int64_t>()});
+  }
+  return s;
+}
+
+// A plane z = Z seen by camera 0 and by camera 1 = [R | t] with R about the optical axis and t
+// parallel to the plane: depth is Z in both, and H = K (R + t e3^T / Z) K^-1 is the same map.
+std::array<double, 9> PlaneHomography(double angle, double tx, double ty, double Z,
+                                      const Eigen::Matrix3d& K, torch::Tensor* T) {
+  Eigen::Matrix3d R = Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  Eigen::Matrix3d M = R;
+  M(0, 2) += tx / Z;
+  M(1, 2) += ty / Z;
+  const Eigen::Matrix3d H = K * M * K.inverse();
+  *T = torch::eye(4, torch::kDouble);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) (*T)[r][c] = R(r, c);
+  (*T)[0][3] = tx;
+  (*T)[1][3] = ty;
+  std::array<double, 9> h;
+  for (int i = 0; i < 9; ++i) h[i] = H(i / 3, i % 3);
+  return h;
+}
+
+TEST(DescriptorLoss, HomographyCorrespondencesAgreeWithDepthOnAPlane) {
+  const int H = 96, W = 128;
+  Eigen::Matrix3d K;
+  K << 100, 0, 63.5, 0, 100, 47.5, 0, 0, 1;
+  torch::Tensor Kt = torch::empty({3, 3}, torch::kDouble);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) Kt[r][c] = K(r, c);
+  const auto depth = torch::full({H, W}, 2.0, torch::kDouble);
+  CoarseCorrespondenceOptions o;
+  torch::Tensor T;
+  // Identity: every cell matches itself.
+  auto id = HomographyCorrespondences({1, 0, 0, 0, 1, 0, 0, 0, 1}, H, W, o);
+  ASSERT_EQ(id.cells0.size(0), (H / 4) * (W / 4));
+  EXPECT_TRUE(torch::equal(id.cells0, id.cells1));
+  // Two cells right and one down (8 px, 4 px at f 100, Z 2): the same list as from depth.
+  auto h = PlaneHomography(0.0, 0.16, 0.08, 2.0, K, &T);
+  const auto by_h = HomographyCorrespondences(h, H, W, o);
+  const auto by_depth = CoarseCorrespondences(depth, depth, Kt, Kt, T, o);
+  EXPECT_EQ(by_h.cells0.size(0), (H / 4 - 1) * (W / 4 - 2));
+  EXPECT_EQ(MatchSet(by_h), MatchSet(by_depth));
+  // A rotation and a sub-cell shift: the homography's one-to-one matches are among the
+  // depth ones (which also let a cell take a neighbour's match) and most of them.
+  h = PlaneHomography(0.2, 0.05, -0.03, 2.0, K, &T);
+  const auto a = MatchSet(HomographyCorrespondences(h, H, W, o));
+  const auto b = MatchSet(CoarseCorrespondences(depth, depth, Kt, Kt, T, o));
+  std::set<std::array<int64_t, 2>> targets;
+  for (const auto& m : a) {
+    EXPECT_TRUE(b.count(m)) << m[0] << "," << m[1] << " -> " << m[2] << "," << m[3];
+    EXPECT_TRUE(targets.insert({m[2], m[3]}).second) << "image-1 cell used twice";
+  }
+  EXPECT_GT(a.size(), 0.8 * b.size());
+  // Shrinking by 2 maps about 4 cells onto each target: one of them keeps it.
+  const auto shrink = HomographyCorrespondences({0.5, 0, 0, 0, 0.5, 0, 0, 0, 1}, H, W, o);
+  EXPECT_NEAR(double(shrink.cells0.size(0)), (H / 8) * (W / 8), 0.1 * (H / 8) * (W / 8));
+  o.max_matches = 7;
+  auto gen = at::detail::createCPUGenerator(1);
+  EXPECT_EQ(HomographyCorrespondences(h, H, W, o, gen).cells0.size(0), 7);
+  EXPECT_THROW(HomographyCorrespondences({0, 0, 0, 0, 0, 0, 0, 0, 0}, H, W, o), std::exception);
 }
 
 TEST(DescriptorLoss, PairLossPartsAndGradient) {

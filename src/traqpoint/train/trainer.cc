@@ -15,7 +15,9 @@
 #include <random>
 #include <unordered_set>
 
+#include "traqpoint/data/homography_gen.h"
 #include "traqpoint/data/loader.h"
+#include "traqpoint/data/scene_gen.h"
 #include "traqpoint/data/sequences.h"
 #include "traqpoint/features/detect.h"
 #include "traqpoint/geometry/camera.h"
@@ -105,6 +107,14 @@ bool TrainDescriptorOptions::Check() const {
   if (min_correspondences < 1) THROW_USER_ERROR("--min-correspondences must be >= 1");
   if (max_matches < min_correspondences) {
     THROW_USER_ERROR("--max-matches must be >= --min-correspondences");
+  }
+  if (!(homography_fraction >= 0 && homography_fraction <= 1)) {
+    THROW_USER_ERROR("--homography-fraction must be in [0, 1], got ", homography_fraction);
+  }
+  if (!(homography_level_min > 0 && homography_level_min <= homography_level_max &&
+        homography_level_max <= 1)) {
+    THROW_USER_ERROR("--homography-level needs 0 < MIN <= MAX <= 1, got ", homography_level_min,
+                     " ", homography_level_max);
   }
   return true;
 }
@@ -857,6 +867,64 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   return s;
 }
 
+namespace {
+
+// The photos of train-descriptor's warped pairs, without the held-out folders. Throws naming
+// the flags when none is left.
+std::vector<PhotoInfo> WarpedPairPhotos(const TrainDescriptorOptions& o) {
+  PhotoLibraryOptions lib;
+  if (!o.homography_packages.empty()) lib.packages = o.homography_packages;
+  for (const auto& d : o.homography_dirs) lib.extra_dirs.emplace_back(d);
+  std::vector<PhotoInfo> photos;
+  try {
+    photos = FindPhotos(lib);
+  } catch (const std::exception& e) {
+    THROW_USER_ERROR("--homography-fraction: no photos for the warped pairs (",
+                     e.what(), "); install them or pass --homography-photos DIR");
+  }
+  std::vector<PhotoInfo> kept;
+  for (const auto& p : photos) {
+    bool held_out = false;
+    for (const auto& dir : o.homography_holdout) {
+      std::error_code ec;
+      if (fs::equivalent(p.path.parent_path(), dir, ec)) held_out = true;
+    }
+    if (!held_out) kept.push_back(p);
+  }
+  if (kept.empty()) {
+    THROW_USER_ERROR("--homography-fraction: every photo found is in a held-out folder ",
+                     "(--homography-holdout)");
+  }
+  return kept;
+}
+
+// Replaces `images`/`corr` by a warped-photo pair when the draw of (seed, step, pair) says
+// so; returns whether it did.
+bool MaybeWarpedPair(const TrainDescriptorOptions& o, const std::vector<PhotoInfo>& photos,
+                     int64_t step, int g, const CoarseCorrespondenceOptions& co,
+                     at::Generator gen, torch::Tensor* images, Correspondences* corr) {
+  if (o.homography_fraction <= 0) return false;
+  const TrainCommonOptions& c = o.common;
+  SceneRng rng(MixSeed(c.seed, uint64_t(step), uint64_t(g) + 1));
+  if (!(rng.Uniform() < o.homography_fraction)) return false;
+  HomographyGenOptions ho;
+  ho.width = c.width;
+  ho.height = c.height;
+  ho.seed = c.seed;
+  const double level = rng.Uniform(o.homography_level_min, o.homography_level_max);
+  const WarpedPhotoPair pair = MakeWarpedPhotoPair(ho, photos, rng.Next(), level);
+  std::array<double, 9> H;
+  for (int i = 0; i < 9; ++i) H[i] = pair.H(i / 3, i % 3);
+  *corr = HomographyCorrespondences(H, c.height, c.width, co, gen);
+  cv::Mat rgb0, rgb1;
+  cv::cvtColor(pair.image0, rgb0, cv::COLOR_BGR2RGB);
+  cv::cvtColor(pair.image1, rgb1, cv::COLOR_BGR2RGB);
+  *images = torch::stack({ImageTensor(rgb0), ImageTensor(rgb1)});
+  return true;
+}
+
+}  // namespace
+
 TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   o.Check();
   const TrainCommonOptions& c = o.common;
@@ -880,10 +948,18 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
   DescriptorLossOptions lo;
   CoarseCorrespondenceOptions co;
   co.max_matches = o.max_matches;
+  std::vector<PhotoInfo> warped_photos;
+  if (o.homography_fraction > 0) warped_photos = WarpedPairPhotos(o);
   Json config = {{"stage", "descriptor"},
                  {"common", CommonJson(c)},
                  {"min_correspondences", o.min_correspondences},
                  {"max_matches", o.max_matches},
+                 {"homography_fraction", o.homography_fraction},
+                 {"homography_level", {o.homography_level_min, o.homography_level_max}},
+                 {"homography_packages", o.homography_packages},
+                 {"homography_dirs", o.homography_dirs},
+                 {"homography_holdout", o.homography_holdout},
+                 {"homography_photos", warped_photos.size()},
                  {"temperature", lo.temperature},
                  {"focal_alpha", lo.focal_alpha},
                  {"focal_gamma", lo.focal_gamma},
@@ -909,9 +985,23 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
       int g;
     };
     std::vector<Pair> pairs;
-    double skipped = 0;
+    double skipped = 0, warped = 0;
     for (int i = 0; i < local; ++i) {
       const int g = dist.rank() * local + i;
+      {
+        torch::Tensor images;
+        Correspondences corr;
+        if (MaybeWarpedPair(o, warped_photos, step, g, co,
+                            StepGenerator(Mix(c.seed, g), step), &images, &corr)) {
+          ++warped;
+          if (corr.cells0.size(0) < o.min_correspondences) {
+            ++skipped;
+          } else {
+            pairs.push_back({images, corr, g});
+          }
+          continue;
+        }
+      }
       Sample s = batch.samples[g];
       for (auto& f : s.frames) ExactResize(&f, c.width, c.height);
       const auto& f0 = s.frames[0];
@@ -955,6 +1045,7 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
       m["matches"] += static_cast<double>(p.corr.cells0.size(0)) / valid;
     }
     m["skipped_pairs"] = skipped;
+    m["warped_pairs"] = warped;
     bool ok = false;
     if (valid > 0) {
       ok = loop.Update(step, bad);

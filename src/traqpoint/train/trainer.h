@@ -93,6 +93,19 @@ struct TrainDescriptorOptions {
   TrainCommonOptions common;
   int min_correspondences = 30;  // pairs with fewer ground-truth matches are skipped
   int max_matches = 10000;       // correspondences kept per pair (random subset)
+  // Share of the pairs replaced by warped photos (data/homography_gen.h MakeWarpedPhotoPair:
+  // a crop and a random perspective view of it, relit), drawn per pair from (seed, step).
+  // Their correspondences come from the homography. 0 = generated scenes only.
+  double homography_fraction = 0.0;
+  // Viewpoint difficulty of the warped pairs, uniform in [min, max] (1 = HomographyGenOptions'
+  // full ranges: 25 deg rotation, scale exp(+-0.35), corners shifted by 22%).
+  double homography_level_min = 0.2, homography_level_max = 1.0;
+  // Photos of the warped pairs: these Debian packages (empty = every known one) and folders.
+  std::vector<std::string> homography_packages;
+  std::vector<std::string> homography_dirs;
+  // Photos directly inside these folders are never used: the default holds out the photos of
+  // `traqpoint demo` (its --image-dir), so the demo stays a test of unseen photos.
+  std::vector<std::string> homography_holdout = {"/usr/share/backgrounds"};
   bool Check() const;
 };
 
