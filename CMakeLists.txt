@@ -47,6 +47,21 @@ find_package(ZLIB REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
 
+# libtorch here is built with OpenMP, and ATen's at::parallel_for is a header template: in a
+# translation unit compiled without -fopenmp it runs the whole range on the calling thread.
+# Every kernel of ours that uses it (deformable attention, level fusion, pooling, descriptor
+# sampling, matching) was serial until session 12. GCC's -fopenmp uses libgomp, the runtime
+# libtorch links. The flag goes on every target (and so into the shared precompiled header,
+# which GCC only reuses with the same flags). Clang (the fuzzers) is pointed at libgomp too,
+# so one process never holds two OpenMP runtimes.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-fopenmp)
+  add_link_options(-fopenmp)
+elseif(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  add_compile_options(-fopenmp=libgomp)
+  add_link_options(-fopenmp=libgomp)
+endif()
+
 include(GNUInstallDirs)
 include(cmake/traqpoint_layer.cmake)
 
