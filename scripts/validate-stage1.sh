@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Compares stage-1 descriptors on the VALIDATION data only (issue 15: never KITTI, ScanNet or
 # graf): generated validation scenes at 640x480 (seed 500), the slambook2 ch5 RGB-D frames of
-# ../shared (poses from the data set) and the demo's two warped photo pairs. SIFT and ORB run
-# in the same commands.
+# ../shared (poses from the data set), the opencv_samples aloe stereo pair with its disparity
+# map (`eval stereo`, at 640 px) and the demo's two warped photo pairs. SIFT and ORB run in the
+# same commands.
 #
 #   scripts/validate-stage1.sh WORK_DIR SHARED_DATA NAME=MODEL [NAME=MODEL ...]
 #   e.g. scripts/validate-stage1.sh /work/s7 /work/shared/data shipped=models/traqpoint-s.tqp \
 #          vga=/work/s7/runs/s1_vga/model.tqp
 #
-# WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,demo_NAME};
+# WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,aloe,demo_NAME};
 # a step whose summary.json exists is not run again (delete the folder to redo it).
 # Environment: TRAQPOINT_BIN, THREADS (2).
 set -euo pipefail
@@ -36,6 +37,10 @@ rgbd="$shared/slambook2_rgbd/ch5/rgbd"
 /usr/bin/python3 "$root/scripts/rgbd-pose-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
 [ -f "$out/slambook2/summary.json" ] || "$bin" eval pose --pairs "$out/slambook2_pairs.txt" --images "$rgbd/color" --methods "$methods" \
   --out "$out/slambook2" --threads "$threads"
+
+samples="$shared/opencv_samples"
+[ -f "$out/aloe/summary.json" ] || "$bin" eval stereo --left "$samples/aloeL.jpg" --right "$samples/aloeR.jpg" \
+  --disparity "$samples/aloeGT.png" --resize 640 --methods "$methods" --out "$out/aloe" --threads "$threads"
 
 for spec in "$@"; do
   name="${spec%%=*}"

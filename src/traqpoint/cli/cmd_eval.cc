@@ -1,4 +1,4 @@
-// `traqpoint eval pose|homography|vo|sfm|localize|ablation`: benchmark commands (options only; the work is
+// `traqpoint eval pose|homography|stereo|vo|sfm|localize|ablation`: benchmark commands (options only; the work is
 // in eval/).
 #include <cstdio>
 
@@ -6,6 +6,7 @@
 #include "traqpoint/eval/ablation.h"
 #include "traqpoint/eval/seeds.h"
 #include "traqpoint/eval/homography_benchmark.h"
+#include "traqpoint/eval/stereo_benchmark.h"
 #include "traqpoint/eval/localize_benchmark.h"
 #include "traqpoint/eval/pose_benchmark.h"
 #include "traqpoint/eval/sfm_benchmark.h"
@@ -77,6 +78,30 @@ std::function<int()> SetupHomography(CLI::App& app) {
   return [o, methods]() {
     o->methods = SplitMethods(*methods);
     RunHomographyBenchmark(*o);
+    return PrintSummary(o->out);
+  };
+}
+
+std::function<int()> SetupStereo(CLI::App& app) {
+  auto o = std::make_shared<StereoBenchmarkOptions>();
+  AddDeviceOption(app);
+  auto methods = std::make_shared<std::string>("auto,sift");
+  app.add_option("--left", o->left, "Left image of a rectified pair")->required();
+  app.add_option("--right", o->right, "Right image")->required();
+  app.add_option("--disparity", o->disparity,
+                 "Ground-truth disparity of the left image (PNG, 0 = unknown)")
+      ->required();
+  app.add_option("--disparity-scale", o->disparity_scale,
+                 "Pixels per stored disparity unit (1 for 8-bit Middlebury maps)")
+      ->capture_default_str();
+  app.add_option("--methods", *methods)->capture_default_str();
+  app.add_option("--matcher", o->matcher, "Override every method's matcher");
+  app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  app.add_option("--resize", o->resize, "Long side in pixels (0 = keep)")->capture_default_str();
+  app.add_option("--out", o->out, "Output folder")->required();
+  return [o, methods]() {
+    o->methods = SplitMethods(*methods);
+    RunStereoBenchmark(*o);
     return PrintSummary(o->out);
   };
 }
@@ -231,6 +256,9 @@ TRAQPOINT_COMMAND("eval pose", "Relative-pose benchmark (AUC@5/10/20) for severa
                   SetupPose);
 TRAQPOINT_COMMAND("eval homography", "Homography benchmark (HPatches layout or one pair + H file)",
                   SetupHomography);
+TRAQPOINT_COMMAND("eval stereo",
+                  "Match precision on a rectified stereo pair with a ground-truth disparity map",
+                  SetupStereo);
 TRAQPOINT_COMMAND("eval vo", "Monocular VO + tracking (ATE, MTE, AKTL) on KITTI/TUM/frames",
                   SetupVo);
 TRAQPOINT_COMMAND("eval sfm", "COLMAP reconstruction (registered images, points, track length)",

@@ -1,0 +1,136 @@
+// Stereo match precision against a ground-truth disparity map.
+#include "traqpoint/eval/stereo_benchmark.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "traqpoint/features/pipeline.h"
+#include "traqpoint/util/check.h"
+#include "traqpoint/util/log.h"
+#include "traqpoint/util/progress.h"
+
+namespace traqpoint {
+namespace fs = std::filesystem;
+
+bool StereoBenchmarkOptions::Check() const {
+  const std::pair<const char*, fs::path> files[] = {
+      {"--left", left}, {"--right", right}, {"--disparity", disparity}};
+  for (const auto& [flag, p] : files)
+    if (p.empty() || !fs::exists(p)) THROW_USER_ERROR(flag, ": not found: '", p.string(), "'");
+  if (!(disparity_scale > 0)) THROW_USER_ERROR("--disparity-scale must be > 0");
+  if (methods.empty()) THROW_USER_ERROR("--methods is empty");
+  if (max_keypoints <= 0) THROW_USER_ERROR("--max-keypoints must be > 0");
+  if (resize < 0 || (resize > 0 && resize < 32)) THROW_USER_ERROR("--resize must be 0 or >= 32");
+  if (out.empty()) THROW_USER_ERROR("--out is required");
+  return true;
+}
+
+Json StereoBenchmarkOptions::ToJson() const {
+  return Json{{"benchmark", "stereo"},
+              {"left", fs::absolute(left).string()},
+              {"right", fs::absolute(right).string()},
+              {"disparity", fs::absolute(disparity).string()},
+              {"disparity_scale", disparity_scale},
+              {"matcher", matcher},
+              {"max_keypoints", max_keypoints},
+              {"resize", resize}};
+}
+
+std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& disparity) {
+  THROW_CHECK_EQ(disparity.type(), CV_32F, "disparity must be CV_32F");
+  std::vector<double> errors(mp.pts0.size(), NAN);
+  for (size_t i = 0; i < mp.pts0.size(); ++i) {
+    const int x = int(std::lround(mp.pts0[i].x)), y = int(std::lround(mp.pts0[i].y));
+    if (x < 0 || y < 0 || x >= disparity.cols || y >= disparity.rows) continue;
+    const float d = disparity.at<float>(y, x);
+    if (!(d > 0) || !std::isfinite(d)) continue;
+    errors[i] = std::hypot(mp.pts0[i].x - d - mp.pts1[i].x, mp.pts0[i].y - mp.pts1[i].y);
+  }
+  return errors;
+}
+
+namespace {
+
+cv::Mat ReadColour(const fs::path& p, const char* flag) {
+  cv::Mat im = cv::imread(p.string(), cv::IMREAD_COLOR);
+  if (im.empty()) THROW_USER_ERROR(flag, ": cannot read image ", p.string());
+  return im;
+}
+
+}  // namespace
+
+Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
+  options.Check();
+  const Json config = options.ToJson();
+  PrepareRunDir(options.out, config);
+  cv::Mat left = ReadColour(options.left, "--left"), right = ReadColour(options.right, "--right");
+  const cv::Mat raw = cv::imread(options.disparity.string(), cv::IMREAD_UNCHANGED);
+  if (raw.empty() || raw.channels() != 1)
+    THROW_USER_ERROR("--disparity: cannot read a one-channel image from ",
+                     options.disparity.string());
+  if (raw.size() != left.size() || right.size() != left.size()) {
+    THROW_USER_ERROR("--left, --right and --disparity must have one size; got ", left.cols, "x",
+                     left.rows, ", ", right.cols, "x", right.rows, " and ", raw.cols, "x",
+                     raw.rows);
+  }
+  cv::Mat disparity;
+  raw.convertTo(disparity, CV_32F, options.disparity_scale);
+  if (options.resize > 0) {
+    // One scale for both axes keeps the pair rectified; disparities scale with x.
+    const double f = double(options.resize) / std::max(left.cols, left.rows);
+    const cv::Size sz(int(std::lround(left.cols * f)), int(std::lround(left.rows * f)));
+    cv::resize(left, left, sz, 0, 0, cv::INTER_AREA);
+    cv::resize(right, right, sz, 0, 0, cv::INTER_AREA);
+    const double sx = double(sz.width) / raw.cols;
+    cv::Mat d;
+    cv::resize(disparity, d, sz, 0, 0, cv::INTER_NEAREST);  // never mixes a hole into a value
+    disparity = d * sx;
+  }
+
+  std::map<std::string, MetricRow> rows;
+  for (const auto& spec : options.methods) {
+    const std::string name = MethodName(spec);
+    ExtractorOptions eo;
+    eo.max_keypoints = options.max_keypoints;
+    Method method = CreateMethod(spec, eo, options.matcher);
+    const Features f0 = method.extractor->Extract(left);
+    const Features f1 = method.extractor->Extract(right);
+    const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, method.matcher);
+    const MatchedPoints mp = GatherMatches(f0, f1, m);
+    const std::vector<double> errors = StereoMatchErrors(mp, disparity);
+    std::vector<bool> correct(size_t(f0.size()), false);
+    MetricRow row;
+    int judged = 0, within[3] = {0, 0, 0};
+    double sum = 0;
+    const double thr[3] = {1, 3, 5};
+    size_t k = 0;
+    for (size_t i = 0; i < m.matches0.size(); ++i) {
+      if (m.matches0[i] < 0) continue;
+      const double e = errors[k++];
+      if (!std::isfinite(e)) continue;
+      ++judged;
+      sum += std::min(e, 100.0);
+      for (int t = 0; t < 3; ++t) within[t] += e < thr[t];
+      correct[i] = e < 3.0;
+    }
+    for (int t = 0; t < 3; ++t)
+      row["prec@" + std::to_string(int(thr[t])) + "px"] = judged ? 100.0 * within[t] / judged : NAN;
+    row["correct@3px"] = within[1];
+    row["mean_error"] = judged ? sum / judged : NAN;
+    row["num_keypoints"] = 0.5 * (f0.size() + f1.size());
+    row["num_matches"] = double(mp.pts0.size());
+    row["judged"] = mp.pts0.empty() ? NAN : 100.0 * judged / mp.pts0.size();
+    rows[name] = row;
+    WriteImageAtomically(options.out / (name + ".png"),
+                         DrawMatches(left, f0, right, f1, m, correct));
+    LogInfo("stereo " + name + ": " + std::to_string(mp.pts0.size()) + " matches, " +
+            std::to_string(within[1]) + " within 3 px");
+  }
+  return WriteSummary(options.out, "Stereo match precision", rows,
+                      {"prec@1px", "prec@3px", "prec@5px", "correct@3px", "mean_error",
+                       "num_keypoints", "num_matches", "judged"});
+}
+
+}  // namespace traqpoint

@@ -1,0 +1,37 @@
+// `traqpoint eval stereo`: match precision on a rectified stereo pair with a ground-truth
+// disparity map of the left image (Middlebury layout, e.g. opencv_samples' aloeL/aloeR/aloeGT).
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "traqpoint/eval/benchmark.h"
+
+namespace traqpoint {
+
+struct StereoBenchmarkOptions {
+  std::filesystem::path left, right, disparity;  // disparity: PNG of the left image, 0 = unknown
+  double disparity_scale = 1.0;  // pixels per stored unit (Middlebury 8-bit: 1; 16-bit: 1/256)
+  std::vector<std::string> methods{"sift"};
+  std::string matcher;  // "" = each method's default
+  int max_keypoints = 4096;
+  int resize = 0;       // > 0: long side in pixels (disparity scaled with it); 0 keeps the size
+  std::filesystem::path out;
+  bool Check() const;
+  Json ToJson() const;
+};
+
+// A match (xl, yl) -> (xr, yr) is judged against the disparity d at the left keypoint's
+// nearest pixel: its error is the distance of (xr, yr) from (xl - d, yl). Matches at pixels
+// without a disparity are not judged. Metrics per method: prec@1px, prec@3px, prec@5px (% of
+// the judged matches within the threshold), correct@3px (their count), mean_error (px, each
+// error capped at 100), num_keypoints, num_matches, judged (% of matches with a disparity).
+// Writes out/<method>.png, the matches coloured by the 3 px threshold.
+Json RunStereoBenchmark(const StereoBenchmarkOptions& options);
+
+// Error of each match against the disparity map (CV_32F, pixels; NaN where unknown or the
+// left keypoint is outside the map), in the order of mp.
+std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& disparity);
+
+}  // namespace traqpoint
