@@ -222,7 +222,7 @@ PYBIND11_MODULE(traqpoint, m) {
 
   m.def("match", &Match, py::arg("features0"), py::arg("features1"),
         py::arg("method") = "dual-softmax", py::arg("temperature") = 20.0f,
-        py::arg("min_probability") = 0.01f, py::arg("ratio") = 0.8f, py::arg("mutual") = true,
+        py::arg("min_probability") = traqpoint::kDefaultMinProbability, py::arg("ratio") = 0.8f, py::arg("mutual") = true,
         "Matches two descriptor arrays [N,D] (or the dicts extract returns). method: "
         "'dual-softmax' (TraqPoint's), 'mnn' or 'ratio'. Returns {'matches0': [N0] int32 "
         "(-1 = unmatched), 'scores0': [N0] float32}.");

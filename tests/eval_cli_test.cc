@@ -113,6 +113,29 @@ TEST(EvalPose, ScenesLayoutBuildsPairsWithGroundTruth) {
   EXPECT_EQ(c["pairs"]["per_scene"], 3);
 }
 
+TEST(EvalPose, MinProbabilityIsRecordedAndOnlyRemovesMatches) {
+  const std::string base = "eval pose --layout scenes --images " + (Work() / "scenes").string() +
+                           " --resize none --pairs-per-scene 3 --methods full=" +
+                           (Work() / "full" / "model.tqp").string() + " --threads 1 --quiet";
+  const fs::path loose = Work() / "pose_p0", strict = Work() / "pose_p9";
+  auto r = RunCli(base + " --out " + loose.string() + " --min-probability 0");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli(base + " --out " + strict.string() + " --min-probability 0.9");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NEAR(ReadJsonFile(loose / "config.json")["min_probability"].get<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(ReadJsonFile(strict / "config.json")["min_probability"].get<double>(), 0.9, 1e-6);
+  const double n0 = ReadJsonFile(loose / "summary.json")["full"]["num_matches"].get<double>();
+  const double n9 = ReadJsonFile(strict / "summary.json")["full"]["num_matches"].get<double>();
+  EXPECT_GT(n0, n9);
+  // The same folder with another threshold is a different configuration: refused, not mixed.
+  r = RunCli(base + " --out " + loose.string() + " --min-probability 0.5");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("min_probability"), std::string::npos) << r.output;
+  r = RunCli(base + " --out " + (Work() / "pose_bad").string() + " --min-probability 1.5");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("--min-probability"), std::string::npos) << r.output;
+}
+
 TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
   const fs::path img = Work() / "photo.png";
   cv::Mat m(120, 160, CV_8UC3);

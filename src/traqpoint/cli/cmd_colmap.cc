@@ -89,6 +89,7 @@ TRAQPOINT_COMMAND(
       auto a = std::make_shared<ColmapArgs>();
       auto& d = a->defaults;
       AddDeviceOption(app);
+      AddMinProbabilityOption(app);
       app.add_option("--images", a->images, "Folder of images (as COLMAP's --image_path)")
           ->required();
       app.add_option("--out", a->out,

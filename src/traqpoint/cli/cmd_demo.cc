@@ -13,6 +13,7 @@ TRAQPOINT_COMMAND(
     [](CLI::App& app) {
       auto o = std::make_shared<DemoOptions>();
       AddDeviceOption(app);
+      AddMinProbabilityOption(app);
       app.add_option("--out", o->out, "Output folder")->required();
       app.add_option("--model", o->model,
                      "auto (a model file under models/, else traqpoint-s) or any --model spec")

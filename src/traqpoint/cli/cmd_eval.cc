@@ -27,6 +27,7 @@ int PrintSummary(const std::filesystem::path& out) {
 std::function<int()> SetupPose(CLI::App& app) {
   auto o = std::make_shared<PoseBenchmarkOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--pairs", o->pairs,
                  "Pairs: text file (name0 name1 rot0 rot1 K0 K1 T_0to1), ScanNet-1500 test.npz "
@@ -63,6 +64,7 @@ std::function<int()> SetupPose(CLI::App& app) {
 std::function<int()> SetupHomography(CLI::App& app) {
   auto o = std::make_shared<HomographyBenchmarkOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--hpatches", o->hpatches, "HPatches root or one sequence folder");
   app.add_option("--image0", o->image0, "Single pair: first image");
@@ -85,6 +87,7 @@ std::function<int()> SetupHomography(CLI::App& app) {
 std::function<int()> SetupStereo(CLI::App& app) {
   auto o = std::make_shared<StereoBenchmarkOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--left", o->left, "Left image of a rectified pair")->required();
   app.add_option("--right", o->right, "Right image")->required();
@@ -109,6 +112,7 @@ std::function<int()> SetupStereo(CLI::App& app) {
 std::function<int()> SetupVo(CLI::App& app) {
   auto o = std::make_shared<VoBenchmarkOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--layout", o->layout, "kitti | tum | frames")->capture_default_str();
   app.add_option("--images", o->images, "KITTI: folder of <index>.png frames");
@@ -143,6 +147,7 @@ std::function<int()> SetupVo(CLI::App& app) {
 std::function<int()> SetupSfm(CLI::App& app) {
   auto o = std::make_shared<SfmBenchmarkOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--images", o->images, "Folder of images")->required();
   app.add_option("--pairs", o->pairs, "Pairs list 'name0 name1' per line (default: all pairs)");
@@ -176,6 +181,7 @@ std::function<int()> SetupSfm(CLI::App& app) {
 std::function<int()> SetupLocalize(CLI::App& app) {
   auto o = std::make_shared<LocalizeBenchmarkOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto methods = std::make_shared<std::string>("auto,sift");
   app.add_option("--layout", o->layout, "kitti | tum | frames (sequence with GT poses)")
       ->capture_default_str();
@@ -213,6 +219,7 @@ std::function<int()> SetupLocalize(CLI::App& app) {
 std::function<int()> SetupAblation(CLI::App& app) {
   auto o = std::make_shared<AblationOptions>();
   AddDeviceOption(app);
+  AddMinProbabilityOption(app);
   auto baselines = std::make_shared<std::string>("sift,orb");
   app.add_option("--runs", o->runs, "train-policy run folders, one per variant (in table order)")
       ->required();

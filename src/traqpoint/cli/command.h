@@ -29,6 +29,10 @@ void AddCommonOptions(CLI::App& app);
 // (util/runtime.h) before the command runs, so every extractor it creates uses it.
 void AddDeviceOption(CLI::App& app);
 
+// --min-probability P for a command that matches TraqPoint descriptors with the dual-softmax
+// matcher: sets DefaultMinProbability() (features/matcher.h) before the command runs.
+void AddMinProbabilityOption(CLI::App& app);
+
 }  // namespace traqpoint::cli
 
 #define TRAQPOINT_CONCAT_INNER_(a, b) a##b

@@ -5,6 +5,7 @@
 #include <map>
 
 #include "traqpoint/cli/command.h"
+#include "traqpoint/features/matcher.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 #include "traqpoint/util/log.h"
@@ -22,7 +23,15 @@ namespace {
 int g_threads = 0;
 bool g_quiet = false;
 std::string g_device = "cpu";
+float g_min_probability = kDefaultMinProbability;
 }  // namespace
+
+void AddMinProbabilityOption(CLI::App& app) {
+  app.add_option("--min-probability", g_min_probability,
+                 "Dual-softmax matcher: keep mutual nearest neighbours with P >= this (the "
+                 "reference's 0.01; higher = fewer, more precise matches)")
+      ->capture_default_str();
+}
 
 void AddDeviceOption(CLI::App& app) {
   app.add_option("--device", g_device,
@@ -118,6 +127,7 @@ int main(int argc, char** argv) {
     SetNumThreads(g_threads);
     ReuseFreedMemory();
     SetDefaultDevice(g_device);
+    SetDefaultMinProbability(g_min_probability);
     return run();
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

@@ -109,6 +109,7 @@ Json HomographyBenchmarkOptions::ToJson() const {
               {"image1", abs(image1)},
               {"homography", abs(homography)},
               {"matcher", matcher},
+              {"min_probability", DefaultMinProbability()},
               {"max_keypoints", max_keypoints},
               {"resize", resize},
               {"ransac_threshold_px", homography_options.ransac_threshold_px},

@@ -65,6 +65,7 @@ Json LocalizeBenchmarkOptions::ToJson() const {
               {"max_frames", max_frames},
               {"db_window", db_window},
               {"matcher", matcher},
+              {"min_probability", DefaultMinProbability()},
               {"max_keypoints", max_keypoints},
               {"score_threshold", score_threshold},
               {"pnp_threshold_px", pnp_threshold_px},

@@ -47,6 +47,7 @@ Json SfmBenchmarkOptions::ToJson() const {
               {"pairs", pairs.empty() ? "" : fs::absolute(pairs).string()},
               {"max_images", max_images},
               {"matcher", matcher},
+              {"min_probability", DefaultMinProbability()},
               {"max_keypoints", max_keypoints},
               {"score_threshold", score_threshold},
               {"resize", resize},

@@ -34,6 +34,7 @@ Json StereoBenchmarkOptions::ToJson() const {
               {"disparity", fs::absolute(disparity).string()},
               {"disparity_scale", disparity_scale},
               {"matcher", matcher},
+              {"min_probability", DefaultMinProbability()},
               {"max_keypoints", max_keypoints},
               {"resize", resize}};
 }

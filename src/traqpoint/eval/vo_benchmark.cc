@@ -59,6 +59,7 @@ Json VoBenchmarkOptions::ToJson() const {
               {"intrinsics", {fx, fy, cx, cy}},
               {"max_frames", max_frames},
               {"matcher", matcher},
+              {"min_probability", DefaultMinProbability()},
               {"max_keypoints", max_keypoints},
               {"score_threshold", score_threshold},
               {"tracker",

@@ -201,7 +201,9 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
   std::string text =
       "TraqPoint demo: image pairs related by a known homography (image 1 = image 0 warped).\n"
       "Inlier = match whose reprojection error under the true homography is < " +
-      std::to_string(options.inlier_threshold).substr(0, 4) + " px.\nMethods:";
+      std::to_string(options.inlier_threshold).substr(0, 4) +
+      " px. TraqPoint matcher: dual-softmax, P >= " +
+      std::to_string(DefaultMinProbability()).substr(0, 5) + ".\nMethods:";
   for (const auto& l : labels) text += " " + l + ";";
   text += "\n\n";
   char line[512];

@@ -4,6 +4,7 @@
 #include <ATen/Parallel.h>
 #include <torch/torch.h>
 
+#include <atomic>
 #include <cmath>
 #include <mutex>
 #include <vector>
@@ -15,6 +16,18 @@
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
+
+namespace {
+std::atomic<float> g_default_min_probability{kDefaultMinProbability};
+}  // namespace
+
+void SetDefaultMinProbability(float p) {
+  if (!(p >= 0.0f && p <= 1.0f))
+    THROW_USER_ERROR("--min-probability must be in [0,1], got ", p);
+  g_default_min_probability = p;
+}
+
+float DefaultMinProbability() { return g_default_min_probability; }
 
 bool MatcherOptions::Check() const {
   if (method != "dual-softmax" && method != "mnn" && method != "ratio" &&

@@ -111,6 +111,26 @@ TEST(DualSoftmax, GenericPathForLargeSimilaritiesMatchesBruteForce) {
   EXPECT_EQ(MatchDescriptors(a, b, o).matches0, BruteDualSoftmax(a, b, 20.0, 0.0).matches0);
 }
 
+TEST(DualSoftmax, ProcessDefaultThresholdIsTheReferencesAndTheFlagMovesIt) {
+  EXPECT_FLOAT_EQ(MatcherOptions().min_probability, 0.01f);  // the reference's threshold
+  cv::Mat a, b;
+  MakePair(60, 60, 16, &a, &b);
+  const Matches loose = MatchDescriptors(a, b, MatcherOptions());
+  SetDefaultMinProbability(0.5f);  // what the CLI's --min-probability does
+  const MatcherOptions strict_options;
+  SetDefaultMinProbability(kDefaultMinProbability);
+  EXPECT_FLOAT_EQ(strict_options.min_probability, 0.5f);
+  const Matches strict = MatchDescriptors(a, b, strict_options);
+  EXPECT_EQ(strict.matches0, BruteDualSoftmax(a, b, 20.0, 0.5).matches0);
+  // A higher threshold keeps a subset of the matches: the same pairs, fewer of them.
+  ASSERT_GT(loose.num_matches(), strict.num_matches());
+  for (size_t i = 0; i < strict.matches0.size(); ++i)
+    if (strict.matches0[i] >= 0) EXPECT_EQ(strict.matches0[i], loose.matches0[i]);
+  EXPECT_THROW(SetDefaultMinProbability(1.5f), std::exception);
+  EXPECT_THROW(SetDefaultMinProbability(-0.1f), std::exception);
+  EXPECT_FLOAT_EQ(DefaultMinProbability(), kDefaultMinProbability);
+}
+
 TEST(MutualNearest, MatchesBruteForce) {
   cv::Mat a, b;
   MakePair(60, 70, 24, &a, &b);
