@@ -5,6 +5,7 @@
 #include <string>
 
 #include "cli_runner.h"
+#include "traqpoint/util/json.h"
 
 namespace {
 
@@ -92,6 +93,30 @@ TEST(Cli, QuietSilencesProgressBars) {
   ASSERT_EQ(quiet.code, 0) << quiet.output;
   EXPECT_EQ(quiet.output.find("%"), std::string::npos) << quiet.output;
   EXPECT_NE(quiet.output.find("wrote 1 scenes"), std::string::npos) << quiet.output;
+}
+
+TEST(Demo, ThresholdOnlyRemovesTraqPointMatchesAndIsRecorded) {
+  // Procedural pairs (the image folder does not exist), the shipped model, two thresholds.
+  const auto dir = FreshTempDir("demo_threshold");
+  const std::string args = " --image-dir " + (dir / "no_photos").string() +
+                           " --pairs 1 --max-keypoints 512 --threads 1 --quiet";
+  int matches[2] = {0, 0};
+  const char* thresholds[2] = {"0", "0.3"};
+  for (int k = 0; k < 2; ++k) {
+    const auto out = dir / ("p" + std::to_string(k));
+    const auto r = RunCli("demo --out " + out.string() + args + " --min-probability " +
+                          thresholds[k]);
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_NE(r.output.find(std::string("P >= ") + (k ? "0.300" : "0.000")), std::string::npos)
+        << r.output;
+    const traqpoint::Json s = traqpoint::ReadJsonFile(out / "summary.json");
+    EXPECT_NEAR(s["min_probability"].get<double>(), std::atof(thresholds[k]), 1e-6);
+    ASSERT_EQ(s["results"].size(), 2u) << s.dump();  // TraqPoint, then SIFT
+    matches[k] = s["results"][0]["matches"].get<int>();
+    EXPECT_GT(s["results"][1]["inlier_ratio"].get<double>(), 0.5) << s.dump();
+  }
+  EXPECT_GT(matches[0], matches[1]);
+  EXPECT_GT(matches[1], 0);
 }
 
 }  // namespace

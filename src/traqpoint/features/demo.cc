@@ -226,7 +226,8 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
     text += "\nNote: no trained model file was found under models/, so the TraqPoint rows use a "
             "randomly initialised " + methods.front() + " (expect few correct matches).\n";
   WriteTextAtomically(options.out / "summary.txt", text);
-  WriteJsonFile(options.out / "summary.json", Json{{"results", j}});
+  WriteJsonFile(options.out / "summary.json",
+                Json{{"results", j}, {"min_probability", DefaultMinProbability()}});
   std::fputs(text.c_str(), stdout);
   return results;
 }
