@@ -21,6 +21,7 @@ bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 threads="${THREADS:-2}"
 out="$work/val_eval/stage1"
 mkdir -p "$out"
+bash "$root/scripts/check-photos.sh" "$bin"  # the validation scenes depend on the photo library
 
 [ -f "$work/scenes/val640/manifest.json" ] ||
   "$bin" make-scenes --out "$work/scenes/val640" --scenes 4 --frames 20 --seed 500 \

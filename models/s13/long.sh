@@ -12,6 +12,7 @@ root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s13}"
 bin="${BIN:-$root/build/bin/traqpoint}"
 mkdir -p "$work/runs"
+bash "$root/scripts/check-photos.sh" "$bin"
 export GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=2147483647
 scenes="$work/scenes/train_all"
 [ -f "$scenes/a/manifest.json" ] ||

@@ -10,6 +10,7 @@ shared="$(cd "${SHARED:-$root/../shared/data}" && pwd)"
 bin="${BIN:-$root/build/bin/traqpoint}"
 model="$root/models/traqpoint-s.tqp"
 t="${THREADS:-2}"
+bash "$root/scripts/check-photos.sh" "$bin"
 [ -f "$work/scenes/val640/manifest.json" ] ||
   "$bin" make-scenes --out "$work/scenes/val640" --scenes 4 --frames 20 --seed 500 \
     --width 640 --height 480 --trajectories orbit forward pan --quiet
