@@ -93,7 +93,7 @@ Json PoseBenchmarkOptions::ToJson() const {
       {"resize", ResizeRule::Parse(resize.empty() ? (md ? "1600" : "640x480") : resize).ToString()},
       {"score_threshold", score_threshold >= 0 ? score_threshold : (md ? 0.2f : 0.0f)},
       {"matcher", matcher},
-              {"min_probability", DefaultMinProbability()},
+      {"min_probability", DefaultMinProbability()},
       {"max_keypoints", max_keypoints},
       {"max_pairs", max_pairs},
       {"ransac_threshold_px", pose.ransac_threshold_px},
