@@ -21,7 +21,8 @@
 # variant of that seed continues from a copy of it: the P steps do not depend on the variant
 # (metrics rows identical), so this saves P train-mode steps per run and every variant of a
 # seed starts its RL from the same detector. 0 trains each run from scratch. PREFIX_ONLY=1
-# stops after the shared pretraining.
+# stops after the shared pretraining, TRAIN_ONLY=1 after the training (no evaluation: for
+# candidates that are compared on validation scenes first).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
@@ -73,6 +74,8 @@ flags_of() {
     seq7) echo "--seq-len 7" ;;
     n128) echo "--num-samples 128" ;;
     n512) echo "--num-samples 512" ;;
+    ent4) echo "--entropy-scale 4" ;;
+    ent16) echo "--entropy-scale 16" ;;
     *) echo "unknown variant $1" >&2; return 1 ;;
   esac
 }
@@ -143,6 +146,7 @@ for v in $variants; do
   done
 done
 wait
+[ "${TRAIN_ONLY:-0}" = 1 ] && { echo "training done: $work/runs"; exit 0; }
 
 # 4. Held-out generated sequences (AKTL, ATE/MTE) and pairs (pose AUC), every run at once.
 runs=()

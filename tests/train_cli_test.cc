@@ -408,6 +408,31 @@ TEST(TrainPolicy, PretrainAndFrozenBatchNormLogTheDetectorMap) {
   EXPECT_NE(bad.output.find("--bn"), std::string::npos) << bad.output;
 }
 
+// --entropy-scale multiplies the reference's entropy weight schedule (0.015 -> 0.005) at
+// every step and is recorded in the run's config.
+TEST(TrainPolicy, EntropyScaleMultipliesTheEntropyWeight) {
+  const auto dir = FreshTempDir("train_policy_entropy_scale");
+  const std::string common = "--steps 4 --log-every 1 --batch 1 --seed 4";
+  ASSERT_EQ(RunCli(Policy(dir / "ref", common)).code, 0);
+  const auto r = RunCli(Policy(dir / "x4", common + " --entropy-scale 4"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto ref = Rows(dir / "ref"), x4 = Rows(dir / "x4");
+  ASSERT_EQ(ref.size(), 4u);
+  ASSERT_EQ(x4.size(), 4u);
+  EXPECT_NEAR(ref[0]["entropy_weight"].get<double>(), 0.015, 1e-9);
+  for (size_t i = 0; i < ref.size(); ++i) {
+    EXPECT_NEAR(x4[i]["entropy_weight"].get<double>(),
+                4 * ref[i]["entropy_weight"].get<double>(), 1e-9) << "row " << i;
+  }
+  const Json config = ReadJsonFile(dir / "x4" / "config.json");
+  EXPECT_EQ(config["entropy_scale"].get<double>(), 4.0);
+  EXPECT_NEAR(config["entropy_weight"][0].get<double>(), 0.06, 1e-12);
+  EXPECT_NEAR(config["entropy_weight"][1].get<double>(), 0.02, 1e-12);
+  const auto bad = RunCli(Policy(dir / "bad", common + " --entropy-scale -1"));
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--entropy-scale"), std::string::npos) << bad.output;
+}
+
 TEST(TrainCli, MissingDataSaysHowToMakeScenes) {
   const auto r = RunCli("train-descriptor --init traqpoint-t --out /tmp/traqpoint_no_run");
   EXPECT_NE(r.code, 0);

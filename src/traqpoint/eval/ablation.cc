@@ -50,7 +50,7 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
                         "supervised_only", "credit", "set_samples", "grid_logp",
                         "warmup_floor", "reward_aggregation", "bn", "pretrain_steps",
-                        "rank_patch"})
+                        "rank_patch", "entropy_scale"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -87,6 +87,12 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     }
     const Json agg = get("reward_aggregation", nullptr);
     if (agg.is_string() && agg != "reference") v.label += ", " + agg.get<std::string>() + " R_i";
+    const Json ent = get("entropy_scale", nullptr);
+    if (ent.is_number() && ent.get<double>() != 1.0) {
+      std::ostringstream e;
+      e << ent.get<double>();
+      v.label += ", entropy x" + e.str();
+    }
   }
   // Shared by the RL variants and the supervised baseline.
   const Json bn = get("bn", nullptr);

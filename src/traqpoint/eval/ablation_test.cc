@@ -46,6 +46,11 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
             "5 frames, track (rank+dist), N 256, rank patch 5");
   c["rank_patch"] = 30;  // the default at 240 px
   EXPECT_EQ(ReadAblationVariant(WriteRun("p30", c)).label, "5 frames, track (rank+dist), N 256");
+  c["entropy_scale"] = 1.0;  // the reference's entropy weight
+  EXPECT_EQ(ReadAblationVariant(WriteRun("e1", c)).label, "5 frames, track (rank+dist), N 256");
+  c["entropy_scale"] = 4.0;
+  EXPECT_EQ(ReadAblationVariant(WriteRun("e4", c)).label,
+            "5 frames, track (rank+dist), N 256, entropy x4");
   c = {{"seq_len", 5}, {"supervised_only", true}, {"bn", "frozen"}, {"pretrain_steps", 120},
        {"reward_aggregation", "reference"}};
   EXPECT_EQ(ReadAblationVariant(WriteRun("sup", c)).label,

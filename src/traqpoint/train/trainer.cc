@@ -86,6 +86,9 @@ bool TrainPolicyOptions::Check() const {
   }
   if (rank_patch < 0) THROW_USER_ERROR("--rank-patch must be >= 0");
   if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
+  if (!(entropy_scale >= 0)) {
+    THROW_USER_ERROR("--entropy-scale must be >= 0, got ", entropy_scale);
+  }
   if (grid_logp != "global" && grid_logp != "local") {
     THROW_USER_ERROR("--grid-logp must be global or local, got ", grid_logp);
   }
@@ -641,6 +644,8 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.set_samples = o.set_samples;
   s.warmup_bce = o.warmup_bce;
   s.schedule.warmup_floor = o.warmup_floor;
+  s.schedule.lambda0 *= o.entropy_scale;
+  s.schedule.lambda1 *= o.entropy_scale;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
   int g = 16;
   while (g > 1 && (h % g || w % g)) --g;
@@ -753,6 +758,8 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"set_samples", o.credit == "set-loo" ? o.set_samples : 1},
                  {"warmup", o.warmup_bce ? "bce" : "mse"},
                  {"warmup_floor", o.warmup_floor},
+                 {"entropy_scale", o.entropy_scale},
+                 {"entropy_weight", {s2.schedule.lambda0, s2.schedule.lambda1}},
                  {"grid_logp", o.grid_logp},
                  {"reset_detector", o.reset_detector},
                  {"reward_aggregation", o.reward_aggregation},

@@ -70,6 +70,7 @@ struct TrainPolicyOptions {
   int set_samples = 4;
   bool warmup_bce = false;      // BCE warm-up instead of MSE
   double warmup_floor = 0.0;    // the warm-up weight never drops below this (0 = paper)
+  double entropy_scale = 1.0;   // multiplies the entropy weight schedule (0.015 -> 0.005)
   // "global" (paper): every sample's log-probability from the global log-softmax; "local":
   // grid samples use their cell's log-softmax, the distribution they were drawn from.
   std::string grid_logp = "global";
