@@ -12,7 +12,8 @@
 # Environment: TRAQPOINT_BIN (default build/bin/traqpoint), S1_STEPS (2000), S2_STEPS (600),
 # S2_BATCH (16 sequences per update), S2_FLAGS (stage-2 flags shared by every variant: the
 # recipe; default "--bn frozen --pretrain-steps 120"), SEEDS (default "0 1 2"), PARALLEL
-# (2 stage-2 runs at once, 1 thread each), VARIANTS (default "full no_rl pairwise match"),
+# (2 stage-2 runs at once, 1 thread each), VARIANTS (default "full no_rl pairwise match"; A+B
+# combines two variants' flags, e.g. "pairwise+ent4" is --seq-len 2 --entropy-scale 4),
 # S1_MODEL (a model whose descriptor is used instead of training stage 1, e.g.
 # models/traqpoint-s.tqp: stage 2 freezes the descriptor and --reset-detector gives every
 # seed its own fresh detector).
@@ -76,6 +77,8 @@ flags_of() {
     n512) echo "--num-samples 512" ;;
     ent4) echo "--entropy-scale 4" ;;
     ent16) echo "--entropy-scale 16" ;;
+    *+*) local a b
+      a="$(flags_of "${1%%+*}")" && b="$(flags_of "${1#*+}")" && echo "$a $b" ;;
     *) echo "unknown variant $1" >&2; return 1 ;;
   esac
 }
@@ -105,7 +108,7 @@ prefix() {
 branch() {
   local seed="$1" out="$2"
   [ -f "$out/checkpoint.pt" ] && return 0
-  rm -rf "$out.tmp" && cp -r "$work/runs/pre_s$seed" "$out.tmp"
+  rm -rf "$out.tmp" && cp -rL "$work/runs/pre_s$seed" "$out.tmp"  # -L: the prefix may be a link
   rm -f "$out.tmp/index.json" "$out.tmp/summary.json"
   mv "$out.tmp" "$out"
 }
