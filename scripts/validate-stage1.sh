@@ -11,7 +11,8 @@
 #
 # WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,aloe,demo_NAME};
 # a step whose summary.json exists is not run again (delete the folder to redo it).
-# Environment: TRAQPOINT_BIN, THREADS (2).
+# Environment: TRAQPOINT_BIN, THREADS (2), EVAL_FLAGS (extra flags of every eval pose, eval
+# stereo and demo call, e.g. "--refine-radius 2": options of the matcher rather than the model).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mkdir -p "$1" && cd "$1" && pwd)"
@@ -19,6 +20,7 @@ shared="$2"
 shift 2
 bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
 threads="${THREADS:-2}"
+read -r -a extra <<< "${EVAL_FLAGS:-}"
 out="$work/val_eval/stage1"
 mkdir -p "$out"
 bash "$root/scripts/check-photos.sh" "$bin"  # the validation scenes depend on the photo library
@@ -32,20 +34,20 @@ for spec in "$@"; do methods="$methods${methods:+,}$spec"; done
 methods="$methods,sift,orb"
 
 [ -f "$out/scenes/summary.json" ] || "$bin" eval pose --layout scenes --images "$work/scenes/val640" --methods "$methods" \
-  --out "$out/scenes" --threads "$threads"
+  --out "$out/scenes" --threads "$threads" "${extra[@]}"
 
 rgbd="$shared/slambook2_rgbd/ch5/rgbd"
 /usr/bin/python3 "$root/scripts/rgbd-pose-pairs.py" "$rgbd" > "$out/slambook2_pairs.txt"
 [ -f "$out/slambook2/summary.json" ] || "$bin" eval pose --pairs "$out/slambook2_pairs.txt" --images "$rgbd/color" --methods "$methods" \
-  --out "$out/slambook2" --threads "$threads"
+  --out "$out/slambook2" --threads "$threads" "${extra[@]}"
 
 samples="$shared/opencv_samples"
 [ -f "$out/aloe/summary.json" ] || "$bin" eval stereo --left "$samples/aloeL.jpg" --right "$samples/aloeR.jpg" \
-  --disparity "$samples/aloeGT.png" --resize 640 --methods "$methods" --out "$out/aloe" --threads "$threads"
+  --disparity "$samples/aloeGT.png" --resize 640 --methods "$methods" --out "$out/aloe" --threads "$threads" "${extra[@]}"
 
 for spec in "$@"; do
   name="${spec%%=*}"
-  [ -f "$out/demo_$name/summary.json" ] || "$bin" demo --model "${spec#*=}" --out "$out/demo_$name" --threads "$threads" --quiet
+  [ -f "$out/demo_$name/summary.json" ] || "$bin" demo --model "${spec#*=}" --out "$out/demo_$name" --threads "$threads" --quiet "${extra[@]}"
   echo "demo $name:"
   cat "$out/demo_$name/summary.txt"
 done

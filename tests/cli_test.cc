@@ -119,4 +119,34 @@ TEST(Demo, ThresholdOnlyRemovesTraqPointMatchesAndIsRecorded) {
   EXPECT_GT(matches[1], 0);
 }
 
+TEST(Demo, RefineRadiusMovesOnlyTraqPointPointsAndIsRecorded) {
+  // One procedural pair, the shipped model, without and with match refinement: the matches
+  // are the same (refinement runs after matching), their errors are not, SIFT is untouched.
+  const auto dir = FreshTempDir("demo_refine");
+  const std::string args = " --image-dir " + (dir / "no_photos").string() +
+                           " --pairs 1 --max-keypoints 512 --threads 1 --quiet";
+  traqpoint::Json s[2];
+  const char* radius[2] = {"0", "3"};
+  for (int k = 0; k < 2; ++k) {
+    const auto out = dir / ("r" + std::to_string(k));
+    const auto r = RunCli("demo --out " + out.string() + args + " --refine-radius " + radius[k]);
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_EQ(r.output.find("refined within") != std::string::npos, k == 1) << r.output;
+    s[k] = traqpoint::ReadJsonFile(out / "summary.json");
+    EXPECT_NEAR(s[k]["refine_radius"].get<double>(), std::atof(radius[k]), 1e-6);
+    ASSERT_EQ(s[k]["results"].size(), 2u) << s[k].dump();
+  }
+  const auto& tp0 = s[0]["results"][0];
+  const auto& tp1 = s[1]["results"][0];
+  EXPECT_EQ(tp0["matches"], tp1["matches"]);
+  EXPECT_GT(tp0["matches"].get<int>(), 0);
+  EXPECT_NE(tp0["mean_error_px"].get<double>(), tp1["mean_error_px"].get<double>());
+  EXPECT_EQ(s[0]["results"][1]["mean_error_px"], s[1]["results"][1]["mean_error_px"]);
+  EXPECT_EQ(s[0]["results"][1]["inliers"], s[1]["results"][1]["inliers"]);
+  // A radius that is not a number of pixels is refused, naming the flag.
+  const auto bad = RunCli("demo --out " + (dir / "bad").string() + args + " --refine-radius -2");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--refine-radius"), std::string::npos) << bad.output;
+}
+
 }  // namespace

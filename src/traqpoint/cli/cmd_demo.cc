@@ -26,6 +26,7 @@ TRAQPOINT_COMMAND(
       app.add_option("--seed", o->seed, "Seed of the homographies")->capture_default_str();
       app.add_option("--inlier-threshold", o->inlier_threshold, "Inlier reprojection error, px")
           ->capture_default_str();
+      AddRefineOptions(app, &o->refine);
       return [o]() {
         RunDemo(*o);
         return 0;

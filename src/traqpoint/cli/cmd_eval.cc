@@ -53,6 +53,7 @@ std::function<int()> SetupPose(CLI::App& app) {
   app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
   app.add_option("--max-pairs", o->max_pairs, "Only the first N pairs (0 = all)");
   app.add_option("--ransac-px", o->pose.ransac_threshold_px)->capture_default_str();
+  AddRefineOptions(app, &o->refine);
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, methods]() {
     o->methods = SplitMethods(*methods);
@@ -76,6 +77,7 @@ std::function<int()> SetupHomography(CLI::App& app) {
   app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
   app.add_option("--resize", o->resize, "Long side in pixels (0 = keep)")->capture_default_str();
   app.add_option("--ransac-px", o->homography_options.ransac_threshold_px)->capture_default_str();
+  AddRefineOptions(app, &o->refine);
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, methods]() {
     o->methods = SplitMethods(*methods);
@@ -101,6 +103,7 @@ std::function<int()> SetupStereo(CLI::App& app) {
   app.add_option("--matcher", o->matcher, "Override every method's matcher");
   app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
   app.add_option("--resize", o->resize, "Long side in pixels (0 = keep)")->capture_default_str();
+  AddRefineOptions(app, &o->refine);
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, methods]() {
     o->methods = SplitMethods(*methods);

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "traqpoint/features/refine.h"
+
 namespace traqpoint::cli {
 
 struct Command {
@@ -32,6 +34,11 @@ void AddDeviceOption(CLI::App& app);
 // --min-probability P for a command that matches TraqPoint descriptors with the dual-softmax
 // matcher: sets DefaultMinProbability() (features/matcher.h) before the command runs.
 void AddMinProbabilityOption(CLI::App& app);
+
+// --refine-radius R and --refine-step S (features/refine.h) into *refine, for a command that
+// matches pairs of images: TraqPoint's matched keypoints of the second image move to the most
+// similar descriptor within R px.
+void AddRefineOptions(CLI::App& app, RefineOptions* refine);
 
 }  // namespace traqpoint::cli
 

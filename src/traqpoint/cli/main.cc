@@ -33,6 +33,15 @@ void AddMinProbabilityOption(CLI::App& app) {
       ->capture_default_str();
 }
 
+void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
+  app.add_option("--refine-radius", refine->radius,
+                 "Match refinement (TraqPoint): move each matched keypoint of the second image "
+                 "to the most similar descriptor within this many px (0 = off)")
+      ->capture_default_str();
+  app.add_option("--refine-step", refine->step, "Grid step of --refine-radius, px")
+      ->capture_default_str();
+}
+
 void AddDeviceOption(CLI::App& app) {
   app.add_option("--device", g_device,
                  "Where the network runs: cpu, cuda or cuda:N (needs a CUDA libtorch)")

@@ -9,6 +9,7 @@
 
 #include "traqpoint/features/extractor.h"
 #include "traqpoint/features/matcher.h"
+#include "traqpoint/features/refine.h"
 #include "traqpoint/util/json.h"
 
 namespace traqpoint {
@@ -66,5 +67,15 @@ struct MatchedPoints {
   std::vector<cv::Point2d> pts0, pts1;
 };
 MatchedPoints GatherMatches(const Features& f0, const Features& f1, const Matches& m);
+
+// Matches f0 -> f1 with the method's matcher. With refine.radius > 0 and a dense method
+// (TraqPoint models), the matched keypoints of f1 then move to the most similar descriptor of
+// image1 within the radius (features/refine.h); every later use of f1 sees the moved points.
+// Baselines are matched only.
+Matches MatchAndRefine(Method& method, const Features& f0, Features& f1,
+                       const cv::Mat& image1, const RefineOptions& refine);
+// Adds the refinement keys to a benchmark config when it is on (configs without refinement
+// keep their old keys, so earlier output folders stay valid).
+void AddRefineConfig(const RefineOptions& refine, Json* config);
 
 }  // namespace traqpoint

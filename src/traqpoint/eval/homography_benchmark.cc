@@ -103,7 +103,7 @@ bool HomographyBenchmarkOptions::Check() const {
 
 Json HomographyBenchmarkOptions::ToJson() const {
   auto abs = [](const fs::path& p) { return p.empty() ? "" : fs::absolute(p).string(); };
-  return Json{{"benchmark", "homography"},
+  Json j{{"benchmark", "homography"},
               {"hpatches", abs(hpatches)},
               {"image0", abs(image0)},
               {"image1", abs(image1)},
@@ -114,6 +114,8 @@ Json HomographyBenchmarkOptions::ToJson() const {
               {"resize", resize},
               {"ransac_threshold_px", homography_options.ransac_threshold_px},
               {"ransac_confidence", homography_options.confidence}};
+  AddRefineConfig(refine, &j);
+  return j;
 }
 
 Json RunHomographyBenchmark(const HomographyBenchmarkOptions& options) {
@@ -158,8 +160,8 @@ Json RunHomographyBenchmark(const HomographyBenchmarkOptions& options) {
         }
         const cv::Matx33d H = S[1] * p.H * S[0].inv();
         const Features f0 = method.extractor->Extract(im[0]);
-        const Features f1 = method.extractor->Extract(im[1]);
-        const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, method.matcher);
+        Features f1 = method.extractor->Extract(im[1]);
+        const Matches m = MatchAndRefine(method, f0, f1, im[1], options.refine);
         const MatchedPoints mp = GatherMatches(f0, f1, m);
         const HomographyEstimate est =
             EstimateHomography(mp.pts0, mp.pts1, options.homography_options);

@@ -30,6 +30,7 @@ struct HomographyBenchmarkOptions {
   std::filesystem::path image0, image1, homography;
   std::vector<std::string> methods{"sift"};
   std::string matcher;  // "" = each method's default
+  RefineOptions refine;  // match refinement of TraqPoint methods (off: radius 0)
   int max_keypoints = 4096;
   int resize = 0;  // > 0: long side in pixels (homography adjusted); 0 keeps the size
   HomographyOptions homography_options;

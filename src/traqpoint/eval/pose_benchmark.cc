@@ -80,7 +80,7 @@ bool PoseBenchmarkOptions::Check() const {
 
 Json PoseBenchmarkOptions::ToJson() const {
   const bool md = dataset == "megadepth";
-  return Json{
+  Json j{
       {"benchmark", "pose"},
       {"layout", layout},
       {"pairs", layout == "scenes" ? Json(Json{{"per_scene", pairs_per_scene},
@@ -98,6 +98,8 @@ Json PoseBenchmarkOptions::ToJson() const {
       {"max_pairs", max_pairs},
       {"ransac_threshold_px", pose.ransac_threshold_px},
       {"ransac_confidence", pose.confidence}};
+  AddRefineConfig(refine, &j);
+  return j;
 }
 
 namespace {
@@ -203,8 +205,8 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
         const cv::Mat im0 = LoadResized(p.image0, rule, p.K0, &K0);
         const cv::Mat im1 = LoadResized(p.image1, rule, p.K1, &K1);
         const Features f0 = method.extractor->Extract(im0);
-        const Features f1 = method.extractor->Extract(im1);
-        const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, method.matcher);
+        Features f1 = method.extractor->Extract(im1);
+        const Matches m = MatchAndRefine(method, f0, f1, im1, options.refine);
         const MatchedPoints mp = GatherMatches(f0, f1, m);
         const RelativePoseEstimate est =
             EstimateRelativePose(mp.pts0, mp.pts1, K0, K1, options.pose);

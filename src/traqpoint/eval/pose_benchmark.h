@@ -39,6 +39,7 @@ struct PoseBenchmarkOptions {
   float score_threshold = -1;  // < 0 = the dataset's
   std::vector<std::string> methods{"sift"};
   std::string matcher;  // "" = each method's default
+  RefineOptions refine;  // match refinement of TraqPoint methods (off: radius 0)
   int max_keypoints = 4096;
   int max_pairs = 0;  // > 0: only the first max_pairs pairs
   RelativePoseOptions pose;

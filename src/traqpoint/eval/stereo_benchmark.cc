@@ -28,7 +28,7 @@ bool StereoBenchmarkOptions::Check() const {
 }
 
 Json StereoBenchmarkOptions::ToJson() const {
-  return Json{{"benchmark", "stereo"},
+  Json j{{"benchmark", "stereo"},
               {"left", fs::absolute(left).string()},
               {"right", fs::absolute(right).string()},
               {"disparity", fs::absolute(disparity).string()},
@@ -37,6 +37,8 @@ Json StereoBenchmarkOptions::ToJson() const {
               {"min_probability", DefaultMinProbability()},
               {"max_keypoints", max_keypoints},
               {"resize", resize}};
+  AddRefineConfig(refine, &j);
+  return j;
 }
 
 std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& disparity) {
@@ -97,8 +99,8 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
     eo.max_keypoints = options.max_keypoints;
     Method method = CreateMethod(spec, eo, options.matcher);
     const Features f0 = method.extractor->Extract(left);
-    const Features f1 = method.extractor->Extract(right);
-    const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, method.matcher);
+    Features f1 = method.extractor->Extract(right);
+    const Matches m = MatchAndRefine(method, f0, f1, right, options.refine);
     const MatchedPoints mp = GatherMatches(f0, f1, m);
     const std::vector<double> errors = StereoMatchErrors(mp, disparity);
     std::vector<bool> correct(size_t(f0.size()), false);

@@ -15,6 +15,7 @@ struct StereoBenchmarkOptions {
   double disparity_scale = 1.0;  // pixels per stored unit (Middlebury 8-bit: 1; 16-bit: 1/256)
   std::vector<std::string> methods{"sift"};
   std::string matcher;  // "" = each method's default
+  RefineOptions refine;  // match refinement of TraqPoint methods (off: radius 0)
   int max_keypoints = 4096;
   int resize = 0;       // > 0: long side in pixels (disparity scaled with it); 0 keeps the size
   std::filesystem::path out;

@@ -86,5 +86,19 @@ TEST(Baselines, ErrorsForEmptyImageAndBadOptions) {
   EXPECT_THROW(CreateBaselineExtractor("surf", o), std::exception);
 }
 
+TEST(Baselines, HaveNoDenseMapAndSayItWhenAskedForOne) {
+  ExtractorOptions o;
+  o.model = "sift";
+  const auto ex = CreateBaselineExtractor("sift", o);
+  EXPECT_FALSE(ex->dense());
+  const cv::Mat pts = (cv::Mat_<float>(1, 2) << 10, 10);
+  try {
+    ex->DescribeAt(TestImage(64, 64), pts);
+    FAIL() << "DescribeAt on SIFT must throw";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("refine-radius"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace traqpoint

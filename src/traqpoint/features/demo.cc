@@ -26,6 +26,7 @@ bool DemoOptions::Check() const {
   if (num_pairs <= 0) THROW_USER_ERROR("--pairs must be > 0, got ", num_pairs);
   if (width < 64 || height < 64) THROW_USER_ERROR("demo image size must be >= 64x64");
   if (!(inlier_threshold > 0)) THROW_USER_ERROR("--inlier-threshold must be > 0");
+  refine.Check();
   return true;
 }
 
@@ -165,10 +166,16 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
     for (const auto& p : pairs) {
       Timer t;
       const Features f0 = extractor->Extract(p.image0);
-      const Features f1 = extractor->Extract(p.image1);
+      Features f1 = extractor->Extract(p.image1);
       DemoResult r;
       r.extract_ms = t.Millis() / 2;
       const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, mo);
+      if (extractor->dense() && options.refine.radius > 0) {
+        const cv::Mat& image1 = p.image1;
+        f1.keypoints = RefineMatchedKeypoints(
+            f0, f1, m, [&](const cv::Mat& pts) { return extractor->DescribeAt(image1, pts); },
+            options.refine);
+      }
       r.pair = p.name;
       r.method = label;
       r.keypoints0 = f0.size();
@@ -203,7 +210,12 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
       "Inlier = match whose reprojection error under the true homography is < " +
       std::to_string(options.inlier_threshold).substr(0, 4) +
       " px. TraqPoint matcher: dual-softmax, P >= " +
-      std::to_string(DefaultMinProbability()).substr(0, 5) + ".\nMethods:";
+      std::to_string(DefaultMinProbability()).substr(0, 5) +
+      (options.refine.radius > 0
+           ? ", matches refined within " + std::to_string(options.refine.radius).substr(0, 4) +
+                 " px"
+           : std::string()) +
+      ".\nMethods:";
   for (const auto& l : labels) text += " " + l + ";";
   text += "\n\n";
   char line[512];
@@ -227,7 +239,10 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
             "randomly initialised " + methods.front() + " (expect few correct matches).\n";
   WriteTextAtomically(options.out / "summary.txt", text);
   WriteJsonFile(options.out / "summary.json",
-                Json{{"results", j}, {"min_probability", DefaultMinProbability()}});
+                Json{{"results", j},
+                     {"min_probability", DefaultMinProbability()},
+                     {"refine_radius", options.refine.radius},
+                     {"refine_step", options.refine.step}});
   std::fputs(text.c_str(), stdout);
   return results;
 }

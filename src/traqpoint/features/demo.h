@@ -9,6 +9,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "traqpoint/features/refine.h"
+
 namespace traqpoint {
 
 struct DemoOptions {
@@ -19,6 +21,7 @@ struct DemoOptions {
   int num_pairs = 2;                 // image pairs (photos if found, else procedural)
   int width = 640, height = 480;     // demo image size
   float inlier_threshold = 3.0f;     // px, reprojection error under the true homography
+  RefineOptions refine;              // match refinement of the TraqPoint rows (off: radius 0)
   uint64_t seed = 0;                 // homographies and procedural images
   std::filesystem::path image_dir = "/usr/share/backgrounds";  // photos from Debian packages
   bool Check() const;

@@ -30,6 +30,11 @@ bool ExtractorOptions::Check() const {
   return true;
 }
 
+cv::Mat Extractor::DescribeAt(const cv::Mat&, const cv::Mat&) {
+  THROW_USER_ERROR(name(), " has no dense descriptor map: descriptors at given points (and "
+                   "--refine-radius) need a TraqPoint model");
+}
+
 bool IsBaselineName(const std::string& name) {
   return name == "sift" || name == "rootsift" || name == "orb" || name == "akaze";
 }

@@ -34,6 +34,11 @@ class Extractor {
   virtual std::string name() const = 0;
   // Name of the matcher this method uses by default ("dual-softmax", "ratio", "hamming-ratio").
   virtual std::string default_matcher() const = 0;
+  // True when DescribeAt works: the method has a dense descriptor map (TraqPoint models).
+  virtual bool dense() const { return false; }
+  // Descriptors [N,D] CV_32F at any points [N,2] CV_32F (pixels of `image`, as Extract's
+  // keypoints). Throws unless dense().
+  virtual cv::Mat DescribeAt(const cv::Mat& image, const cv::Mat& keypoints);
 };
 
 // Creates the extractor named by options.model. Throws a clear error for an unknown name,

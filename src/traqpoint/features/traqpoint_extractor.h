@@ -20,7 +20,8 @@ class TraqPointExtractor : public Extractor {
   Features Extract(const cv::Mat& image) override;
   // Descriptors [N,D] CV_32F sampled from the dense map at given keypoints [N,2] CV_32F
   // (pixels of `image`, the convention of Extract's output): cv::Feature2D::compute.
-  cv::Mat DescribeAt(const cv::Mat& image, const cv::Mat& keypoints);
+  cv::Mat DescribeAt(const cv::Mat& image, const cv::Mat& keypoints) override;
+  bool dense() const override { return true; }
   int descriptor_dim() const { return model_->config().descriptor_dim; }
   std::string name() const override;
   std::string default_matcher() const override { return "dual-softmax"; }

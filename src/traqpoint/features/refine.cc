@@ -1,0 +1,97 @@
+// Match refinement: argmax of the descriptor similarity on a grid, then a parabola per axis.
+#include "traqpoint/features/refine.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "traqpoint/util/check.h"
+
+namespace traqpoint {
+
+bool RefineOptions::Check() const {
+  if (!(radius >= 0) || !std::isfinite(radius))
+    THROW_USER_ERROR("--refine-radius must be >= 0 px, got ", radius);
+  if (!(step > 0) || !std::isfinite(step))
+    THROW_USER_ERROR("--refine-step must be > 0 px, got ", step);
+  if (radius > 0 && radius / step > 32)
+    THROW_USER_ERROR("--refine-radius / --refine-step must be <= 32 (", radius / step,
+                     " asks for too many candidates per match)");
+  return true;
+}
+
+namespace {
+
+// Offset in (-0.5, 0.5) steps of the vertex of the parabola through (-1, a), (0, b), (1, c),
+// b the maximum; 0 where the three are flat or b is not a strict maximum.
+float ParabolaVertex(float a, float b, float c) {
+  const float curvature = a - 2 * b + c;
+  if (!(curvature < 0)) return 0.0f;
+  return std::clamp(0.5f * (a - c) / curvature, -0.5f, 0.5f);
+}
+
+}  // namespace
+
+cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Matches& matches,
+                               const DescribeFn& describe, const RefineOptions& options) {
+  options.Check();
+  cv::Mat out = f1.keypoints.clone();
+  if (options.radius <= 0) return out;
+  if (f0.binary() || f1.binary())
+    THROW_USER_ERROR("match refinement needs float descriptors (a TraqPoint model)");
+  if (int(matches.matches0.size()) != f0.size())
+    THROW_USER_ERROR("match refinement: ", matches.matches0.size(), " matches for ", f0.size(),
+                     " keypoints of image 0");
+  const int n = int(std::floor(options.radius / options.step + 1e-6f));
+  const int side = 2 * n + 1, grid = side * side;
+  std::vector<int> from, to;  // matched pairs (i in f0, j in f1)
+  for (int i = 0; i < f0.size(); ++i) {
+    const int j = matches.matches0[size_t(i)];
+    if (j < 0) continue;
+    if (j >= f1.size())
+      THROW_USER_ERROR("match refinement: match ", i, " -> ", j, " but image 1 has ",
+                       f1.size(), " keypoints");
+    from.push_back(i);
+    to.push_back(j);
+  }
+  if (from.empty() || n == 0) return out;
+  const float max_x = float(f1.image_size.width - 1), max_y = float(f1.image_size.height - 1);
+  cv::Mat candidates(int(from.size()) * grid, 2, CV_32F);
+  for (size_t m = 0; m < from.size(); ++m) {
+    const float x = f1.keypoints.at<float>(to[m], 0), y = f1.keypoints.at<float>(to[m], 1);
+    for (int dy = -n; dy <= n; ++dy)
+      for (int dx = -n; dx <= n; ++dx) {
+        const int row = int(m) * grid + (dy + n) * side + (dx + n);
+        candidates.at<float>(row, 0) = std::clamp(x + dx * options.step, 0.0f, max_x);
+        candidates.at<float>(row, 1) = std::clamp(y + dy * options.step, 0.0f, max_y);
+      }
+  }
+  const cv::Mat desc = describe(candidates);
+  if (desc.rows != candidates.rows || desc.cols != f0.descriptors.cols || desc.type() != CV_32F)
+    THROW_USER_ERROR("match refinement: the descriptor function returned ", desc.rows, "x",
+                     desc.cols, " for ", candidates.rows, " points of dimension ",
+                     f0.descriptors.cols);
+  std::vector<float> sim(static_cast<size_t>(grid));
+  for (size_t m = 0; m < from.size(); ++m) {
+    const cv::Mat d0 = f0.descriptors.row(from[m]);
+    int best = 0;
+    for (int g = 0; g < grid; ++g) {
+      sim[size_t(g)] = float(d0.dot(desc.row(int(m) * grid + g)));
+      if (sim[size_t(g)] > sim[size_t(best)]) best = g;
+    }
+    const int by = best / side, bx = best % side;
+    float ox = 0, oy = 0;
+    if (bx > 0 && bx < side - 1)
+      ox = ParabolaVertex(sim[size_t(best - 1)], sim[size_t(best)], sim[size_t(best + 1)]);
+    if (by > 0 && by < side - 1)
+      oy = ParabolaVertex(sim[size_t(best - side)], sim[size_t(best)],
+                          sim[size_t(best + side)]);
+    const int row = int(m) * grid + best;
+    out.at<float>(to[m], 0) =
+        std::clamp(candidates.at<float>(row, 0) + ox * options.step, 0.0f, max_x);
+    out.at<float>(to[m], 1) =
+        std::clamp(candidates.at<float>(row, 1) + oy * options.step, 0.0f, max_y);
+  }
+  return out;
+}
+
+}  // namespace traqpoint

@@ -1,0 +1,30 @@
+// Match refinement on a dense descriptor map (torch-free): each matched keypoint of image 1
+// moves to the point near it whose descriptor is most similar to its match's in image 0.
+#pragma once
+
+#include <functional>
+
+#include "traqpoint/features/types.h"
+
+namespace traqpoint {
+
+struct RefineOptions {
+  float radius = 0.0f;  // px around the matched keypoint of image 1; 0 = off
+  float step = 1.0f;    // px between candidate points (a square grid of them)
+  bool Check() const;   // throws naming the bad option
+};
+
+// Descriptors [K,D] CV_32F (L2-normalised rows) of image 1 at points [K,2] CV_32F, pixels of
+// image 1: TraqPointExtractor::DescribeAt bound to the image, or a test function.
+using DescribeFn = std::function<cv::Mat(const cv::Mat& points)>;
+
+// Returns image 1's keypoints [N1,2] with every matched one moved. Candidates form the
+// (2r/step + 1)^2 grid around the keypoint, clipped to the image; the most similar one
+// (dot product with f0's descriptor of the match) is then refined to sub-grid precision by a
+// parabola through it and its two neighbours along x and along y. Unmatched keypoints are
+// unchanged. One call of `describe` with the candidates of all matches at once (M x grid
+// points). f0 needs float descriptors: binary ones throw.
+cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Matches& matches,
+                               const DescribeFn& describe, const RefineOptions& options);
+
+}  // namespace traqpoint
