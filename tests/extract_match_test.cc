@@ -67,6 +67,24 @@ TEST(ExtractMatch, ListFileAndTwoImageMatchPng) {
   EXPECT_TRUE(Contains(r.output, "matches")) << r.output;
 }
 
+TEST(ExtractMatch, TwoImageRefineNeedsADenseModelAndTheImages) {
+  const fs::path dir = MakeImages("refine");
+  const std::string two =
+      "match " + (dir / "imgs/one.png").string() + " " + (dir / "imgs/b/two.jpg").string();
+  auto r = RunCli(two + " --model auto --max-keypoints 256 --refine-radius 2 --output " +
+                  (dir / "r.png").string() + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_FALSE(cv::imread((dir / "r.png").string()).empty());
+  r = RunCli(two + " --model sift --refine-radius 2 --output " + (dir / "s.png").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "--refine-radius needs a TraqPoint model")) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "s.png"));
+  r = RunCli("match --pairs " + (dir / "p.txt").string() + " --features " +
+             (dir / "f.h5").string() + " --refine-radius 2");
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "two-image mode")) << r.output;
+}
+
 TEST(ExtractMatch, MissingFileFailsNamingItAndWritesNothing) {
   const fs::path dir = FreshTempDir("missing");
   const fs::path out = dir / "f.h5";

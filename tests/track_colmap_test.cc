@@ -92,6 +92,28 @@ TEST(Track, AktlEqualsEvalVoOnTheSameFrames) {
   EXPECT_NEAR(ParseAktl(tr.output), expected, 1e-4) << tr.output;
 }
 
+TEST(EvalVo, RefineRadiusMovesTraqPointPointsOnlyAndKeysItsOwnFolder) {
+  // The shipped model and SIFT, without and with match refinement: the config records the
+  // radius only when it is on, SIFT's trajectory is the same, TraqPoint's moves.
+  const fs::path work = Scene().parent_path().parent_path();
+  Json res[2][2];
+  for (int k = 0; k < 2; ++k) {
+    const fs::path out = work / (k ? "vo_refine3" : "vo_refine0");
+    const auto r = RunCli("eval vo --layout frames --frames " + Scene().string() +
+                          " --methods tp=auto,sift --max-keypoints 512 --score-threshold 0"
+                          " --threads 2 --quiet --out " + out.string() +
+                          " --refine-radius " + (k ? "3" : "0"));
+    ASSERT_EQ(r.code, 0) << r.output;
+    const Json config = ReadJsonFile(out / "config.json");
+    EXPECT_EQ(config.contains("refine_radius"), k == 1) << config.dump();
+    res[k][0] = ReadJsonFile(out / "tp" / "results.json")["items"]["metrics"];
+    res[k][1] = ReadJsonFile(out / "sift" / "results.json")["items"]["metrics"];
+  }
+  EXPECT_EQ(res[0][1].dump(), res[1][1].dump());
+  EXPECT_EQ(res[0][0]["num_matches"], res[1][0]["num_matches"]);  // refinement follows matching
+  EXPECT_NE(res[0][0]["ate"].get<double>(), res[1][0]["ate"].get<double>());
+}
+
 TEST(Track, BadInputsAreNamed) {
   const fs::path work = Scene().parent_path().parent_path();
   auto r = RunCli("track /nonexistent/frames");

@@ -139,6 +139,7 @@ std::function<int()> SetupVo(CLI::App& app) {
   app.add_option("--track-cosine", o->tracker.min_cosine)->capture_default_str();
   app.add_option("--track-missing", o->tracker.max_missing_frames)->capture_default_str();
   app.add_option("--ransac-px", o->vo.pose.ransac_threshold_px)->capture_default_str();
+  AddRefineOptions(app, &o->refine);
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, methods]() {
     o->methods = SplitMethods(*methods);

@@ -8,6 +8,7 @@
 #include "traqpoint/features/extractor.h"
 #include "traqpoint/features/h5io.h"
 #include "traqpoint/features/pipeline.h"
+#include "traqpoint/features/refine.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/files.h"
 
@@ -20,6 +21,7 @@ struct MatchArgs {
   std::string matcher = "auto";
   ExtractorOptions extractor;
   MatcherOptions options;
+  RefineOptions refine;
 };
 
 TRAQPOINT_COMMAND(
@@ -47,9 +49,13 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--resize", a->extractor.resize, "Two-image mode: long side (0: keep)")
           ->capture_default_str();
+      AddRefineOptions(app, &a->refine);
       return [a]() {
+        a->refine.Check();
         if (!a->pairs.empty()) {
           if (!a->images.empty()) THROW_USER_ERROR("give either two images or --pairs, not both");
+          if (a->refine.radius > 0)
+            THROW_USER_ERROR("--refine-radius needs the images (two-image mode), not --pairs");
           if (a->features.empty()) THROW_USER_ERROR("--pairs needs --features FEATURES.h5");
           const auto pairs = ReadPairs(a->pairs);
           CheckFileExists(a->features, "--features file");
@@ -77,8 +83,16 @@ TRAQPOINT_COMMAND(
         const auto extractor = CreateExtractor(a->extractor);
         if (a->matcher == "auto") a->options.method = extractor->default_matcher();
         const Features f0 = extractor->Extract(img0);
-        const Features f1 = extractor->Extract(img1);
+        Features f1 = extractor->Extract(img1);
         const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, a->options);
+        if (a->refine.radius > 0) {
+          if (!extractor->dense())
+            THROW_USER_ERROR("--refine-radius needs a TraqPoint model; ", extractor->name(),
+                             " has no dense descriptor map");
+          f1.keypoints = RefineMatchedKeypoints(
+              f0, f1, m, [&](const cv::Mat& p) { return extractor->DescribeAt(img1, p); },
+              a->refine);
+        }
         const std::string out = a->output.empty() ? "matches.png" : a->output;
         WriteImageAtomically(out, DrawMatches(img0, f0, img1, f1, m));
         std::printf("%s: %d and %d keypoints, %d matches (%s) -> %s\n",

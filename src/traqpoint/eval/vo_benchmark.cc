@@ -47,7 +47,7 @@ bool VoBenchmarkOptions::Check() const {
 
 Json VoBenchmarkOptions::ToJson() const {
   auto abs = [](const fs::path& p) { return p.empty() ? "" : fs::absolute(p).string(); };
-  return Json{{"benchmark", "vo"},
+  Json j{{"benchmark", "vo"},
               {"layout", layout},
               {"images", abs(images)},
               {"poses", abs(poses)},
@@ -70,6 +70,8 @@ Json VoBenchmarkOptions::ToJson() const {
                {{"ransac_threshold_px", vo.pose.ransac_threshold_px},
                 {"ransac_confidence", vo.pose.confidence},
                 {"min_inliers", vo.min_inliers}}}};
+  AddRefineConfig(refine, &j);
+  return j;
 }
 
 FrameList LoadVoSequence(const VoBenchmarkOptions& o) {
@@ -251,13 +253,13 @@ Json RunVoBenchmark(const VoBenchmarkOptions& options) {
         if (img.empty()) THROW_USER_ERROR("cannot read image ", ip.string());
         Features f = method.extractor->Extract(img);
         kpts += f.size();
-        tracker.AddFrame(f.keypoints, f.descriptors);
         if (i > 0) {
-          const Matches m = MatchDescriptors(prev.descriptors, f.descriptors, method.matcher);
+          const Matches m = MatchAndRefine(method, prev, f, img, options.refine);
           MatchedPoints mp = GatherMatches(prev, f, m);
           nmatch += mp.pts0.size();
           matches.emplace_back(std::move(mp.pts0), std::move(mp.pts1));
         }
+        tracker.AddFrame(f.keypoints, f.descriptors);
         prev = std::move(f);
         last_image = img;
         bar.Tick();

@@ -23,6 +23,9 @@ struct VoBenchmarkOptions {
   int max_frames = 0;  // > 0: only the first max_frames frames
   std::vector<std::string> methods{"sift"};
   std::string matcher;  // VO matches: "" = each method's default matcher
+  // Match refinement of TraqPoint methods (off: radius 0): each frame's keypoints matched to
+  // the previous frame move before the tracker and the VO see them.
+  RefineOptions refine;
   int max_keypoints = 4096;
   // TraqPoint detection threshold. 0 = top-k only, as every other command. The reference's VO
   // uses 0.5, but a policy's logits are shift-invariant under its softmax, so the absolute
