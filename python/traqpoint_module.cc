@@ -107,6 +107,31 @@ py::array DescriptorsOf(const py::object& obj, const char* which) {
   return obj.cast<py::array>();
 }
 
+// [N,2] float keypoints (any float dtype) -> CV_32F; `which` names the argument in errors.
+cv::Mat ArrayToKeypoints(const py::array& array, const char* which) {
+  if (array.ndim() != 2 || array.shape(1) != 2)
+    throw py::value_error(std::string(which) + " must be an [N,2] array of (x, y)");
+  auto c = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(array);
+  return cv::Mat(int(array.shape(0)), 2, CV_32F, const_cast<float*>(c.data())).clone();
+}
+
+// A dict as Extractor.extract returns it -> Features.
+Features DictToFeatures(const py::dict& d, const char* which) {
+  for (const char* key : {"keypoints", "descriptors", "image_size"})
+    if (!d.contains(key)) throw py::value_error(std::string(which) + ": dict without '" + key + "'");
+  Features f;
+  f.keypoints = ArrayToKeypoints(d["keypoints"].cast<py::array>(), which);
+  f.descriptors = ArrayToDescriptors(d["descriptors"].cast<py::array>(), which);
+  if (f.descriptors.rows != f.keypoints.rows)
+    throw py::value_error(std::string(which) + ": " + std::to_string(f.keypoints.rows) +
+                          " keypoints but " + std::to_string(f.descriptors.rows) +
+                          " descriptors");
+  f.scores = cv::Mat::ones(f.keypoints.rows, 1, CV_32F);
+  const auto size = d["image_size"].cast<std::pair<int, int>>();
+  f.image_size = cv::Size(size.first, size.second);
+  return f;
+}
+
 class PyExtractor {
  public:
   PyExtractor(const std::string& model, int max_keypoints, float score_threshold, int resize) {
@@ -125,6 +150,43 @@ class PyExtractor {
       f = extractor_->Extract(image);
     }
     return FeaturesToDict(f);
+  }
+  py::array DescribeAt(const py::array& array, const py::array& keypoints,
+                       const std::string& color) {
+    const cv::Mat image = ArrayToImage(array, color);
+    const cv::Mat pts = ArrayToKeypoints(keypoints, "keypoints");
+    cv::Mat d;
+    {
+      py::gil_scoped_release release;
+      d = extractor_->DescribeAt(image, pts);
+    }
+    return MatToArray<float>(d, d.rows, d.cols, false);
+  }
+  py::array Refine(const py::dict& features0, const py::dict& features1,
+                   const py::object& matches, const py::array& image1, float radius,
+                   float step, const std::string& color) {
+    RefineOptions o;
+    o.radius = radius;
+    o.step = step;
+    o.Check();
+    const Features f0 = DictToFeatures(features0, "features0");
+    const Features f1 = DictToFeatures(features1, "features1");
+    py::array m0 = py::isinstance<py::dict>(matches)
+                       ? matches.cast<py::dict>()["matches0"].cast<py::array>()
+                       : matches.cast<py::array>();
+    auto c = py::array_t<int32_t, py::array::c_style | py::array::forcecast>::ensure(m0);
+    if (c.ndim() != 1) throw py::value_error("matches0 must be a 1-d array");
+    Matches m;
+    m.matches0.assign(c.data(), c.data() + c.shape(0));
+    m.scores0.assign(m.matches0.size(), 1.0f);
+    const cv::Mat image = ArrayToImage(image1, color);
+    cv::Mat out;
+    {
+      py::gil_scoped_release release;
+      out = RefineMatchedKeypoints(
+          f0, f1, m, [&](const cv::Mat& p) { return extractor_->DescribeAt(image, p); }, o);
+    }
+    return MatToArray<float>(out, out.rows, 2, false);
   }
   std::string name() const { return extractor_->name(); }
   std::string default_matcher() const { return extractor_->default_matcher(); }
@@ -213,6 +275,17 @@ PYBIND11_MODULE(traqpoint, m) {
            "image: HxW or HxWx3 (or HxWx4) uint8. Returns a dict: keypoints [N,2] float32 "
            "(x, y pixels), scores [N] float32, descriptors [N,D] (float32, uint8 for ORB), "
            "image_size (w, h).")
+      .def("describe_at", &PyExtractor::DescribeAt, py::arg("image"), py::arg("keypoints"),
+           py::arg("color") = "rgb",
+           "Descriptors [N,D] float32 of the dense map at any keypoints [N,2] (x, y pixels of "
+           "image). TraqPoint models only (baselines raise traqpoint.Error).")
+      .def("refine", &PyExtractor::Refine, py::arg("features0"), py::arg("features1"),
+           py::arg("matches"), py::arg("image1"), py::arg("radius") = 2.0f,
+           py::arg("step") = 1.0f, py::arg("color") = "rgb",
+           "Match refinement: returns features1's keypoints [N1,2] with each matched one moved "
+           "to the point of image1 within `radius` px whose descriptor is most similar to its "
+           "match's in features0 (grid of `step` px, then a parabola per axis). matches: "
+           "match()'s dict or its matches0 array.")
       .def_property_readonly("name", &PyExtractor::name)
       .def_property_readonly("default_matcher", &PyExtractor::default_matcher)
       .def("__repr__", [](const PyExtractor& e) {

@@ -77,6 +77,8 @@ flags_of() {
     n512) echo "--num-samples 512" ;;
     ent4) echo "--entropy-scale 4" ;;
     ent16) echo "--entropy-scale 16" ;;
+    rp3) echo "--rank-patch 3" ;;
+    rp5) echo "--rank-patch 5" ;;
     *+*) local a b
       a="$(flags_of "${1%%+*}")" && b="$(flags_of "${1#*+}")" && echo "$a $b" ;;
     *) echo "unknown variant $1" >&2; return 1 ;;

@@ -136,6 +136,38 @@ class MatchTest(unittest.TestCase):
         with self.assertRaises(traqpoint.Error):
             traqpoint.match(f0, f1, method="magic")
 
+    def test_refine_moves_matches_towards_the_shift_and_needs_a_dense_model(self):
+        traqpoint.set_num_threads(1)
+        ex = traqpoint.Extractor(max_keypoints=512)
+        big = textured_image(h=250, w=330, seed=3)
+        img = np.ascontiguousarray(big[0:240, 0:320])
+        shifted = np.ascontiguousarray(big[5:245, 7:327])  # content moves by (-7, -5)
+        f0, f1 = ex.extract(img), ex.extract(shifted)
+        m = traqpoint.match(f0, f1)
+        ok = m["matches0"] >= 0
+        k1 = ex.refine(f0, f1, m, shifted, radius=3)
+        self.assertEqual(k1.shape, f1["keypoints"].shape)
+        self.assertEqual(k1.dtype, np.float32)
+        matched = np.zeros(len(k1), bool)
+        matched[m["matches0"][ok]] = True
+        np.testing.assert_array_equal(k1[~matched], f1["keypoints"][~matched])
+        moved = np.abs(k1 - f1["keypoints"]).max(axis=1)
+        self.assertLessEqual(moved.max(), 3.5)
+        # The refined points sit where the shift puts them at least as often as the detected ones.
+        def within_1px(k):
+            d = k[m["matches0"][ok]] - f0["keypoints"][ok] - np.array([-7, -5], np.float32)
+            return (np.linalg.norm(d, axis=1) < 1.0).mean()
+        self.assertGreaterEqual(within_1px(k1), within_1px(f1["keypoints"]))
+        # describe_at at the extracted keypoints gives the extracted descriptors.
+        d = ex.describe_at(img, f0["keypoints"][:20])
+        np.testing.assert_allclose(d, f0["descriptors"][:20], atol=1e-5)
+        sift = traqpoint.Extractor(model="sift")
+        s0, s1 = sift.extract(img), sift.extract(shifted)
+        with self.assertRaisesRegex(traqpoint.Error, "refine-radius"):
+            sift.refine(s0, s1, traqpoint.match(s0, s1, method="ratio"), shifted)
+        with self.assertRaisesRegex(traqpoint.Error, "--refine-radius must be >= 0"):
+            ex.refine(f0, f1, m, shifted, radius=-1)
+
 
 if __name__ == "__main__":
     unittest.main()

@@ -19,6 +19,7 @@
 #include "traqpoint/features/h5io.h"
 #include "traqpoint/features/matcher.h"
 #include "traqpoint/features/pipeline.h"
+#include "traqpoint/features/refine.h"
 #include "traqpoint/features/types.h"
 #include "traqpoint/util/runtime.h"
 
