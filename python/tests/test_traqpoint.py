@@ -116,13 +116,18 @@ class ExtractorTest(unittest.TestCase):
 
 
 class MatchTest(unittest.TestCase):
-    def test_a_shifted_image_matches_with_the_shift(self):
+    @classmethod
+    def setUpClass(cls):
+        """A textured image and the same view shifted: its content moves by (-7, -5)."""
         traqpoint.set_num_threads(1)
-        ex = traqpoint.Extractor(max_keypoints=512)
         big = textured_image(h=250, w=330, seed=3)
-        img = np.ascontiguousarray(big[0:240, 0:320])
-        shifted = np.ascontiguousarray(big[5:245, 7:327])  # content moves by (-7, -5)
-        f0, f1 = ex.extract(img), ex.extract(shifted)
+        cls.img = np.ascontiguousarray(big[0:240, 0:320])
+        cls.shifted = np.ascontiguousarray(big[5:245, 7:327])
+        cls.ex = traqpoint.Extractor(max_keypoints=512)
+        cls.f0, cls.f1 = cls.ex.extract(cls.img), cls.ex.extract(cls.shifted)
+
+    def test_a_shifted_image_matches_with_the_shift(self):
+        f0, f1 = self.f0, self.f1
         m = traqpoint.match(f0, f1)
         self.assertEqual(m["matches0"].dtype, np.int32)
         self.assertEqual(m["matches0"].shape, (f0["keypoints"].shape[0],))
@@ -137,12 +142,7 @@ class MatchTest(unittest.TestCase):
             traqpoint.match(f0, f1, method="magic")
 
     def test_refine_moves_matches_towards_the_shift_and_needs_a_dense_model(self):
-        traqpoint.set_num_threads(1)
-        ex = traqpoint.Extractor(max_keypoints=512)
-        big = textured_image(h=250, w=330, seed=3)
-        img = np.ascontiguousarray(big[0:240, 0:320])
-        shifted = np.ascontiguousarray(big[5:245, 7:327])  # content moves by (-7, -5)
-        f0, f1 = ex.extract(img), ex.extract(shifted)
+        ex, img, shifted, f0, f1 = self.ex, self.img, self.shifted, self.f0, self.f1
         m = traqpoint.match(f0, f1)
         ok = m["matches0"] >= 0
         k1 = ex.refine(f0, f1, m, shifted, radius=3)
