@@ -21,7 +21,7 @@ install(TARGETS traqpoint RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 set(traqpoint_public_headers
     traqpoint.h
     features/types.h features/extractor.h features/matcher.h features/feature2d.h
-    features/pipeline.h features/h5io.h
+    features/pipeline.h features/h5io.h features/refine.h
     util/runtime.h)
 foreach(h ${traqpoint_public_headers})
   get_filename_component(d ${h} DIRECTORY)

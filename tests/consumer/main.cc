@@ -80,6 +80,19 @@ int main(int argc, char** argv) {
   std::printf("library:   homography corner error %.2f px\n", e1);
   if (e1 > 3.0) return Fail("library corner error above 3 px");
 
+  // 1b. Match refinement through the installed API: image 1's matched points move.
+  traqpoint::RefineOptions refine;
+  refine.radius = 2;
+  const cv::Mat refined1 = traqpoint::RefineMatchedKeypoints(
+      f0, f1, m, [&](const cv::Mat& p) { return extractor->DescribeAt(image1, p); }, refine);
+  std::vector<cv::Point2f> r1;
+  for (int i = 0; i < f0.size(); ++i)
+    if (m.matches0[i] >= 0) r1.push_back(refined1.at<cv::Point2f>(m.matches0[i]));
+  const double er = CornerError(cv::findHomography(p0, r1, cv::RANSAC, 3.0), truth,
+                                image0.size());
+  std::printf("refined:   homography corner error %.2f px\n", er);
+  if (er > 3.0) return Fail("refined corner error above 3 px");
+
   // 2. The OpenCV drop-in: the code one writes for cv::SIFT::create().
   cv::Ptr<cv::Feature2D> feature = traqpoint::TraqPointFeature2D::create();
   std::vector<cv::KeyPoint> k0, k1;
