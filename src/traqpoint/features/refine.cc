@@ -41,6 +41,8 @@ cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Mat
   if (int(matches.matches0.size()) != f0.size())
     THROW_USER_ERROR("match refinement: ", matches.matches0.size(), " matches for ", f0.size(),
                      " keypoints of image 0");
+  if (f1.image_size.width <= 0 || f1.image_size.height <= 0)
+    THROW_USER_ERROR("match refinement: image 1's features have no image size");
   const int n = int(std::floor(options.radius / options.step + 1e-6f));
   const int side = 2 * n + 1, grid = side * side;
   std::vector<int> from, to;  // matched pairs (i in f0, j in f1)

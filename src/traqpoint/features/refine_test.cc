@@ -112,6 +112,11 @@ TEST(RefineMatchedKeypoints, OffWhenTheRadiusIsZeroAndErrorsNameTheProblem) {
   // A describe function that returns the wrong shape is reported, not read past.
   EXPECT_THROW(RefineMatchedKeypoints(f0, f1, m, [](const cv::Mat&) { return cv::Mat(); }, on),
                std::runtime_error);
+  Features sizeless = f1;
+  sizeless.image_size = cv::Size();
+  EXPECT_THROW(RefineMatchedKeypoints(f0, sizeless, m,
+                                      [&](const cv::Mat& p) { return field(p); }, on),
+               std::runtime_error);
   Features binary = f0;
   binary.descriptors = cv::Mat::zeros(1, 32, CV_8U);
   EXPECT_THROW(RefineMatchedKeypoints(binary, f1, m,
