@@ -37,6 +37,22 @@ Features OnePoint(float x, float y, cv::Size size) {
   return f;
 }
 
+// Keypoint 0 of image 0 matched to keypoint 0 of image 1.
+Matches FirstToFirst() {
+  Matches m;
+  m.matches0 = {0};
+  m.scores0 = {1};
+  return m;
+}
+
+// Refines with `field` as image 1's dense map.
+cv::Mat Refine(const Features& f0, const Features& f1, const Matches& m, Field& field,
+               float radius) {
+  RefineOptions o;
+  o.radius = radius;
+  return RefineMatchedKeypoints(f0, f1, m, [&](const cv::Mat& p) { return field(p); }, o);
+}
+
 TEST(RefineMatchedKeypoints, MovesTheMatchToTheMostSimilarPointWithSubPixelPrecision) {
   Field field;
   field.target = {52.3f, 37.6f};
@@ -46,13 +62,7 @@ TEST(RefineMatchedKeypoints, MovesTheMatchToTheMostSimilarPointWithSubPixelPreci
   // A second, unmatched keypoint of image 1 must not move.
   f1.keypoints.push_back(cv::Mat((cv::Mat_<float>(1, 2) << 5, 6)));
   f1.descriptors.push_back(cv::Mat((cv::Mat_<float>(1, 3) << 0, 1, 0)));
-  Matches m;
-  m.matches0 = {0};
-  m.scores0 = {1};
-  RefineOptions o;
-  o.radius = 4;
-  const cv::Mat out = RefineMatchedKeypoints(
-      f0, f1, m, [&](const cv::Mat& p) { return field(p); }, o);
+  const cv::Mat out = Refine(f0, f1, FirstToFirst(), field, 4);
   ASSERT_EQ(out.rows, 2);
   EXPECT_NEAR(out.at<float>(0, 0), 52.3f, 0.2f);
   EXPECT_NEAR(out.at<float>(0, 1), 37.6f, 0.2f);
@@ -69,13 +79,7 @@ TEST(RefineMatchedKeypoints, StaysWithinTheRadiusAndTheImage) {
   const cv::Size size(96, 64);
   const Features f0 = OnePoint(10, 10, size);
   const Features f1 = OnePoint(60, 1, size);
-  Matches m;
-  m.matches0 = {0};
-  m.scores0 = {1};
-  RefineOptions o;
-  o.radius = 3;
-  const cv::Mat out = RefineMatchedKeypoints(
-      f0, f1, m, [&](const cv::Mat& p) { return field(p); }, o);
+  const cv::Mat out = Refine(f0, f1, FirstToFirst(), field, 3);
   EXPECT_NEAR(out.at<float>(0, 0), 63.0f, 1e-4f);  // the grid edge: no parabola there
   EXPECT_GE(out.at<float>(0, 1), 0.0f);
   EXPECT_NEAR(out.at<float>(0, 1), 2.0f, 0.2f);
@@ -86,12 +90,8 @@ TEST(RefineMatchedKeypoints, OffWhenTheRadiusIsZeroAndErrorsNameTheProblem) {
   const cv::Size size(64, 64);
   const Features f0 = OnePoint(10, 10, size);
   const Features f1 = OnePoint(20, 20, size);
-  Matches m;
-  m.matches0 = {0};
-  m.scores0 = {1};
-  RefineOptions off;
-  const cv::Mat same = RefineMatchedKeypoints(
-      f0, f1, m, [&](const cv::Mat& p) { return field(p); }, off);
+  const Matches m = FirstToFirst();
+  const cv::Mat same = Refine(f0, f1, m, field, 0);
   EXPECT_EQ(same.at<float>(0, 0), 20.0f);
   EXPECT_EQ(field.calls, 0);
 
