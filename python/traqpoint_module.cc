@@ -183,8 +183,7 @@ class PyExtractor {
     cv::Mat out;
     {
       py::gil_scoped_release release;
-      out = RefineMatchedKeypoints(
-          f0, f1, m, [&](const cv::Mat& p) { return extractor_->DescribeAt(image, p); }, o);
+      out = RefineMatchedKeypoints(*extractor_, image, f0, f1, m, o);
     }
     return MatToArray<float>(out, out.rows, 2, false);
   }

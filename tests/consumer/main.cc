@@ -83,8 +83,8 @@ int main(int argc, char** argv) {
   // 1b. Match refinement through the installed API: image 1's matched points move.
   traqpoint::RefineOptions refine;
   refine.radius = 2;
-  const cv::Mat refined1 = traqpoint::RefineMatchedKeypoints(
-      f0, f1, m, [&](const cv::Mat& p) { return extractor->DescribeAt(image1, p); }, refine);
+  const cv::Mat refined1 =
+      traqpoint::RefineMatchedKeypoints(*extractor, image1, f0, f1, m, refine);
   std::vector<cv::Point2f> r1;
   for (int i = 0; i < f0.size(); ++i)
     if (m.matches0[i] >= 0) r1.push_back(refined1.at<cv::Point2f>(m.matches0[i]));

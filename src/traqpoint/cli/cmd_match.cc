@@ -85,14 +85,8 @@ TRAQPOINT_COMMAND(
         const Features f0 = extractor->Extract(img0);
         Features f1 = extractor->Extract(img1);
         const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, a->options);
-        if (a->refine.radius > 0) {
-          if (!extractor->dense())
-            THROW_USER_ERROR("--refine-radius needs a TraqPoint model; ", extractor->name(),
-                             " has no dense descriptor map");
-          f1.keypoints = RefineMatchedKeypoints(
-              f0, f1, m, [&](const cv::Mat& p) { return extractor->DescribeAt(img1, p); },
-              a->refine);
-        }
+        if (a->refine.radius > 0)
+          f1.keypoints = RefineMatchedKeypoints(*extractor, img1, f0, f1, m, a->refine);
         const std::string out = a->output.empty() ? "matches.png" : a->output;
         WriteImageAtomically(out, DrawMatches(img0, f0, img1, f1, m));
         std::printf("%s: %d and %d keypoints, %d matches (%s) -> %s\n",

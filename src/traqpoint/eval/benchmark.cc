@@ -175,11 +175,8 @@ MatchedPoints GatherMatches(const Features& f0, const Features& f1, const Matche
 Matches MatchAndRefine(Method& method, const Features& f0, Features& f1,
                        const cv::Mat& image1, const RefineOptions& refine) {
   const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, method.matcher);
-  if (refine.radius > 0 && method.extractor->dense()) {
-    Extractor& e = *method.extractor;
-    f1.keypoints = RefineMatchedKeypoints(
-        f0, f1, m, [&](const cv::Mat& pts) { return e.DescribeAt(image1, pts); }, refine);
-  }
+  if (refine.radius > 0 && method.extractor->dense())
+    f1.keypoints = RefineMatchedKeypoints(*method.extractor, image1, f0, f1, m, refine);
   return m;
 }
 

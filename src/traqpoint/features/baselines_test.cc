@@ -5,6 +5,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "traqpoint/features/refine.h"
 #include "traqpoint/features/test_images.h"
 
 namespace traqpoint {
@@ -97,6 +98,22 @@ TEST(Baselines, HaveNoDenseMapAndSayItWhenAskedForOne) {
     FAIL() << "DescribeAt on SIFT must throw";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("refine-radius"), std::string::npos) << e.what();
+  }
+  // Refinement through the extractor: off leaves the points, on names the method.
+  Features f = ex->Extract(TestImage(64, 64));
+  Matches m;
+  m.matches0.assign(size_t(f.size()), -1);
+  m.scores0.assign(size_t(f.size()), 0.0f);
+  RefineOptions off;
+  const cv::Mat same = RefineMatchedKeypoints(*ex, TestImage(64, 64), f, f, m, off);
+  EXPECT_EQ(cv::norm(same, f.keypoints, cv::NORM_INF), 0.0);
+  RefineOptions on;
+  on.radius = 2;
+  try {
+    RefineMatchedKeypoints(*ex, TestImage(64, 64), f, f, m, on);
+    FAIL() << "refining SIFT matches must throw";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("sift"), std::string::npos) << e.what();
   }
 }
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "traqpoint/features/extractor.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -94,6 +95,17 @@ cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Mat
         std::clamp(candidates.at<float>(row, 1) + oy * options.step, 0.0f, max_y);
   }
   return out;
+}
+
+cv::Mat RefineMatchedKeypoints(Extractor& extractor, const cv::Mat& image1, const Features& f0,
+                               const Features& f1, const Matches& matches,
+                               const RefineOptions& options) {
+  if (options.radius > 0 && !extractor.dense())
+    THROW_USER_ERROR("--refine-radius needs a TraqPoint model; ", extractor.name(),
+                     " has no dense descriptor map");
+  return RefineMatchedKeypoints(
+      f0, f1, matches, [&](const cv::Mat& p) { return extractor.DescribeAt(image1, p); },
+      options);
 }
 
 }  // namespace traqpoint

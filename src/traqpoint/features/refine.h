@@ -27,4 +27,12 @@ using DescribeFn = std::function<cv::Mat(const cv::Mat& points)>;
 cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Matches& matches,
                                const DescribeFn& describe, const RefineOptions& options);
 
+class Extractor;
+// The same with `extractor`'s dense map of image1 (Extractor::DescribeAt): what every command
+// and the Python module call. With the refinement on, an extractor without a dense map (the
+// baselines) throws, naming it.
+cv::Mat RefineMatchedKeypoints(Extractor& extractor, const cv::Mat& image1, const Features& f0,
+                               const Features& f1, const Matches& matches,
+                               const RefineOptions& options);
+
 }  // namespace traqpoint
