@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +13,7 @@
 #include <string>
 
 #include "cli_runner.h"
+#include "traqpoint/features/h5io.h"
 #include "traqpoint/features/test_images.h"
 
 namespace {
@@ -83,6 +86,49 @@ TEST(ExtractMatch, TwoImageRefineNeedsADenseModelAndTheImages) {
              (dir / "f.h5").string() + " --refine-radius 2");
   EXPECT_NE(r.code, 0);
   EXPECT_TRUE(Contains(r.output, "two-image mode")) << r.output;
+}
+
+// --subpixel parabola refines the same peaks (same count, each point within the soft-argmax
+// window of one of the reference mode's) to other positions, each within half a pixel of an
+// integer peak. A bad mode is a flag error, and match --pairs (features already extracted)
+// refuses the flag.
+TEST(ExtractMatch, SubpixelParabolaRefinesTheSamePeaksWithinHalfAPixel) {
+  const fs::path dir = MakeImages("subpixel");
+  const auto extract = [&](const std::string& flags, const std::string& out) {
+    const auto r = RunCli("extract " + (dir / "imgs" / "one.png").string() +
+                          " --model auto --max-keypoints 200 --quiet -o " + (dir / out).string() +
+                          flags);
+    EXPECT_EQ(r.code, 0) << r.output;
+    return traqpoint::ReadFeatures(dir / out, "one.png");
+  };
+  const traqpoint::Features soft = extract("", "soft.h5");  // 160x128: no resize to 32
+  const traqpoint::Features par = extract(" --subpixel parabola", "parabola.h5");
+  ASSERT_GT(soft.size(), 50);
+  ASSERT_EQ(par.size(), soft.size());
+  double moved = 0;
+  for (int i = 0; i < par.keypoints.rows; ++i) {
+    const float x = par.keypoints.at<float>(i, 0), y = par.keypoints.at<float>(i, 1);
+    EXPECT_LE(std::abs(x - std::round(x)), 0.5f + 1e-4f);
+    EXPECT_LE(std::abs(y - std::round(y)), 0.5f + 1e-4f);
+    double nearest = 1e9;
+    for (int j = 0; j < soft.keypoints.rows; ++j) {
+      nearest = std::min<double>(nearest, std::hypot(x - soft.keypoints.at<float>(j, 0),
+                                                     y - soft.keypoints.at<float>(j, 1)));
+    }
+    EXPECT_LE(nearest, 2.5 * std::sqrt(2.0));
+    moved = std::max(moved, nearest);
+  }
+  EXPECT_GT(moved, 0.05);  // not the reference positions
+  auto r = RunCli("extract " + (dir / "imgs" / "one.png").string() + " --subpixel cubic -o " +
+                  (dir / "bad.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "--subpixel")) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "bad.h5"));
+  std::ofstream(dir / "p.txt") << "one.png one.png\n";
+  r = RunCli("match --pairs " + (dir / "p.txt").string() + " --features " +
+             (dir / "soft.h5").string() + " --subpixel parabola -o " + (dir / "m.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "traqpoint extract")) << r.output;
 }
 
 TEST(ExtractMatch, MissingFileFailsNamingItAndWritesNothing) {

@@ -354,6 +354,31 @@ TEST(TrainPolicy, ResetDetectorKeepsTheDescriptorAndRestartsThePolicy) {
   ASSERT_FALSE(desc.empty());
   EXPECT_EQ(desc, Branch(dir / "c" / "model.tqp", "descriptor."));
   EXPECT_EQ(ReadJsonFile(dir / "c" / "config.json")["reset_detector"], true);
+
+  // A keypoint branch of another width on the same descriptor.
+  const auto e = RunCli(PolicyFrom((dir / "s1" / "model.tqp").string(), dir / "e",
+                                   steps + " --reset-detector --detector-dims 4,16,32,64 "
+                                           "--detector-head 4"));
+  ASSERT_EQ(e.code, 0) << e.output;
+  EXPECT_EQ(desc, Branch(dir / "e" / "model.tqp", "descriptor."));
+  const Json model_cfg = ReadJsonFile(dir / "e" / "config.json")["model"]["detector"];
+  EXPECT_EQ(model_cfg["block_dims"], Json::parse("[4, 16, 32, 64]"));
+  EXPECT_EQ(model_cfg["head_dim"], 4);
+  size_t wide = 0, narrow = 0;
+  for (const auto& [k, v] : Branch(dir / "e" / "model.tqp", "detector.")) wide += v.size();
+  for (const auto& [k, v] : det_a) narrow += v.size();
+  EXPECT_NE(wide, narrow);
+  const auto info = RunCli("model-info --model " + (dir / "e" / "model.tqp").string());
+  ASSERT_EQ(info.code, 0) << info.output;
+  // The widths need the reset, and four of them.
+  const auto no_reset = RunCli(PolicyFrom((dir / "s1" / "model.tqp").string(), dir / "f",
+                                          steps + " --detector-dims 4,16,32,64"));
+  EXPECT_NE(no_reset.code, 0);
+  EXPECT_NE(no_reset.output.find("--reset-detector"), std::string::npos) << no_reset.output;
+  const auto three = RunCli(PolicyFrom((dir / "s1" / "model.tqp").string(), dir / "g",
+                                       steps + " --reset-detector --detector-dims 4,16,32"));
+  EXPECT_NE(three.code, 0);
+  EXPECT_NE(three.output.find("--detector-dims"), std::string::npos) << three.output;
 }
 
 TEST(TrainPolicy, PretrainAndFrozenBatchNormLogTheDetectorMap) {

@@ -168,6 +168,21 @@ class MatchTest(unittest.TestCase):
         with self.assertRaisesRegex(traqpoint.Error, "--refine-radius must be >= 0"):
             ex.refine(f0, f1, m, shifted, radius=-1)
 
+    def test_subpixel_parabola_refines_the_same_peaks(self):
+        img = np.ascontiguousarray(self.img[:224])  # 320x224: multiples of 32, no resize
+        soft = traqpoint.Extractor(model="auto", max_keypoints=300)
+        par = traqpoint.Extractor(model="auto", max_keypoints=300, subpixel="parabola")
+        fs, fp = soft.extract(img), par.extract(img)
+        kp = fp["keypoints"]
+        self.assertEqual(len(kp), len(fs["keypoints"]))
+        self.assertLessEqual(np.abs(kp - np.round(kp)).max(), 0.5 + 1e-4)
+        # Each point lies within the reference's 5x5 soft-argmax window of one of its points.
+        d = np.linalg.norm(kp[:, None, :] - fs["keypoints"][None, :, :], axis=2).min(axis=1)
+        self.assertLessEqual(d.max(), 2.5 * np.sqrt(2))
+        self.assertGreater(d.max(), 0.05)
+        with self.assertRaisesRegex(traqpoint.Error, "--subpixel"):
+            traqpoint.Extractor(model="auto", subpixel="cubic")
+
 
 if __name__ == "__main__":
     unittest.main()

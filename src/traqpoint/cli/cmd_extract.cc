@@ -36,6 +36,7 @@ TRAQPOINT_COMMAND(
       app.add_option("--score-threshold", a->extractor.score_threshold,
                      "TraqPoint: drop keypoints with score <= this (after top-k)")
           ->capture_default_str();
+      AddSubpixelOption(app, &a->extractor.subpixel);
       app.add_flag("--reference-quirk", a->extractor.reference_coordinate_quirk,
                    "Reproduce the reference code's (w-1)/w keypoint scaling (parity only)");
       app.add_option("--image-dir", a->image_dir,

@@ -52,10 +52,14 @@ TRAQPOINT_COMMAND(
       AddRefineOptions(app, &a->refine);
       return [a]() {
         a->refine.Check();
+        a->extractor.subpixel = a->refine.subpixel;
         if (!a->pairs.empty()) {
           if (!a->images.empty()) THROW_USER_ERROR("give either two images or --pairs, not both");
           if (a->refine.radius > 0)
             THROW_USER_ERROR("--refine-radius needs the images (two-image mode), not --pairs");
+          if (a->refine.subpixel != "softargmax")
+            THROW_USER_ERROR("--subpixel acts at extraction: give it to `traqpoint extract`, "
+                             "not to match --pairs");
           if (a->features.empty()) THROW_USER_ERROR("--pairs needs --features FEATURES.h5");
           const auto pairs = ReadPairs(a->pairs);
           CheckFileExists(a->features, "--features file");

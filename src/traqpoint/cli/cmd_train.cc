@@ -124,6 +124,13 @@ TRAQPOINT_COMMAND(
       app.add_flag("--reset-detector", o->reset_detector,
                    "re-initialise the keypoint branch (seeded by --seed) and keep only the "
                    "descriptor of --init");
+      app.add_option("--detector-dims", o->detector_dims,
+                     "with --reset-detector: the new keypoint branch's 4 block widths, e.g. "
+                     "4,16,32,64 (default: --init's)")
+          ->delimiter(',');
+      app.add_option("--detector-head", o->detector_head,
+                     "with --reset-detector: the new keypoint branch's per-scale head width "
+                     "(default: --init's)");
       app.add_option("--rank-patch", o->rank_patch,
                      "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")
           ->capture_default_str();

@@ -40,6 +40,14 @@ void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
       ->capture_default_str();
   app.add_option("--refine-step", refine->step, "Grid step of --refine-radius, px")
       ->capture_default_str();
+  AddSubpixelOption(app, &refine->subpixel);
+}
+
+void AddSubpixelOption(CLI::App& app, std::string* subpixel) {
+  app.add_option("--subpixel", *subpixel,
+                 "TraqPoint keypoints below the pixel: softargmax (the reference's 5x5 "
+                 "soft-argmax of the scores) | parabola (a parabola per axis on the logits)")
+      ->capture_default_str();
 }
 
 void AddDeviceOption(CLI::App& app) {

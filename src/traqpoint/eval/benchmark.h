@@ -74,8 +74,9 @@ MatchedPoints GatherMatches(const Features& f0, const Features& f1, const Matche
 // Baselines are matched only.
 Matches MatchAndRefine(Method& method, const Features& f0, Features& f1,
                        const cv::Mat& image1, const RefineOptions& refine);
-// Adds the refinement keys to a benchmark config when it is on (configs without refinement
-// keep their old keys, so earlier output folders stay valid).
+// Adds the refinement keys to a benchmark config when it is on, and the keypoints' subpixel
+// mode when it is not the reference's (configs without them keep their old keys, so earlier
+// output folders stay valid).
 void AddRefineConfig(const RefineOptions& refine, Json* config);
 
 }  // namespace traqpoint

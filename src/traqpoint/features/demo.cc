@@ -158,6 +158,7 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
     ExtractorOptions eo;
     eo.model = method;
     eo.max_keypoints = options.max_keypoints;
+    eo.subpixel = options.refine.subpixel;
     const auto extractor = CreateExtractor(eo);
     MatcherOptions mo;
     mo.method = extractor->default_matcher();
@@ -238,7 +239,8 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
                 Json{{"results", j},
                      {"min_probability", DefaultMinProbability()},
                      {"refine_radius", options.refine.radius},
-                     {"refine_step", options.refine.step}});
+                     {"refine_step", options.refine.step},
+                     {"subpixel", options.refine.subpixel}});
   std::fputs(text.c_str(), stdout);
   return results;
 }

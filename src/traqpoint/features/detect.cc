@@ -182,7 +182,27 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
       ((grid.unsqueeze(0).unsqueeze(0) - residual.unsqueeze(2)) / rr).pow(2).sum(-1);
   const torch::Tensor dispersity = (e * dist2).sum(-1) / sum_e.squeeze(-1);
 
-  const torch::Tensor kpts = torch::stack({px, py}, -1).to(torch::kFloat) + residual;
+  torch::Tensor offset = residual;
+  if (options.subpixel == DetectOptions::Subpixel::kParabola) {
+    // The peak and its 4-neighbours; a neighbour outside the map reads the zero padding
+    // (score 0), which the clamp turns into a very low logit.
+    const torch::Tensor padded1 = F::pad(scores, F::PadFuncOptions({1, 1, 1, 1}));
+    const int64_t w1 = w + 2;
+    const torch::Tensor centre = (py + 1) * w1 + (px + 1);  // [B,K]
+    const torch::Tensor flat = padded1.view({b, -1});
+    const auto at = [&](int64_t ddx, int64_t ddy) {
+      const torch::Tensor s = flat.gather(1, centre + ddy * w1 + ddx).clamp(1e-6, 1 - 1e-6);
+      return torch::log(s) - torch::log1p(-s);
+    };
+    const torch::Tensor c = at(0, 0);
+    const auto vertex = [&](const torch::Tensor& lo, const torch::Tensor& hi) {
+      const torch::Tensor curv = lo - 2 * c + hi;  // < 0 at a strict maximum
+      const torch::Tensor t = 0.5f * (lo - hi) / curv.clamp_max(-1e-12);
+      return torch::where(curv < 0, t.clamp(-0.5, 0.5), torch::zeros_like(t));
+    };
+    offset = torch::stack({vertex(at(-1, 0), at(1, 0)), vertex(at(0, -1), at(0, 1))}, -1);
+  }
+  const torch::Tensor kpts = torch::stack({px, py}, -1).to(torch::kFloat) + offset;
   Detections out;
   out.keypoints = kpts;
   out.scores = SampleBilinear(scores, kpts).squeeze(-1);

@@ -15,6 +15,16 @@ struct DetectOptions {
   float score_threshold = 0.0f; // keep refined points with score > this (after top-k)
   int refine_radius = 2;        // soft-argmax window is (2r+1)^2 (reference: 5x5)
   float temperature = 0.1f;     // soft-argmax temperature (reference: 0.1)
+  // How the peak is refined below the pixel:
+  //  kSoftArgmax: the reference's soft-argmax of the score map over the (2r+1)^2 window. Its
+  //    temperature is absolute, so on a map whose scores vary by much less than it within a
+  //    window (a detector trained at small scale) the weights are near uniform and the
+  //    residual is ~0: keypoints stay on the pixel grid.
+  //  kParabola: a parabola per axis through the peak and its two neighbours on the LOGIT of
+  //    the score map (a Gaussian fit of the detector's odds), offset clamped to +-0.5 px.
+  //    Invariant to the map's scale, so it refines flat and sharp maps alike.
+  enum class Subpixel { kSoftArgmax, kParabola };
+  Subpixel subpixel = Subpixel::kSoftArgmax;
   // The reference's top-k also returns suppressed pixels (NMS value 0, picked in row-major
   // order) when the map has fewer than top_k maxima; their refined scores are tiny but > 0,
   // so they pass a 0 threshold. Off (default): only NMS maxima are detections.

@@ -162,6 +162,65 @@ TEST(SoftDetect, KernelIndexOrderIsRowMajorDyThenDx) {
   EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), 6 + ry, 1e-5);
 }
 
+// A Gaussian bump of the odds (logit = a - |p - c|^2 / (2 s^2)) centred between pixels: the
+// parabola per axis on the logits finds the centre exactly, at any scale of the map. The
+// soft-argmax's absolute temperature leaves the point on the pixel grid once the scores of
+// the window differ by much less than 0.1, as those of a flat detector do.
+TEST(SoftDetect, ParabolaOnLogitsFindsTheCentreOfAFlatOrSharpPeak) {
+  const double cx = 9.3, cy = 6.8;
+  for (const double sigma : {1.0, 3.0}) {
+    for (const double base : {-6.0, -0.5}) {  // sigmoid(-0.5) = 0.38: a flat map's scores
+      torch::Tensor s = Map(16, 20);
+      for (int y = 0; y < 16; ++y) {
+        for (int x = 0; x < 20; ++x) {
+          const double l = base - ((x - cx) * (x - cx) + (y - cy) * (y - cy)) / (2 * sigma * sigma) *
+                                      (base < -1 ? 1.0 : 0.02);
+          s[0][0][y][x] = float(1 / (1 + std::exp(-l)));
+        }
+      }
+      DetectOptions o;
+      o.top_k = 1;
+      o.subpixel = DetectOptions::Subpixel::kParabola;
+      const Detections d = SoftDetect(s, o);
+      ASSERT_EQ(d.peaks[0][0].item<int64_t>(), 7 * 20 + 9);
+      EXPECT_NEAR(d.keypoints[0][0][0].item<float>(), cx, 1e-3) << sigma << " " << base;
+      EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), cy, 1e-3) << sigma << " " << base;
+      o.subpixel = DetectOptions::Subpixel::kSoftArgmax;
+      const Detections soft = SoftDetect(s, o);
+      if (base > -1) {  // flat: scores within 0.01 of each other, the residual stays ~0
+        EXPECT_LT(std::abs(soft.keypoints[0][0][0].item<float>() - 9.0f), 0.05f);
+        EXPECT_LT(std::abs(soft.keypoints[0][0][1].item<float>() - 7.0f), 0.05f);
+      }
+    }
+  }
+}
+
+// A plateau (equal neighbours, no curvature) or a peak next to the zero padding is not moved
+// out of its half pixel.
+TEST(SoftDetect, ParabolaStaysWithinHalfAPixel) {
+  torch::Tensor s = Map(12, 12);
+  s[0][0][5][5] = 0.6f;
+  s[0][0][5][6] = 0.6f;  // a two-pixel plateau: NMS keeps one of them
+  s[0][0][9][9] = 0.9f;
+  s[0][0][9][10] = 0.89f;
+  DetectOptions o;
+  o.top_k = 2;
+  o.border_top_left = 0;
+  o.border_bottom_right = 0;
+  o.nms_rounds = 0;
+  o.subpixel = DetectOptions::Subpixel::kParabola;
+  const Detections d = SoftDetect(s, o);
+  for (int k = 0; k < 2; ++k) {
+    const int64_t peak = d.peaks[0][k].item<int64_t>();
+    EXPECT_LE(std::abs(d.keypoints[0][k][0].item<float>() - float(peak % 12)), 0.5f + 1e-6f);
+    EXPECT_LE(std::abs(d.keypoints[0][k][1].item<float>() - float(peak / 12)), 0.5f + 1e-6f);
+  }
+  // The 0.9 peak leans towards its 0.89 neighbour, by less than half a pixel.
+  EXPECT_GT(d.keypoints[0][0][0].item<float>(), 9.0f);
+  EXPECT_LT(d.keypoints[0][0][0].item<float>(), 9.5f);
+  EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), 9.0f, 1e-6);
+}
+
 TEST(SoftDetect, TopKClampedToMapSize) {
   DetectOptions o;
   o.top_k = 1000;

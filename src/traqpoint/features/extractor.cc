@@ -18,6 +18,8 @@ bool ExtractorOptions::Check() const {
     THROW_USER_ERROR("--max-keypoints must be > 0, got ", max_keypoints);
   if (resize < 0) THROW_USER_ERROR("--resize must be >= 0 (0 = keep size), got ", resize);
   if (resize > 0 && resize < 32) THROW_USER_ERROR("--resize must be >= 32, got ", resize);
+  if (subpixel != "softargmax" && subpixel != "parabola")
+    THROW_USER_ERROR("--subpixel must be softargmax or parabola, got '", subpixel, "'");
   const InputLimits limits = CurrentLimits();
   if (resize > limits.max_image_side)
     THROW_USER_ERROR("--resize ", resize, " exceeds the limit of ", limits.max_image_side,

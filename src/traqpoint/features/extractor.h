@@ -19,6 +19,10 @@ struct ExtractorOptions {
   int resize = 0;                // > 0: resize so the long side is this many pixels, then
                                  // keypoints are mapped back to the original image
   bool reference_coordinate_quirk = false;  // reproduce the reference's (w-1)/w mapping
+  // TraqPoint keypoints below the pixel (features/detect.h DetectOptions::Subpixel):
+  // "softargmax" (the reference's 5x5 soft-argmax of the scores) or "parabola" (a parabola
+  // per axis on the logits).
+  std::string subpixel = "softargmax";
   // Where the network runs: "cpu", "cuda" or "cuda:N" (TraqPoint models; the OpenCV
   // baselines always run on the CPU). "" = DefaultDevice() (util/runtime.h; "cpu" unless the
   // CLI's --device set it). "cuda" on a libtorch without CUDA throws.

@@ -14,6 +14,8 @@ bool RefineOptions::Check() const {
     THROW_USER_ERROR("--refine-radius must be >= 0 px, got ", radius);
   if (!(step > 0) || !std::isfinite(step))
     THROW_USER_ERROR("--refine-step must be > 0 px, got ", step);
+  if (subpixel != "softargmax" && subpixel != "parabola")
+    THROW_USER_ERROR("--subpixel must be softargmax or parabola, got '", subpixel, "'");
   if (radius > 0 && radius / step > 32)
     THROW_USER_ERROR("--refine-radius / --refine-step must be <= 32 (", radius / step,
                      " asks for too many candidates per match)");

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <string>
 
 #include "traqpoint/features/types.h"
 
@@ -11,6 +12,9 @@ namespace traqpoint {
 struct RefineOptions {
   float radius = 0.0f;  // px around the matched keypoint of image 1; 0 = off
   float step = 1.0f;    // px between candidate points (a square grid of them)
+  // Not a match refinement but the keypoints' own, at detection: the commands that take the
+  // options above copy it into ExtractorOptions::subpixel ("softargmax" | "parabola").
+  std::string subpixel = "softargmax";
   bool Check() const;   // throws naming the bad option
 };
 

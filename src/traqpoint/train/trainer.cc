@@ -85,6 +85,13 @@ bool TrainPolicyOptions::Check() const {
     THROW_USER_ERROR("--reward must be track or match, got ", reward);
   }
   if (rank_patch < 0) THROW_USER_ERROR("--rank-patch must be >= 0");
+  if ((!detector_dims.empty() || detector_head != 0) && !reset_detector)
+    THROW_USER_ERROR("--detector-dims / --detector-head need --reset-detector");
+  if (!detector_dims.empty() && detector_dims.size() != 4)
+    THROW_USER_ERROR("--detector-dims needs 4 widths, got ", detector_dims.size());
+  for (int d : detector_dims)
+    if (d <= 0) THROW_USER_ERROR("--detector-dims: widths must be > 0, got ", d);
+  if (detector_head < 0) THROW_USER_ERROR("--detector-head must be > 0");
   if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
   if (!(entropy_scale >= 0)) {
     THROW_USER_ERROR("--entropy-scale must be >= 0, got ", entropy_scale);
@@ -629,6 +636,25 @@ void CopyDetectorWeights(TraqPoint from, TraqPoint to) {
   }
 }
 
+// Copies every parameter and buffer outside the keypoint branch (the descriptor branch:
+// backbone, encoder, heads) of `from` into `to`; their descriptor configs must match.
+void CopyDescriptorWeights(TraqPoint from, TraqPoint to) {
+  torch::NoGradGuard no_grad;
+  const auto is_detector = [](const std::string& k) { return k.rfind("detector.", 0) == 0; };
+  auto dst = to->named_parameters(true);
+  for (const auto& p : from->named_parameters(true)) {
+    if (is_detector(p.key())) continue;
+    THROW_CHECK(dst.contains(p.key()), "descriptor parameter ", p.key(), " missing");
+    dst[p.key()].copy_(p.value());
+  }
+  auto dst_buf = to->named_buffers(true);
+  for (const auto& b : from->named_buffers(true)) {
+    if (is_detector(b.key())) continue;
+    THROW_CHECK(dst_buf.contains(b.key()), "descriptor buffer ", b.key(), " missing");
+    dst_buf[b.key()].copy_(b.value());
+  }
+}
+
 Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   Stage2Options s;
   s.sampler = SamplerFor(h, w, o.num_samples);
@@ -732,9 +758,20 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   if (o.reset_detector) {
     // The detector a preset gets from random init under --seed: the whole model is built as
     // train-descriptor builds it, so a stage-1 run's own initial detector is reproduced.
+    ModelConfig cfg = model->config();
+    if (!o.detector_dims.empty()) cfg.detector.block_dims = o.detector_dims;
+    if (o.detector_head > 0) cfg.detector.head_dim = o.detector_head;
+    cfg.Check();
     torch::manual_seed(c.seed);
-    TraqPoint fresh(model->config());
-    CopyDetectorWeights(fresh, model);
+    TraqPoint fresh(cfg);
+    if (o.detector_dims.empty() && o.detector_head == 0) {
+      CopyDetectorWeights(fresh, model);
+    } else {
+      // Another keypoint branch: the fresh model keeps its detector and takes --init's
+      // descriptor branch, which has the same architecture.
+      CopyDescriptorWeights(model, fresh);
+      model = fresh;
+    }
   }
   model->to(device);
   model->FreezeDescriptor(true);
@@ -762,6 +799,8 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"entropy_weight", {s2.schedule.lambda0, s2.schedule.lambda1}},
                  {"grid_logp", o.grid_logp},
                  {"reset_detector", o.reset_detector},
+                 {"detector_dims", o.detector_dims},
+                 {"detector_head", o.detector_head},
                  {"reward_aggregation", o.reward_aggregation},
                  {"bn", o.bn},
                  {"pretrain_steps", o.pretrain_steps},

@@ -77,6 +77,10 @@ struct TrainPolicyOptions {
   // Re-initialise the keypoint branch (seeded by --seed, as a preset's random init) instead
   // of keeping the --init model's: a new policy on top of a trained descriptor.
   bool reset_detector = false;
+  // With reset_detector: the new keypoint branch's block widths (4 entries) and per-scale head
+  // width instead of --init's (empty / 0 = keep). The descriptor is copied as it is.
+  std::vector<int> detector_dims;
+  int detector_head = 0;
   int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
   // "reference" (R_i over the frames where the point is in view, failures 0) | "paper"
   // (R_i over the frames where it is visible); RewardOptions::aggregation.
