@@ -100,6 +100,16 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   const Json pre = get("pretrain_steps", nullptr);
   if (pre.is_number() && pre.get<int64_t>() > 0)
     v.label += ", pretrain " + std::to_string(pre.get<int64_t>());
+  // A keypoint branch of other widths than --init's (train-policy --detector-dims / -head).
+  const Json dims = get("detector_dims", nullptr);
+  if (dims.is_array() && !dims.empty()) {
+    std::string d;
+    for (const auto& x : dims) d += (d.empty() ? "" : "/") + std::to_string(x.get<int>());
+    v.label += ", detector " + d;
+  }
+  const Json head = get("detector_head", nullptr);
+  if (head.is_number() && head.get<int>() > 0)
+    v.label += ", head " + std::to_string(head.get<int>());
   return v;
 }
 

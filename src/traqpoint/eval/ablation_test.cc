@@ -55,6 +55,14 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
        {"reward_aggregation", "reference"}};
   EXPECT_EQ(ReadAblationVariant(WriteRun("sup", c)).label,
             "no RL (FAST-supervised), frozen BN, pretrain 120");
+  c["detector_dims"] = Json::array({4, 16, 32, 64});
+  c["detector_head"] = 0;  // --init's
+  EXPECT_EQ(ReadAblationVariant(WriteRun("wide", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120, detector 4/16/32/64");
+  c["detector_dims"] = Json::array();
+  c["detector_head"] = 4;
+  EXPECT_EQ(ReadAblationVariant(WriteRun("head", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120, head 4");
   // Configs written before these options existed still read.
   const auto old = ReadAblationVariant(
       WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));
