@@ -361,7 +361,11 @@ TEST(TrainPolicy, ResetDetectorKeepsTheDescriptorAndRestartsThePolicy) {
                                            "--detector-head 4"));
   ASSERT_EQ(e.code, 0) << e.output;
   EXPECT_EQ(desc, Branch(dir / "e" / "model.tqp", "descriptor."));
-  const Json model_cfg = ReadJsonFile(dir / "e" / "config.json")["model"]["detector"];
+  const Json e_cfg = ReadJsonFile(dir / "e" / "config.json");
+  EXPECT_EQ(e_cfg["detector_dims"], Json::parse("[4, 16, 32, 64]"));
+  EXPECT_EQ(e_cfg["detector_head"], 4);
+  EXPECT_FALSE(ReadJsonFile(dir / "c" / "config.json").contains("detector_dims"));
+  const Json model_cfg = e_cfg["model"]["detector"];
   EXPECT_EQ(model_cfg["block_dims"], Json::parse("[4, 16, 32, 64]"));
   EXPECT_EQ(model_cfg["head_dim"], 4);
   size_t wide = 0, narrow = 0;

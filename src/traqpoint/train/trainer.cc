@@ -799,12 +799,13 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"entropy_weight", {s2.schedule.lambda0, s2.schedule.lambda1}},
                  {"grid_logp", o.grid_logp},
                  {"reset_detector", o.reset_detector},
-                 {"detector_dims", o.detector_dims},
-                 {"detector_head", o.detector_head},
                  {"reward_aggregation", o.reward_aggregation},
                  {"bn", o.bn},
                  {"pretrain_steps", o.pretrain_steps},
                  {"model", model->config().ToJson()}};
+  // Only when set, so the configs of earlier runs still equal theirs on --resume.
+  if (!o.detector_dims.empty()) config["detector_dims"] = o.detector_dims;
+  if (o.detector_head > 0) config["detector_head"] = o.detector_head;
   Loop loop(c, config, model, model->detector()->parameters(), &dist);
   DescriptorCache cache(model, &clean, o.desc_cache, c.height, c.width);
   const LogitsFn logits_fn = [&](const torch::Tensor& images) {
