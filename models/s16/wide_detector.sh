@@ -40,3 +40,10 @@ THREADS="${THREADS:-2}" bash "$root/scripts/validate-stage1.sh" "$work/vga" "$sh
   "ent4w=$work/cmp/ent4w_s0/model.tqp" "no_rl=$work/cmp/no_rl_s0/model.tqp" \
   "no_rlw=$work/cmp/no_rlw_s0/model.tqp"
 for t in scenes slambook2 aloe; do cat "$work/vga/val_eval/stage1/$t/summary.md"; done
+# The wider no_rl detector with --subpixel parabola (its map is sharper than the shipped one's).
+mkdir -p "$work/vga_parabola/scenes"
+[ -e "$work/vga_parabola/scenes/val640" ] || [ -z "${SCENES:-}" ] ||
+  ln -s "$(cd "$SCENES" && pwd)" "$work/vga_parabola/scenes/val640"
+EVAL_FLAGS="--subpixel parabola" THREADS="${THREADS:-2}" bash "$root/scripts/validate-stage1.sh" \
+  "$work/vga_parabola" "$shared" "no_rlw=$work/cmp/no_rlw_s0/model.tqp"
+for t in scenes slambook2 aloe; do cat "$work/vga_parabola/val_eval/stage1/$t/summary.md"; done
