@@ -49,7 +49,8 @@ void ZeroBorder(torch::Tensor& map, int top_left, int bottom_right);
 struct Detections {
   torch::Tensor keypoints;   // [B,K,2] float (x, y), peak + soft-argmax residual
   torch::Tensor scores;      // [B,K] bilinear sample of the score map at the keypoint
-  torch::Tensor dispersity;  // [B,K] soft-argmax spread around the refined point
+  torch::Tensor dispersity;  // [B,K] soft-argmax spread around the soft-argmax point (in
+                             // either subpixel mode)
   torch::Tensor peaks;       // [B,K] int64 flat index y*W+x of the NMS peak, top-k order
   torch::Tensor valid;       // [B,K] bool, score > options.score_threshold (and an NMS
                              // maximum unless keep_suppressed)
