@@ -3,9 +3,13 @@
 # entropy weight x4) and `no_rl` trained for 3000 steps x 16 sequences (5x the Table-6 budget)
 # with seed 0, from their own shared 120-step FAST prefix, on the session-14 descriptor and
 # scenes. Then the two long runs and the 600-step runs of session 14 (seed 0) are evaluated in
-# the same commands with SIFT and ORB: held-out scenes, KITTI 00 frames 100-119, ScanNet sample.
-#   S14=/work/s14/t6 WORK=/work/s16/long SHARED=../shared/data models/s16/long_stage2.sh
-# Every step resumes (rerun after a kill). TRAIN_ONLY=1 stops after training.
+# the same commands with SIFT and ORB: first on validation data (the validation scenes at
+# 320x240, the stage-1 validation sets at 640x480 with the shipped model), then, reported only,
+# on the held-out scenes, KITTI 00 frames 100-119 and the ScanNet sample.
+#   S14=/work/s14/t6 WORK=/work/s16/long SHARED=../shared/data VGA_SCENES=/work/s14/scenes/val640 \
+#     models/s16/long_stage2.sh
+# Every step resumes (rerun after a kill, but never while a run of it still trains).
+# TRAIN_ONLY=1 stops after training.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 s14="$(cd "${S14:-/work/s14/t6}" && pwd)"
@@ -31,6 +35,21 @@ names="ent4x5_s0 no_rlx5_s0 ent4_s0 no_rl_s0"
 runs=(); methods="sift,orb"
 for n in $names; do runs+=("$work/cmp/$n"); methods="$methods,$n=$work/cmp/$n/model.tqp"; done
 ev="$work/eval"
+# Validation (where a choice is made): the validation scenes at 320x240, then the stage-1
+# validation sets at 640x480 against the shipped model (VGA_SCENES: an existing folder of the
+# seed-500 640x480 validation scenes to link instead of generating it).
+[ -f "$work/scenes/val/manifest.json" ] ||
+  "$bin" make-scenes --out "$work/scenes/val" --scenes 4 --frames 20 --seed 500 \
+    --width 320 --height 240 --trajectories orbit forward pan --quiet
+[ -f "$ev/val/summary.json" ] || "$bin" eval ablation --runs "${runs[@]}" \
+  --scenes "$work/scenes/val" --out "$ev/val" --quiet
+mkdir -p "$work/vga/scenes"
+[ -e "$work/vga/scenes/val640" ] || [ -z "${VGA_SCENES:-}" ] ||
+  ln -s "$(cd "$VGA_SCENES" && pwd)" "$work/vga/scenes/val640"
+THREADS="${THREADS:-2}" bash "$root/scripts/validate-stage1.sh" "$work/vga" "$shared" \
+  "shipped=$root/models/traqpoint-s.tqp" "no_rlx5=$work/cmp/no_rlx5_s0/model.tqp" \
+  "ent4x5=$work/cmp/ent4x5_s0/model.tqp" > "$work/vga.log"
+# Report only: held-out scenes, KITTI 00 frames 100-119, the ScanNet sample.
 [ -f "$ev/heldout/summary.json" ] || "$bin" eval ablation --runs "${runs[@]}" \
   --scenes "$work/scenes/heldout" --out "$ev/heldout" --quiet
 kitti="$shared/kitti_00_100-119"
