@@ -20,6 +20,8 @@ mkdir -p "$work/runs" "$work/cmp"
 [ -e "$work/scenes" ] || ln -s "$s14/scenes" "$work/scenes"
 [ -e "$work/desc_cache" ] || ln -s "$s14/desc_cache" "$work/desc_cache"
 export GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=2147483647
+# The descriptor comes from the shipped file (--reset-detector keeps only that branch); it is
+# the same in the session-14 file and in the file this script's no_rl run became.
 TRAQPOINT_BIN="$bin" S1_MODEL="$root/models/traqpoint-s.tqp" S2_STEPS=3000 \
   S2_FLAGS="--bn frozen --pretrain-steps 120 --credit set-loo --set-samples 4" \
   VARIANTS="ent4 no_rl" SEEDS="0" TRAIN_ONLY=1 \
@@ -46,8 +48,11 @@ ev="$work/eval"
 mkdir -p "$work/vga/scenes"
 [ -e "$work/vga/scenes/val640" ] || [ -z "${VGA_SCENES:-}" ] ||
   ln -s "$(cd "$VGA_SCENES" && pwd)" "$work/vga/scenes/val640"
+# "s14" is the file shipped before this script's no_rl run replaced it (same descriptor).
+s14_file="$work/s14_shipped.tqp"
+[ -f "$s14_file" ] || git -C "$root" show a6ba8b5:models/traqpoint-s.tqp > "$s14_file"
 THREADS="${THREADS:-2}" bash "$root/scripts/validate-stage1.sh" "$work/vga" "$shared" \
-  "shipped=$root/models/traqpoint-s.tqp" "no_rlx5=$work/cmp/no_rlx5_s0/model.tqp" \
+  "s14=$s14_file" "no_rlx5=$work/cmp/no_rlx5_s0/model.tqp" \
   "ent4x5=$work/cmp/ent4x5_s0/model.tqp" > "$work/vga.log"
 # Report only: held-out scenes, KITTI 00 frames 100-119, the ScanNet sample.
 [ -f "$ev/heldout/summary.json" ] || "$bin" eval ablation --runs "${runs[@]}" \
