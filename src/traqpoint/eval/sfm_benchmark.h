@@ -17,7 +17,10 @@ struct SfmBenchmarkOptions {
   std::vector<std::string> methods{"sift"};
   std::string matcher;  // "" = each method's default (ratio 0.8 + mutual for SIFT)
   int max_keypoints = 20000;
-  float score_threshold = 0.3f;  // TraqPoint detection threshold for SfM (reference value)
+  // TraqPoint detection threshold. The reference uses 0.3 with its own model. The shipped
+  // model's scores are calibrated differently: since session 16 only a few hundred of its
+  // points per small image pass 0.3, too few for the mapper. So the default keeps the top-k.
+  float score_threshold = 0.0f;
   int resize = 0;                // > 0: extract at this long side (keypoints mapped back)
   int min_matches = 15;          // pairs with fewer matches are not imported
   ColmapCameraOptions camera;
