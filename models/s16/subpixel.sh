@@ -5,7 +5,9 @@
 # --subpixel softargmax (the reference's, the default) against --subpixel parabola.
 #   WORK=/work/s16/subpixel SCENES=/work/s14/scenes/val640 models/s16/subpixel.sh
 # SCENES (optional) is an existing make-scenes folder of the validation scenes (seed 500) to
-# link instead of generating it again. Tables: WORK/<mode>/val_eval/stage1/*/summary.md.
+# link instead of generating it again. MODEL (default models/traqpoint-s.tqp): the file to test;
+# session 16 ran it on the session-14 file, git show a6ba8b5:models/traqpoint-s.tqp.
+# Tables: WORK/<mode>/val_eval/stage1/*/summary.md.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s16/subpixel}"
@@ -16,7 +18,7 @@ for mode in softargmax parabola; do
     ln -s "$(cd "$SCENES" && pwd)" "$work/$mode/scenes/val640"
   fi
   EVAL_FLAGS="--subpixel $mode" THREADS="${THREADS:-2}" bash "$root/scripts/validate-stage1.sh" \
-    "$work/$mode" "$shared" "shipped=$root/models/traqpoint-s.tqp" > "$work/$mode.log"
+    "$work/$mode" "$shared" "shipped=${MODEL:-$root/models/traqpoint-s.tqp}" > "$work/$mode.log"
   echo "== $mode"
   for t in scenes slambook2 aloe; do
     grep -E '^\| (shipped|sift) ' "$work/$mode/val_eval/stage1/$t/summary.md" | sed "s/^/$t /"

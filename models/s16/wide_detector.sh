@@ -36,7 +36,7 @@ cat "$work/val_eval/summary.md"
 mkdir -p "$work/vga/scenes"
 [ -e "$work/vga/scenes/val640" ] || [ -z "${SCENES:-}" ] || ln -s "$(cd "$SCENES" && pwd)" "$work/vga/scenes/val640"
 THREADS="${THREADS:-2}" bash "$root/scripts/validate-stage1.sh" "$work/vga" "$shared" \
-  "shipped=$root/models/traqpoint-s.tqp" "ent4=$work/cmp/ent4_s0/model.tqp" \
+  "shipped=${MODEL:-$root/models/traqpoint-s.tqp}" "ent4=$work/cmp/ent4_s0/model.tqp" \
   "ent4w=$work/cmp/ent4w_s0/model.tqp" "no_rl=$work/cmp/no_rl_s0/model.tqp" \
   "no_rlw=$work/cmp/no_rlw_s0/model.tqp"
 for t in scenes slambook2 aloe; do cat "$work/vga/val_eval/stage1/$t/summary.md"; done
