@@ -6,38 +6,24 @@ Prints the share of matches within 1 and 3 px, as `eval stereo --resize 640` cou
 Needs the traqpoint module (build/python) and python3-opencv.
   /usr/bin/python3 models/s16/keypoint_swap.py ../shared/data/opencv_samples [MODEL]
 """
-import os
 import sys
 
 import cv2
 import numpy as np
 
-here = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(here, "..", "..", "build", "python"))
-import traqpoint as tp  # noqa: E402
+from stereo_pair import load, match_errors, traqpoint as tp
 
 samples = sys.argv[1]
 model = sys.argv[2] if len(sys.argv) > 2 else "auto"
 tp.set_num_threads(1)
-left = cv2.imread(os.path.join(samples, "aloeL.jpg"))
-right = cv2.imread(os.path.join(samples, "aloeR.jpg"))
-disp = cv2.imread(os.path.join(samples, "aloeGT.png"), cv2.IMREAD_UNCHANGED).astype(np.float32)
-f = 640 / max(left.shape[:2])
-size = (round(left.shape[1] * f), round(left.shape[0] * f))
-left = cv2.cvtColor(cv2.resize(left, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
-right = cv2.cvtColor(cv2.resize(right, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
-disp = cv2.resize(disp, size, interpolation=cv2.INTER_NEAREST) * (size[0] / disp.shape[1])
+left, right, disp = load(samples)
 ex = tp.Extractor(model)
 
 
 def precision(f0, f1, method="dual-softmax"):
-    m = tp.match(f0, f1, method=method)["matches0"]
-    i = np.where(m >= 0)[0]
-    p0, p1 = f0["keypoints"][i], f1["keypoints"][m[i]]
-    d = disp[np.round(p0[:, 1]).astype(int), np.round(p0[:, 0]).astype(int)]
-    ok = d > 0
-    e = np.hypot(p0[ok, 0] - d[ok] - p1[ok, 0], p0[ok, 1] - p1[ok, 1])
-    return len(i), 100 * np.mean(e < 1), 100 * np.mean(e < 3)
+    err, n = match_errors(f0, f1, disp, method)
+    e = np.hypot(err[:, 0], err[:, 1])
+    return n, 100 * np.mean(e < 1), 100 * np.mean(e < 3)
 
 
 def described(points_of):
