@@ -158,18 +158,19 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
   const torch::Tensor peaks = std::get<1>(top);  // [B,K]
   const torch::Tensor px = (peaks % w), py = torch::div(peaks, w, "floor");
 
-  // Gather the (2r+1)^2 patch around each peak from a zero-padded map.
-  const int r = options.refine_radius, side = 2 * r + 1;
-  const torch::Tensor padded = F::pad(scores, F::PadFuncOptions({r, r, r, r}));
-  const int64_t wp = w + 2 * r;
+  // Gather the (2r+1)^2 patch around each peak from a map zero-padded by p >= r (at least 1:
+  // the parabola reads the 4-neighbours from the same map).
+  const int r = options.refine_radius, side = 2 * r + 1, p = std::max(r, 1);
+  const torch::Tensor padded = F::pad(scores, F::PadFuncOptions({p, p, p, p}));
+  const int64_t wp = w + 2 * p;
+  const torch::Tensor flat = padded.view({b, -1});
   const torch::Tensor d = torch::arange(-r, r + 1, peaks.options());
   const torch::Tensor dy = d.view({side, 1}).expand({side, side}).reshape({-1});
   const torch::Tensor dx = d.view({1, side}).expand({side, side}).reshape({-1});
-  const torch::Tensor offsets = (dy + r) * wp + (dx + r);                  // [S]
-  const torch::Tensor base = py * wp + px;                                 // [B,K]
+  const torch::Tensor offsets = dy * wp + dx;                              // [S]
+  const torch::Tensor base = (py + p) * wp + (px + p);                     // [B,K] the peak
   const torch::Tensor index = (base.unsqueeze(-1) + offsets).view({b, -1});  // [B,K*S]
-  const torch::Tensor patch =
-      padded.view({b, -1}).gather(1, index).view({b, k, side * side});  // [B,K,S]
+  const torch::Tensor patch = flat.gather(1, index).view({b, k, side * side});  // [B,K,S]
 
   const torch::Tensor max_v = std::get<0>(patch.max(-1, true));
   const torch::Tensor e = ((patch - max_v) / options.temperature).exp();
@@ -186,12 +187,8 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
   if (options.subpixel == DetectOptions::Subpixel::kParabola) {
     // The peak and its 4-neighbours; a neighbour outside the map reads the zero padding
     // (score 0), which the clamp turns into a very low logit.
-    const torch::Tensor padded1 = F::pad(scores, F::PadFuncOptions({1, 1, 1, 1}));
-    const int64_t w1 = w + 2;
-    const torch::Tensor centre = (py + 1) * w1 + (px + 1);  // [B,K]
-    const torch::Tensor flat = padded1.view({b, -1});
     const auto at = [&](int64_t ddx, int64_t ddy) {
-      const torch::Tensor s = flat.gather(1, centre + ddy * w1 + ddx).clamp(1e-6, 1 - 1e-6);
+      const torch::Tensor s = flat.gather(1, base + ddy * wp + ddx).clamp(1e-6, 1 - 1e-6);
       return torch::log(s) - torch::log1p(-s);
     };
     const torch::Tensor c = at(0, 0);

@@ -625,33 +625,25 @@ HybridSamplerOptions SamplerFor(int h, int w, int num_samples) {
   return s;
 }
 
-// Copies every parameter and buffer of from's keypoint branch into to's (same config).
-void CopyDetectorWeights(TraqPoint from, TraqPoint to) {
+// Copies every parameter and buffer of `from` whose name starts with "detector." (the keypoint
+// branch) into `to`, or with `detector` false every other one (the descriptor branch:
+// backbone, encoder, heads). That branch must have the same architecture in both.
+void CopyBranchWeights(TraqPoint from, TraqPoint to, bool detector) {
   torch::NoGradGuard no_grad;
-  auto dst = to->detector()->named_parameters(true);
-  for (const auto& p : from->detector()->named_parameters(true)) dst[p.key()].copy_(p.value());
-  auto dst_buf = to->detector()->named_buffers(true);
-  for (const auto& b : from->detector()->named_buffers(true)) {
-    dst_buf[b.key()].copy_(b.value());
-  }
-}
-
-// Copies every parameter and buffer outside the keypoint branch (the descriptor branch:
-// backbone, encoder, heads) of `from` into `to`; their descriptor configs must match.
-void CopyDescriptorWeights(TraqPoint from, TraqPoint to) {
-  torch::NoGradGuard no_grad;
-  const auto is_detector = [](const std::string& k) { return k.rfind("detector.", 0) == 0; };
+  const auto in_branch = [&](const std::string& k) {
+    return (k.rfind("detector.", 0) == 0) == detector;
+  };
   auto dst = to->named_parameters(true);
-  for (const auto& p : from->named_parameters(true)) {
-    if (is_detector(p.key())) continue;
-    THROW_CHECK(dst.contains(p.key()), "descriptor parameter ", p.key(), " missing");
-    dst[p.key()].copy_(p.value());
+  for (const auto& t : from->named_parameters(true)) {
+    if (!in_branch(t.key())) continue;
+    THROW_CHECK(dst.contains(t.key()), "parameter ", t.key(), " missing");
+    dst[t.key()].copy_(t.value());
   }
   auto dst_buf = to->named_buffers(true);
-  for (const auto& b : from->named_buffers(true)) {
-    if (is_detector(b.key())) continue;
-    THROW_CHECK(dst_buf.contains(b.key()), "descriptor buffer ", b.key(), " missing");
-    dst_buf[b.key()].copy_(b.value());
+  for (const auto& t : from->named_buffers(true)) {
+    if (!in_branch(t.key())) continue;
+    THROW_CHECK(dst_buf.contains(t.key()), "buffer ", t.key(), " missing");
+    dst_buf[t.key()].copy_(t.value());
   }
 }
 
@@ -765,11 +757,11 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
     torch::manual_seed(c.seed);
     TraqPoint fresh(cfg);
     if (o.detector_dims.empty() && o.detector_head == 0) {
-      CopyDetectorWeights(fresh, model);
+      CopyBranchWeights(fresh, model, /*detector=*/true);
     } else {
       // Another keypoint branch: the fresh model keeps its detector and takes --init's
       // descriptor branch, which has the same architecture.
-      CopyDescriptorWeights(model, fresh);
+      CopyBranchWeights(model, fresh, /*detector=*/false);
       model = fresh;
     }
   }
