@@ -149,4 +149,32 @@ TEST(Demo, RefineRadiusMovesOnlyTraqPointPointsAndIsRecorded) {
   EXPECT_NE(bad.output.find("--refine-radius"), std::string::npos) << bad.output;
 }
 
+TEST(Demo, ScoreThresholdDropsOnlyTraqPointKeypointsAndIsRecorded) {
+  // One procedural pair, the shipped model, without and with a score threshold: TraqPoint keeps
+  // fewer keypoints (its scores are calibrated, so a high threshold keeps few), SIFT the same.
+  const auto dir = FreshTempDir("demo_score");
+  const std::string args = " --image-dir " + (dir / "no_photos").string() +
+                           " --pairs 1 --max-keypoints 512 --threads 1 --quiet";
+  traqpoint::Json s[2];
+  const char* threshold[2] = {"0", "0.4"};
+  for (int k = 0; k < 2; ++k) {
+    const auto out = dir / ("t" + std::to_string(k));
+    const auto r = RunCli("demo --out " + out.string() + args + " --score-threshold " +
+                          threshold[k]);
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_EQ(r.output.find("keypoints scoring >") != std::string::npos, k == 1) << r.output;
+    s[k] = traqpoint::ReadJsonFile(out / "summary.json");
+    EXPECT_NEAR(s[k]["score_threshold"].get<double>(), std::atof(threshold[k]), 1e-6);
+    ASSERT_EQ(s[k]["results"].size(), 2u) << s[k].dump();
+  }
+  EXPECT_EQ(s[0]["results"][0]["keypoints0"].get<int>(), 512);
+  EXPECT_LT(s[1]["results"][0]["keypoints0"].get<int>(), 512);
+  EXPECT_EQ(s[0]["results"][1]["keypoints0"], s[1]["results"][1]["keypoints0"]);
+  EXPECT_EQ(s[0]["results"][1]["inliers"], s[1]["results"][1]["inliers"]);
+  // A threshold outside [0, 1) is refused, naming the flag.
+  const auto bad = RunCli("demo --out " + (dir / "bad").string() + args + " --score-threshold 1.5");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--score-threshold"), std::string::npos) << bad.output;
+}
+
 }  // namespace

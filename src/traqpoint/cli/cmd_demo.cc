@@ -20,6 +20,9 @@ TRAQPOINT_COMMAND(
           ->capture_default_str();
       app.add_option("--max-keypoints", o->max_keypoints, "Keypoints per image")
           ->capture_default_str();
+      app.add_option("--score-threshold", o->score_threshold,
+                     "TraqPoint: drop keypoints with score <= this (after top-k; 0 = keep all)")
+          ->capture_default_str();
       app.add_option("--pairs", o->num_pairs, "Number of image pairs")->capture_default_str();
       app.add_option("--image-dir", o->image_dir, "Photos to use (procedural images if none)")
           ->capture_default_str();

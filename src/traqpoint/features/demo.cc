@@ -26,6 +26,8 @@ bool DemoOptions::Check() const {
   if (num_pairs <= 0) THROW_USER_ERROR("--pairs must be > 0, got ", num_pairs);
   if (width < 64 || height < 64) THROW_USER_ERROR("demo image size must be >= 64x64");
   if (!(inlier_threshold > 0)) THROW_USER_ERROR("--inlier-threshold must be > 0");
+  if (!(score_threshold >= 0 && score_threshold < 1))
+    THROW_USER_ERROR("--score-threshold must be in [0, 1), got ", score_threshold);
   refine.Check();
   return true;
 }
@@ -158,6 +160,7 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
     ExtractorOptions eo;
     eo.model = method;
     eo.max_keypoints = options.max_keypoints;
+    eo.score_threshold = options.score_threshold;
     eo.subpixel = options.refine.subpixel;
     const auto extractor = CreateExtractor(eo);
     MatcherOptions mo;
@@ -212,6 +215,9 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
            ? ", matches refined within " + std::to_string(options.refine.radius).substr(0, 4) +
                  " px"
            : std::string()) +
+      (options.score_threshold > 0
+           ? ", keypoints scoring > " + std::to_string(options.score_threshold).substr(0, 4)
+           : std::string()) +
       ".\nMethods:";
   for (const auto& l : labels) text += " " + l + ";";
   text += "\n\n";
@@ -239,6 +245,7 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
                 Json{{"results", j},
                      {"min_probability", DefaultMinProbability()},
                      {"refine_radius", options.refine.radius},
+                     {"score_threshold", options.score_threshold},
                      {"refine_step", options.refine.step},
                      {"subpixel", options.refine.subpixel}});
   std::fputs(text.c_str(), stdout);

@@ -18,6 +18,7 @@ struct DemoOptions {
   std::string model = "auto";        // "auto": models/traqpoint-s.tqp (ResolveAutoModel)
   std::vector<std::string> baselines{"sift"};  // always compared against
   int max_keypoints = 2048;          // per image
+  float score_threshold = 0.0f;      // TraqPoint: drop keypoints scoring <= this (after top-k)
   int num_pairs = 2;                 // image pairs (photos if found, else procedural)
   int width = 640, height = 480;     // demo image size
   float inlier_threshold = 3.0f;     // px, reprojection error under the true homography
