@@ -79,6 +79,7 @@ flags_of() {
     ent16) echo "--entropy-scale 16" ;;
     rp3) echo "--rank-patch 3" ;;
     rp5) echo "--rank-patch 5" ;;
+    rd3) echo "--redetect-radius 3" ;;
     *+*) local a b
       a="$(flags_of "${1%%+*}")" && b="$(flags_of "${1#*+}")" && echo "$a $b" ;;
     *) echo "unknown variant $1" >&2; return 1 ;;

@@ -462,6 +462,34 @@ TEST(TrainPolicy, EntropyScaleMultipliesTheEntropyWeight) {
   EXPECT_NE(bad.output.find("--entropy-scale"), std::string::npos) << bad.output;
 }
 
+// --redetect-radius replaces the reference's patch rank by the re-detection score: the same
+// seed and samples give another rank part, and the run's config records the term.
+TEST(TrainPolicy, RedetectRadiusReplacesTheRankTermAndIsRecorded) {
+  const auto dir = FreshTempDir("train_policy_redetect");
+  const std::string common = "--steps 3 --log-every 1 --batch 1 --seed 4";
+  ASSERT_EQ(RunCli(Policy(dir / "ref", common)).code, 0);
+  const auto r = RunCli(Policy(dir / "rd", common + " --redetect-radius 3"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto ref = Rows(dir / "ref"), rd = Rows(dir / "rd");
+  ASSERT_EQ(ref.size(), 3u);
+  ASSERT_EQ(rd.size(), 3u);
+  EXPECT_NE(ref[0]["rank_part"].get<double>(), rd[0]["rank_part"].get<double>());
+  // The distinctiveness term and the visibility do not change on the same first samples.
+  EXPECT_EQ(ref[0]["visible_fraction"].get<double>(), rd[0]["visible_fraction"].get<double>());
+  EXPECT_EQ(ref[0]["dist_part"].get<double>(), rd[0]["dist_part"].get<double>());
+  const Json config = ReadJsonFile(dir / "rd" / "config.json");
+  EXPECT_EQ(config["redetect_radius"].get<double>(), 3.0);
+  EXPECT_EQ(config["redetect_topk"].get<int>(), config["num_samples"].get<int>());
+  EXPECT_FALSE(ReadJsonFile(dir / "ref" / "config.json").contains("redetect_radius"));
+  for (const std::string bad_flags : {" --redetect-radius -1", " --redetect-topk 8"}) {
+    const auto bad = RunCli(Policy(dir / "bad", common + bad_flags));
+    EXPECT_NE(bad.code, 0) << bad_flags;
+    EXPECT_NE(bad.output.find(bad_flags.substr(1, bad_flags.find(' ', 1) - 1)),
+              std::string::npos)
+        << bad.output;
+  }
+}
+
 TEST(TrainCli, MissingDataSaysHowToMakeScenes) {
   const auto r = RunCli("train-descriptor --init traqpoint-t --out /tmp/traqpoint_no_run");
   EXPECT_NE(r.code, 0);

@@ -134,6 +134,15 @@ TRAQPOINT_COMMAND(
       app.add_option("--rank-patch", o->rank_patch,
                      "rank reward patch (px); 0 = 60 px at 480 px scaled with --height")
           ->capture_default_str();
+      app.add_option("--redetect-radius", o->redetect_radius,
+                     "our re-detection rank term (not the paper's): a frame's rank score is "
+                     "1 - d/R for the distance d (px) from the projection to the nearest of the "
+                     "target map's strongest NMS maxima, 0 beyond R (0 = the reference's patch "
+                     "rank)")
+          ->capture_default_str();
+      app.add_option("--redetect-topk", o->redetect_topk,
+                     "with --redetect-radius: maxima kept per target map (0 = --num-samples)")
+          ->capture_default_str();
       app.add_option("--reward-aggregation", o->reward_aggregation,
                      "reference (R_i over the frames where the point is in view, a failed "
                      "frame counting 0: the track term) | paper (R_i over the frames where it "

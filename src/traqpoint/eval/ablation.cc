@@ -50,7 +50,7 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
                         "supervised_only", "credit", "set_samples", "grid_logp",
                         "warmup_floor", "reward_aggregation", "bn", "pretrain_steps",
-                        "rank_patch", "entropy_scale"})
+                        "rank_patch", "entropy_scale", "redetect_radius", "redetect_topk"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -84,6 +84,14 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     if (patch.is_number() && c.contains("common") && c["common"].contains("height")) {
       const long def = std::lround(60.0 * c["common"]["height"].get<double>() / 480.0);
       if (patch.get<long>() != def) v.label += ", rank patch " + std::to_string(patch.get<long>());
+    }
+    const Json redetect = get("redetect_radius", nullptr);
+    if (redetect.is_number() && redetect.get<double>() > 0) {
+      std::ostringstream r;
+      r << redetect.get<double>();
+      v.label += ", re-detect " + r.str() + " px";
+      const Json k = get("redetect_topk", nullptr);
+      if (k.is_number()) v.label += " top " + std::to_string(k.get<int>());
     }
     const Json agg = get("reward_aggregation", nullptr);
     if (agg.is_string() && agg != "reference") v.label += ", " + agg.get<std::string>() + " R_i";

@@ -51,6 +51,10 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
   c["entropy_scale"] = 4.0;
   EXPECT_EQ(ReadAblationVariant(WriteRun("e4", c)).label,
             "5 frames, track (rank+dist), N 256, entropy x4");
+  c["redetect_radius"] = 3.0;
+  c["redetect_topk"] = 256;
+  EXPECT_EQ(ReadAblationVariant(WriteRun("rd3", c)).label,
+            "5 frames, track (rank+dist), N 256, re-detect 3 px top 256, entropy x4");
   c = {{"seq_len", 5}, {"supervised_only", true}, {"bn", "frozen"}, {"pretrain_steps", 120},
        {"reward_aggregation", "reference"}};
   EXPECT_EQ(ReadAblationVariant(WriteRun("sup", c)).label,

@@ -14,6 +14,10 @@ bool RewardOptions::Check() const {
   THROW_CHECK_GT(depth_rel_thresh, 0.0, "depth_rel_thresh");
   THROW_CHECK(desc_cos_thresh > -1 && desc_cos_thresh < 1, "desc_cos_thresh ", desc_cos_thresh);
   THROW_CHECK_GE(rank_patch, 0, "rank_patch");
+  THROW_CHECK(redetect_radius >= 0 && std::isfinite(redetect_radius),
+              "--redetect-radius must be >= 0, got ", redetect_radius);
+  THROW_CHECK_GE(redetect_topk, 0, "--redetect-topk");
+  THROW_CHECK(!(parity && redetect_radius > 0), "the re-detection term has no parity mode");
   THROW_CHECK(rank_floor >= 0 && rank_floor < 1, "rank_floor ", rank_floor);
   THROW_CHECK_GT(ratio_max, 0.0, "ratio_max");
   THROW_CHECK(use_rank || use_dist, "at least one of the rank and distinctiveness rewards");
@@ -120,6 +124,27 @@ RankResult RankReward(const torch::Tensor& logits, const torch::Tensor& uv, int 
   r.rank = r.count.to(torch::kFloat) / static_cast<float>(g * g);
   r.score = RankScore(r.rank, rank_floor);
   return r;
+}
+
+torch::Tensor RedetectScore(const torch::Tensor& logits, const torch::Tensor& uv, double radius,
+                            int64_t topk, torch::Tensor* distance) {
+  THROW_CHECK_EQ(logits.dim(), 4, "logits must be [B,1,H,W]");
+  THROW_CHECK(radius > 0, "re-detection radius must be > 0");
+  const int64_t b = logits.size(0), h = logits.size(2), w = logits.size(3);
+  const auto pooled = F::max_pool2d(logits, F::MaxPool2dFuncOptions(5).stride(1).padding(2));
+  const float ninf = -std::numeric_limits<float>::infinity();
+  const auto peaks = logits.masked_fill(logits < pooled, ninf).reshape({b, h * w});
+  const int64_t k = std::min<int64_t>(std::max<int64_t>(topk, 1), h * w);
+  const auto top = peaks.topk(k, 1);
+  const auto idx = std::get<1>(top);
+  const auto valid = std::get<0>(top) > ninf;  // fewer maxima than k: the rest are not points
+  const auto kp = torch::stack({torch::remainder(idx, w), torch::div(idx, w, "floor")}, 2)
+                      .to(torch::kFloat);  // [B,K,2] (x,y)
+  auto d = torch::cdist(uv.to(torch::kFloat), kp, 2.0, /*compute_mode=*/2);  // [B,N,K]
+  d = d.masked_fill(~valid.unsqueeze(1), std::numeric_limits<float>::infinity());
+  const auto nearest = std::get<0>(d.min(2));
+  if (distance) *distance = nearest;
+  return (1.0 - nearest / radius).clamp(0, 1);
 }
 
 torch::Tensor DistinctivenessRatio(const torch::Tensor& ref_desc, const torch::Tensor& tgt_desc,
@@ -251,7 +276,12 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
                                          ReferenceAggregation(o) ? torch::Tensor() : p.in_bounds,
                                          !o.parity);
     const auto visf = p.visible.to(torch::kFloat);
-    torch::Tensor rank_score = rk.score * visf;
+    torch::Tensor rank_score =
+        (o.redetect_radius > 0
+             ? RedetectScore(in.logits.select(1, t).to(torch::kFloat), p.uv, o.redetect_radius,
+                             o.redetect_topk > 0 ? o.redetect_topk : s.n)
+             : rk.score) *
+        visf;
     torch::Tensor ratio_score = DistinctivenessScore(ra, o.ratio_max) * visf;
     torch::Tensor frame;
     if (match_reward) {

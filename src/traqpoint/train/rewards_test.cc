@@ -210,6 +210,57 @@ TEST(Rewards, MatchRewardUsesTheFirstTargetOnly) {
   EXPECT_NEAR(ComputeMatchReward(ToyInputs(), o).total.item<double>(), 1.0, 1e-6);
 }
 
+TEST(Rewards, RedetectScoreByHand) {
+  // Three peaks on a map that falls away from the top-left corner (no plateaus): 5 at (1,1),
+  // 4 at (6,2), 3 at (2,6).
+  auto logits = -0.01f * torch::arange(64, torch::kFloat).view({1, 1, 8, 8});
+  logits[0][0][1][1] = 5.f, logits[0][0][2][6] = 4.f, logits[0][0][6][2] = 3.f;
+  const auto uv = Uv({1, 1, 2.5f, 1, 2, 6, 6, 4.5f});
+  torch::Tensor d;
+  const auto two = RedetectScore(logits, uv, 3.0, 2, &d);
+  EXPECT_NEAR(two[0][0].item<double>(), 1.0, 1e-6);  // on the strongest peak
+  EXPECT_NEAR(two[0][1].item<double>(), 0.5, 1e-6);  // 1.5 px from it
+  // (2,6) is the third peak: with two kept it is 5.1 px from (1,1), beyond the radius.
+  EXPECT_NEAR(d[0][2].item<double>(), std::sqrt(26.0), 1e-5);
+  EXPECT_EQ(two[0][2].item<double>(), 0.0);
+  EXPECT_NEAR(two[0][3].item<double>(), 1.0 - 2.5 / 3.0, 1e-6);  // 2.5 px below (6,2)
+  const auto three = RedetectScore(logits, uv, 3.0, 3);
+  EXPECT_NEAR(three[0][2].item<double>(), 1.0, 1e-6);
+  // More maxima asked for than the map has: the missing ones are not points.
+  auto flat = torch::full({1, 1, 8, 8}, -1.f);
+  flat[0][0][4][4] = 1.f;
+  const auto one = RedetectScore(flat, Uv({4, 4, 0, 0}), 3.0, 64);
+  EXPECT_NEAR(one[0][0].item<double>(), 1.0, 1e-6);
+  EXPECT_GE(one[0][1].item<double>(), 0.0);
+}
+
+TEST(Rewards, RedetectRankTermRewardsOnlyTheRepeatedPeak) {
+  // TrackTermInputs with one detector peak per target, at A's projection (2,1): A is
+  // re-detected in all 4 targets, B's projection (2,3) is 2 px away (score 0 at radius 2).
+  auto in = TrackTermInputs();
+  in.logits = -0.01f * torch::arange(25, torch::kFloat).view({1, 1, 1, 5, 5}).repeat({1, 5, 1, 1, 1});
+  in.logits.select(1, 0).fill_(0.f);
+  for (int t = 1; t <= 4; ++t) in.logits[0][t][0][1][2] = 5.f;
+  RewardOptions o;
+  o.redetect_radius = 2.0;
+  o.redetect_topk = 1;
+  const auto r = ComputeTrackReward(in, o);
+  // A: rank 1 + distinctiveness 1 in each of 4 frames; B: 0 + 1 in the one visible frame.
+  EXPECT_NEAR(r.per_point[0][0].item<double>(), 2.0, 1e-6);
+  EXPECT_NEAR(r.per_point[0][1].item<double>(), 0.25, 1e-6);
+  EXPECT_NEAR(r.mean_rank_part.item<double>(), 4.0 / 5.0, 1e-6);
+  // The reference's patch rank (2 px patches) gives A less and B something at the same spot.
+  o.redetect_radius = 0;
+  o.redetect_topk = 0;
+  o.rank_patch = 2;
+  const auto p = ComputeTrackReward(in, o);
+  EXPECT_LT(p.per_point[0][0].item<double>(), 2.0 - 0.1);
+  // No parity variant of the new term.
+  o.parity = true;
+  o.redetect_radius = 2.0;
+  EXPECT_THROW(ComputeTrackReward(in, o), std::exception);
+}
+
 TEST(Rewards, RankPatchScalesWithResolution) {
   RewardOptions o;
   EXPECT_EQ(o.RankPatch(480), 60);

@@ -85,6 +85,13 @@ bool TrainPolicyOptions::Check() const {
     THROW_USER_ERROR("--reward must be track or match, got ", reward);
   }
   if (rank_patch < 0) THROW_USER_ERROR("--rank-patch must be >= 0");
+  if (!(redetect_radius >= 0) || !std::isfinite(redetect_radius))
+    THROW_USER_ERROR("--redetect-radius must be >= 0 px, got ", redetect_radius);
+  if (redetect_topk < 0) THROW_USER_ERROR("--redetect-topk must be >= 0, got ", redetect_topk);
+  if (redetect_topk > 0 && redetect_radius == 0)
+    THROW_USER_ERROR("--redetect-topk needs --redetect-radius");
+  if (redetect_radius > 0 && no_rank_reward)
+    THROW_USER_ERROR("--redetect-radius replaces the rank reward, which --no-rank-reward removes");
   if ((!detector_dims.empty() || detector_head != 0) && !reset_detector)
     THROW_USER_ERROR("--detector-dims / --detector-head need --reset-detector");
   if (!detector_dims.empty() && detector_dims.size() != 4)
@@ -654,6 +661,8 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.reward.use_rank = !o.no_rank_reward;
   s.reward.use_dist = !o.no_dist_reward;
   s.reward.rank_patch = o.rank_patch;
+  s.reward.redetect_radius = o.redetect_radius;
+  s.reward.redetect_topk = o.redetect_topk;
   s.reward.aggregation = o.reward_aggregation;
   s.schedule.pretrain_steps = o.pretrain_steps;
   s.reward_type = o.reward;
@@ -798,6 +807,10 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   // Only when set, so the configs of earlier runs still equal theirs on --resume.
   if (!o.detector_dims.empty()) config["detector_dims"] = o.detector_dims;
   if (o.detector_head > 0) config["detector_head"] = o.detector_head;
+  if (o.redetect_radius > 0) {
+    config["redetect_radius"] = o.redetect_radius;
+    config["redetect_topk"] = o.redetect_topk > 0 ? o.redetect_topk : o.num_samples;
+  }
   Loop loop(c, config, model, model->detector()->parameters(), &dist);
   DescriptorCache cache(model, &clean, o.desc_cache, c.height, c.width);
   const LogitsFn logits_fn = [&](const torch::Tensor& images) {

@@ -82,6 +82,10 @@ struct TrainPolicyOptions {
   std::vector<int> detector_dims;
   int detector_head = 0;
   int rank_patch = 0;           // 0 = 60 px at 480 px, scaled with the height
+  // Our re-detection rank term (RewardOptions::redetect_radius; 0 = the reference's patch
+  // rank) and the number of target maxima it counts (0 = --num-samples).
+  double redetect_radius = 0;
+  int redetect_topk = 0;
   // "reference" (R_i over the frames where the point is in view, failures 0) | "paper"
   // (R_i over the frames where it is visible); RewardOptions::aggregation.
   std::string reward_aggregation = "reference";
