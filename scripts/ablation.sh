@@ -13,7 +13,8 @@
 # S2_BATCH (16 sequences per update), S2_FLAGS (stage-2 flags shared by every variant: the
 # recipe; default "--bn frozen --pretrain-steps 120"), SEEDS (default "0 1 2"), PARALLEL
 # (2 stage-2 runs at once, 1 thread each), VARIANTS (default "full no_rl pairwise match"; A+B
-# combines two variants' flags, e.g. "pairwise+ent4" is --seq-len 2 --entropy-scale 4),
+# combines two variants' flags, e.g. "pairwise+ent4" is --seq-len 2 --entropy-scale 4; rdN is
+# --redetect-radius N),
 # S1_MODEL (a model whose descriptor is used instead of training stage 1, e.g.
 # models/traqpoint-s.tqp: stage 2 freezes the descriptor and --reset-detector gives every
 # seed its own fresh detector).
@@ -79,7 +80,7 @@ flags_of() {
     ent16) echo "--entropy-scale 16" ;;
     rp3) echo "--rank-patch 3" ;;
     rp5) echo "--rank-patch 5" ;;
-    rd3) echo "--redetect-radius 3" ;;
+    rd[0-9]*) echo "--redetect-radius ${1#rd}" ;;
     *+*) local a b
       a="$(flags_of "${1%%+*}")" && b="$(flags_of "${1#*+}")" && echo "$a $b" ;;
     *) echo "unknown variant $1" >&2; return 1 ;;
