@@ -481,7 +481,8 @@ TEST(TrainPolicy, RedetectRadiusReplacesTheRankTermAndIsRecorded) {
   EXPECT_EQ(config["redetect_radius"].get<double>(), 3.0);
   EXPECT_EQ(config["redetect_topk"].get<int>(), config["num_samples"].get<int>());
   EXPECT_FALSE(ReadJsonFile(dir / "ref" / "config.json").contains("redetect_radius"));
-  for (const std::string bad_flags : {" --redetect-radius -1", " --redetect-topk 8"}) {
+  for (const std::string bad_flags :
+       {" --redetect-radius -1", " --redetect-topk 8", " --redetect-radius 3 --reward match"}) {
     const auto bad = RunCli(Policy(dir / "bad", common + bad_flags));
     EXPECT_NE(bad.code, 0) << bad_flags;
     EXPECT_NE(bad.output.find(bad_flags.substr(1, bad_flags.find(' ', 1) - 1)),

@@ -92,6 +92,9 @@ bool TrainPolicyOptions::Check() const {
     THROW_USER_ERROR("--redetect-topk needs --redetect-radius");
   if (redetect_radius > 0 && no_rank_reward)
     THROW_USER_ERROR("--redetect-radius replaces the rank reward, which --no-rank-reward removes");
+  if (redetect_radius > 0 && (reward == "match" || supervised_only))
+    THROW_USER_ERROR("--redetect-radius changes the track reward's rank term; --reward match and "
+                     "--supervised-only have none");
   if ((!detector_dims.empty() || detector_head != 0) && !reset_detector)
     THROW_USER_ERROR("--detector-dims / --detector-head need --reset-detector");
   if (!detector_dims.empty() && detector_dims.size() != 4)
