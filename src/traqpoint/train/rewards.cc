@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "traqpoint/features/detect.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -131,9 +132,11 @@ torch::Tensor RedetectScore(const torch::Tensor& logits, const torch::Tensor& uv
   THROW_CHECK_EQ(logits.dim(), 4, "logits must be [B,1,H,W]");
   THROW_CHECK(radius > 0, "re-detection radius must be > 0");
   const int64_t b = logits.size(0), h = logits.size(2), w = logits.size(3);
-  const auto pooled = F::max_pool2d(logits, F::MaxPool2dFuncOptions(5).stride(1).padding(2));
+  // The maxima of the scores' 5x5 windows, found by extraction's NMS (without its
+  // re-admission rounds); the logits rank them.
+  const auto is_max = SimpleNms(torch::sigmoid(logits), 2, 0) > 0;
   const float ninf = -std::numeric_limits<float>::infinity();
-  const auto peaks = logits.masked_fill(logits < pooled, ninf).reshape({b, h * w});
+  const auto peaks = logits.masked_fill(~is_max, ninf).reshape({b, h * w});
   const int64_t k = std::min<int64_t>(std::max<int64_t>(topk, 1), h * w);
   const auto top = peaks.topk(k, 1);
   const auto idx = std::get<1>(top);

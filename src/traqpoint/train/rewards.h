@@ -18,9 +18,10 @@ struct RewardOptions {
   // Our re-detection rank term (not the paper's; 0 = off, the reference's patch rank). With
   // R > 0 a frame's rank score is clamp(1 - d / R, 0, 1), d the distance in px from the
   // projection to the nearest of the target map's `redetect_topk` strongest local maxima
-  // (5x5 NMS, as extraction): 1 when the detector would select the same point again, 0 when
-  // no selected point lies within R px. The patch rank only asks for a high logit within a
-  // 30-60 px patch, which a broad textured region satisfies without any repeatable peak.
+  // (5x5 windows: extraction's SimpleNms without its re-admission rounds): 1 when the
+  // detector would select the same point again, 0 when no selected point lies within R px.
+  // The patch rank only asks for a high logit within a 30-60 px patch, which a broad textured
+  // region satisfies without any repeatable peak.
   double redetect_radius = 0;
   int redetect_topk = 0;          // maxima kept per target map; 0 = N, the sampled points
   double rank_floor = 0.2;        // R_rank = clamp((rank - floor) / (1 - floor), 0, 1)
@@ -85,17 +86,17 @@ struct RankResult {
 RankResult RankReward(const torch::Tensor& logits, const torch::Tensor& uv, int patch,
                       double rank_floor = 0.2, bool parity = false);
 
+// Re-detection score of projections uv [B,N,2] on target logits [B,1,H,W]: the `topk`
+// strongest local maxima of the map (SimpleNms of the scores, radius 2, no extra rounds) are
+// the points the detector would select; score = clamp(1 - d / radius, 0, 1), d the distance
+// to the nearest of them ([B,N]). `distance` (optional) receives d.
+torch::Tensor RedetectScore(const torch::Tensor& logits, const torch::Tensor& uv, double radius,
+                            int64_t topk, torch::Tensor* distance = nullptr);
+
 // Ratio test among the N projected target descriptors: ratio_i = d(ref_i, tgt_i) /
 // (min_{m != i, distractor_m} d(ref_i, tgt_m) + 1e-8), Euclidean on L2-normalised descriptors
 // [B,N,D]. distractor [B,N] bool selects which targets may be distractors (undefined = all).
 // exact = false uses torch's matmul-based distances (parity mode).
-// Re-detection score of projections uv [B,N,2] on target logits [B,1,H,W]: the `topk`
-// strongest local maxima of the map (equal to the max over their 5x5 window) are the points
-// the detector would select; score = clamp(1 - d / radius, 0, 1) with d the distance to the
-// nearest of them ([B,N]). `distance` (optional) receives d.
-torch::Tensor RedetectScore(const torch::Tensor& logits, const torch::Tensor& uv, double radius,
-                            int64_t topk, torch::Tensor* distance = nullptr);
-
 torch::Tensor DistinctivenessRatio(const torch::Tensor& ref_desc, const torch::Tensor& tgt_desc,
                                    const torch::Tensor& distractor = {}, bool exact = true);
 // clamp((ratio_max - ratio) / ratio_max, 0, 1)
