@@ -2,7 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <fstream>
 #include <string>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "cli_runner.h"
 #include "traqpoint/util/json.h"
@@ -175,6 +179,36 @@ TEST(Demo, ScoreThresholdDropsOnlyTraqPointKeypointsAndIsRecorded) {
   const auto bad = RunCli("demo --out " + (dir / "bad").string() + args + " --score-threshold 1.5");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("--score-threshold"), std::string::npos) << bad.output;
+}
+
+TEST(Demo, SavePairsWritesEachPairAndItsHomography) {
+  // --save-pairs: image 1 is image 0 warped by the written H, so other tools can rerun the
+  // pair; without the flag nothing but drawings and summaries is written.
+  const auto dir = FreshTempDir("demo_save_pairs");
+  const std::string args = " --image-dir " + (dir / "no_photos").string() +
+                           " --pairs 1 --max-keypoints 256 --threads 1 --quiet";
+  const auto r = RunCli("demo --out " + (dir / "saved").string() + args + " --save-pairs");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto stem = dir / "saved" / "procedural_0";
+  const cv::Mat i0 = cv::imread(stem.string() + "_0.png"), i1 = cv::imread(stem.string() + "_1.png");
+  ASSERT_FALSE(i0.empty());
+  ASSERT_FALSE(i1.empty());
+  EXPECT_EQ(i0.size(), cv::Size(640, 480));
+  std::ifstream in(stem.string() + "_H.txt");
+  cv::Matx33d H;
+  for (int k = 0; k < 9; ++k) ASSERT_TRUE(in >> H.val[k]) << "entry " << k;
+  EXPECT_DOUBLE_EQ(H(2, 2), 1.0);
+  EXPECT_GT(cv::norm(cv::Mat(H - cv::Matx33d::eye())), 0.01);
+  cv::Mat warped;
+  cv::warpPerspective(i0, warped, cv::Mat(H), i0.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                      cv::Scalar::all(0));
+  cv::Mat diff;
+  cv::absdiff(warped, i1, diff);
+  EXPECT_LE(cv::norm(diff, cv::NORM_INF), 1.0);
+  const auto plain = RunCli("demo --out " + (dir / "plain").string() + args);
+  ASSERT_EQ(plain.code, 0) << plain.output;
+  EXPECT_FALSE(std::filesystem::exists(dir / "plain" / "procedural_0_H.txt"));
+  EXPECT_TRUE(std::filesystem::exists(dir / "plain" / "summary.json"));
 }
 
 }  // namespace

@@ -316,6 +316,34 @@ TEST(TrainDescriptor, WarpedPhotoPairsReplaceTheirShareOfThePairs) {
   EXPECT_NE(bad.output.find("--homography-fraction"), std::string::npos) << bad.output;
 }
 
+// --local-negatives R: trains, records the option in config.json (only when set) and refuses
+// a negative radius naming the flag.
+TEST(TrainDescriptor, LocalNegativesTrainAndAreRecorded) {
+  const auto dir = FreshTempDir("train_descriptor_local");
+  auto run = [&](const fs::path& out, const std::string& extra) {
+    return RunCli("train-descriptor --data " + Scenes().string() + " --out " + out.string() +
+                  " --init traqpoint-t --height 96 --width 128 --batch 2 --steps 4"
+                  " --log-every 2 --lr 1e-3 --seed 2 --workers 1 --min-overlap 0.05"
+                  " --max-overlap 0.95 --no-augment --quiet --threads 1 " + extra);
+  };
+  const auto plain = run(dir / "plain", "");
+  ASSERT_EQ(plain.code, 0) << plain.output;
+  const auto local = run(dir / "local", "--local-negatives 1");
+  ASSERT_EQ(local.code, 0) << local.output;
+  EXPECT_FALSE(ReadJsonFile(dir / "plain" / "config.json").contains("local_negatives"));
+  EXPECT_EQ(ReadJsonFile(dir / "local" / "config.json")["local_negatives"], 1);
+  // Same seed, same pairs: the neighbours only add competitors, so each positive is less
+  // probable and the dual-softmax term larger at step 2.
+  const auto a = Rows(dir / "plain"), b = Rows(dir / "local");
+  ASSERT_EQ(a.size(), 2u);
+  ASSERT_EQ(b.size(), 2u);
+  EXPECT_EQ(a[0]["matches"], b[0]["matches"]);
+  EXPECT_LT(b[0]["positive_prob"].get<double>(), a[0]["positive_prob"].get<double>());
+  const auto bad = run(dir / "bad", "--local-negatives -1");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--local-negatives"), std::string::npos) << bad.output;
+}
+
 // The tensors of a model file whose names start with prefix ("detector." / "descriptor.").
 std::map<std::string, std::vector<float>> Branch(const fs::path& model, const std::string& prefix) {
   std::map<std::string, std::vector<float>> out;

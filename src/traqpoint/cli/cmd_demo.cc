@@ -29,6 +29,9 @@ TRAQPOINT_COMMAND(
       app.add_option("--seed", o->seed, "Seed of the homographies")->capture_default_str();
       app.add_option("--inlier-threshold", o->inlier_threshold, "Inlier reprojection error, px")
           ->capture_default_str();
+      app.add_flag("--save-pairs", o->save_pairs,
+                   "Also write each pair's images and homography (<pair>_0.png, <pair>_1.png, "
+                   "<pair>_H.txt, image 0 -> image 1)");
       AddRefineOptions(app, &o->refine);
       return [o]() {
         RunDemo(*o);

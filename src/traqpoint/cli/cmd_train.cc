@@ -191,6 +191,10 @@ TRAQPOINT_COMMAND(
                      "photos directly in these folders are never warped (default: the "
                      "demo's /usr/share/backgrounds)")
           ->capture_default_str();
+      app.add_option("--local-negatives", o->local_negatives,
+                     "ours: each match also competes with the 8 cells this many cells around "
+                     "it (0 = the reference's loss)")
+          ->capture_default_str();
       return [o]() { return Report(TrainDescriptor(*o), o->common, o->common.max_nan_steps); };
     });
 

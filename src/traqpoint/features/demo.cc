@@ -154,6 +154,21 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
   for (const auto& b : options.baselines)
     if (std::find(methods.begin(), methods.end(), b) == methods.end()) methods.push_back(b);
 
+  if (options.save_pairs)
+    for (const auto& p : pairs) {
+      const fs::path stem = options.out / SafeName(p.name);
+      WriteImageAtomically(stem.string() + "_0.png", p.image0);
+      WriteImageAtomically(stem.string() + "_1.png", p.image1);
+      std::string h;
+      char v[64];
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+          std::snprintf(v, sizeof(v), "%.17g%c", p.H(r, c), c == 2 ? '\n' : ' ');
+          h += v;
+        }
+      WriteTextAtomically(stem.string() + "_H.txt", h);
+    }
+
   std::vector<DemoResult> results;
   std::vector<std::string> labels;
   for (const auto& method : methods) {

@@ -25,6 +25,9 @@ struct DemoOptions {
   RefineOptions refine;              // match refinement of the TraqPoint rows (off: radius 0)
   uint64_t seed = 0;                 // homographies and procedural images
   std::filesystem::path image_dir = "/usr/share/backgrounds";  // photos from Debian packages
+  // Also write each pair's images and homography (<pair>_0.png, <pair>_1.png, <pair>_H.txt:
+  // the 3x3 matrix mapping image 0 pixels to image 1, row-major), to rerun them elsewhere.
+  bool save_pairs = false;
   bool Check() const;
 };
 

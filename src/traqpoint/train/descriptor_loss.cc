@@ -2,6 +2,7 @@
 #include "traqpoint/train/descriptor_loss.h"
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "traqpoint/util/check.h"
@@ -23,6 +24,8 @@ bool DescriptorLossOptions::Check() const {
   THROW_CHECK_GE(focal_gamma, 0.0, "focal_gamma");
   THROW_CHECK_GE(focal_weight, 0.0, "focal_weight");
   THROW_CHECK_GE(matchability_weight, 0.0, "matchability_weight");
+  if (local_negatives < 0)
+    THROW_USER_ERROR("--local-negatives must be >= 0 (cells), got ", local_negatives);
   return true;
 }
 
@@ -229,6 +232,45 @@ torch::Tensor DualSoftmaxDiagonal(const torch::Tensor& d0, const torch::Tensor& 
   return log_p.exp();
 }
 
+torch::Tensor DualSoftmaxDiagonalWithNegatives(const torch::Tensor& d0, const torch::Tensor& d1,
+                                               const torch::Tensor& neg0,
+                                               const torch::Tensor& neg1,
+                                               const torch::Tensor& valid0,
+                                               const torch::Tensor& valid1, double temperature) {
+  THROW_CHECK_EQ(d0.size(0), d1.size(0), "row i of d0 pairs with row i of d1");
+  THROW_CHECK(neg0.dim() == 3 && neg1.dim() == 3 && neg0.size(0) == d0.size(0) &&
+                  neg1.size(0) == d0.size(0),
+              "negatives must be [M,K,D]");
+  const auto s = temperature * torch::matmul(d0, d1.t());
+  // Logits of each pair's own negatives; left-out ones get -inf (exp = 0).
+  const auto own = [&](const torch::Tensor& anchor, const torch::Tensor& neg,
+                       const torch::Tensor& valid) {
+    const auto l = temperature * (neg * anchor.unsqueeze(1)).sum(2);
+    return l.masked_fill(valid.logical_not(), -std::numeric_limits<float>::infinity());
+  };
+  const auto row = torch::logsumexp(torch::cat({s, own(d0, neg1, valid1)}, 1), 1);
+  const auto col = torch::logsumexp(torch::cat({s.t(), own(d1, neg0, valid0)}, 1), 1);
+  return (2.0 * s.diagonal() - row - col).exp();
+}
+
+std::pair<torch::Tensor, torch::Tensor> NeighbourDescriptors(const torch::Tensor& desc,
+                                                             const torch::Tensor& cells,
+                                                             int radius) {
+  THROW_CHECK_EQ(desc.dim(), 3, "descriptor map must be [D,h,w]");
+  THROW_CHECK_GT(radius, 0, "neighbour radius");
+  const int64_t h = desc.size(1), w = desc.size(2), r = radius, o = 0;
+  // (x, y): -x, +x, -y, +y, then the diagonals (-,-), (+,-), (-,+), (+,+).
+  const auto offsets = torch::tensor({-r, o, r, o, o, -r, o, r, -r, -r, r, -r, -r, r, r, r},
+                                     cells.options()).view({1, 8, 2});
+  const auto n = cells.unsqueeze(1) + offsets;  // [M,8,2]
+  const auto x = n.select(2, 0), y = n.select(2, 1);
+  const auto inside = (x >= 0) & (x < w) & (y >= 0) & (y < h);
+  const auto flat = (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)).reshape({-1});
+  const auto d = desc.reshape({desc.size(0), -1}).index_select(1, flat).t();  // [M*8,D]
+  return {F::normalize(d, F::NormalizeFuncOptions().dim(1)).view({cells.size(0), 8, -1}),
+          inside};
+}
+
 torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma) {
   const auto pc = p.clamp(1e-6, 1.0);
   return (-alpha * torch::pow(1 - pc, gamma) * torch::log(pc)).mean();
@@ -256,8 +298,15 @@ DescriptorLossParts DescriptorPairLoss(const torch::Tensor& desc0, const torch::
     return F::normalize(d, F::NormalizeFuncOptions().dim(1));
   };
   const auto d0 = gather(desc0, corr.cells0), d1 = gather(desc1, corr.cells1);
-  const auto pos = o.fused_diagonal ? DualSoftmaxDiagonal(d0, d1, o.temperature)
-                                    : DualSoftmax(d0, d1, o.temperature).diagonal();
+  torch::Tensor pos;
+  if (o.local_negatives > 0) {
+    const auto [n0, v0] = NeighbourDescriptors(desc0, corr.cells0, o.local_negatives);
+    const auto [n1, v1] = NeighbourDescriptors(desc1, corr.cells1, o.local_negatives);
+    pos = DualSoftmaxDiagonalWithNegatives(d0, d1, n0, n1, v0, v1, o.temperature);
+  } else {
+    pos = o.fused_diagonal ? DualSoftmaxDiagonal(d0, d1, o.temperature)
+                           : DualSoftmax(d0, d1, o.temperature).diagonal();
+  }
   DescriptorLossParts parts;
   parts.dual_softmax = FocalPositiveLoss(pos, o.focal_alpha, o.focal_gamma);
   auto target = [](const torch::Tensor& match, const torch::Tensor& cells) {

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstdint>
+#include <utility>
 
 namespace traqpoint {
 
@@ -53,6 +54,12 @@ struct DescriptorLossOptions {
   // the reference, as the diagonal of the full M x M product (kept as the speed baseline of
   // `bench train`; same numbers to float rounding).
   bool fused_diagonal = true;
+  // Ours, 0 = off (the reference): each positive pair also competes with the 8 cells at
+  // +-local_negatives cells around its match, in image 1 for its row of the dual softmax and
+  // in image 0 for its column (DualSoftmaxDiagonalWithNegatives). The reference's negatives
+  // are the other sampled matches, a few cells apart at the closest, so nothing teaches the
+  // map to tell a point from the one 4 px away.
+  int local_negatives = 0;
   bool Check() const;
 };
 
@@ -65,6 +72,23 @@ torch::Tensor DualSoftmax(const torch::Tensor& d0, const torch::Tensor& d1, doub
 // generic log-sum-exp graph otherwise. Same values and gradients as DualSoftmax's diagonal.
 torch::Tensor DualSoftmaxDiagonal(const torch::Tensor& d0, const torch::Tensor& d1,
                                   double temperature);
+
+// The diagonal of the dual softmax with extra negatives per pair: row i of the row softmax
+// runs over d1's M rows and the K rows of neg1[i], column i of the column softmax over d0's
+// M rows and the K rows of neg0[i]. neg0, neg1 [M,K,D] (unit rows), valid0, valid1 [M,K]
+// bool (false: left out). Generic log-sum-exp graph. With K = 0 it equals DualSoftmaxDiagonal.
+torch::Tensor DualSoftmaxDiagonalWithNegatives(const torch::Tensor& d0, const torch::Tensor& d1,
+                                               const torch::Tensor& neg0,
+                                               const torch::Tensor& neg1,
+                                               const torch::Tensor& valid0,
+                                               const torch::Tensor& valid1, double temperature);
+
+// The 8 cells at +-radius cells (x, y and diagonals) around each of `cells` [M,2] (x, y) of a
+// map of h x w cells: desc [D,h,w] sampled there and L2-normalised, [M,8,D], and whether each
+// lies inside the map, [M,8] bool (outside ones hold the clamped cell).
+std::pair<torch::Tensor, torch::Tensor> NeighbourDescriptors(const torch::Tensor& desc,
+                                                             const torch::Tensor& cells,
+                                                             int radius);
 
 // mean_i -alpha (1 - p_i)^gamma log p_i over the positive probabilities p [M].
 torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma);

@@ -167,6 +167,88 @@ TEST(DescriptorLoss, HomographyCorrespondencesAgreeWithDepthOnAPlane) {
   EXPECT_THROW(HomographyCorrespondences({0, 0, 0, 0, 0, 0, 0, 0, 0}, H, W, o), std::exception);
 }
 
+// Local negatives (ours): pair i's row softmax also runs over neg1[i]'s valid rows, its column
+// softmax over neg0[i]'s; left-out rows count for nothing, and none at all is the plain loss.
+TEST(DescriptorLoss, LocalNegativesByHand) {
+  const double t = 2.0;
+  const auto d0 = torch::tensor({1.0, 0.0, 0.0, 1.0}, torch::kDouble).view({2, 2});
+  const auto d1 = torch::tensor({0.6, 0.8, 0.0, 1.0}, torch::kDouble).view({2, 2});
+  // Pair 0: one valid image-1 negative (1, 0) and one left out; no valid image-0 negative.
+  const auto neg1 = torch::tensor({1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0}, torch::kDouble)
+                        .view({2, 2, 2});
+  const auto neg0 = torch::tensor({0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0, 0.0}, torch::kDouble)
+                        .view({2, 2, 2});
+  const auto valid1 = torch::tensor({1, 0, 0, 0}, torch::kBool).view({2, 2});
+  const auto valid0 = torch::tensor({0, 0, 0, 0}, torch::kBool).view({2, 2});
+  const auto p = DualSoftmaxDiagonalWithNegatives(d0, d1, neg0, neg1, valid0, valid1, t);
+  // S = t d0 d1^T = t [[0.6, 0], [0.8, 1]]; row 0 gains t * (d0_0 . (1,0)) = t.
+  const double s00 = t * 0.6, s01 = 0.0, s10 = t * 0.8;
+  const double row0 = std::exp(s00) + std::exp(s01) + std::exp(t);
+  const double col0 = std::exp(s00) + std::exp(s10);
+  EXPECT_NEAR(p[0].item<double>(), std::exp(s00) / row0 * std::exp(s00) / col0, 1e-12);
+  // Pair 1 has no valid negatives: the plain dual softmax's P_11.
+  const auto plain = DualSoftmaxDiagonal(d0, d1, t);
+  EXPECT_NEAR(p[1].item<double>(), plain[1].item<double>(), 1e-12);
+  const auto none = torch::zeros({2, 2}, torch::kBool);
+  const auto same = DualSoftmaxDiagonalWithNegatives(d0, d1, neg0, neg1, none, none, t);
+  EXPECT_LT((same - plain).abs().max().item<double>(), 1e-12);
+}
+
+TEST(DescriptorLoss, NeighbourDescriptorsAreTheEightCellsAroundInsideTheMap) {
+  // A 3 x 4 map whose cell (x, y) holds the one-hot vector of its index y * 4 + x.
+  const auto desc = torch::eye(12).t().reshape({12, 3, 4});
+  const auto cells = torch::tensor({1L, 1L, 0L, 0L}).view({2, 2});  // (1,1) and the corner (0,0)
+  const auto [n, inside] = NeighbourDescriptors(desc, cells, 1);
+  ASSERT_EQ(n.sizes(), (std::vector<int64_t>{2, 8, 12}));
+  const auto index = n.argmax(2);
+  // Order: -x, +x, -y, +y, then (-1,-1), (+1,-1), (-1,+1), (+1,+1).
+  const std::vector<int64_t> around11{4, 6, 1, 9, 0, 2, 8, 10};
+  for (int k = 0; k < 8; ++k) {
+    EXPECT_EQ(index[0][k].item<int64_t>(), around11[k]) << k;
+    EXPECT_TRUE(inside[0][k].item<bool>());
+  }
+  const std::vector<bool> corner{false, true, false, true, false, false, false, true};
+  for (int k = 0; k < 8; ++k) EXPECT_EQ(inside[1][k].item<bool>(), corner[k]) << k;
+  EXPECT_EQ(index[1][1].item<int64_t>(), 1);
+  EXPECT_EQ(index[1][7].item<int64_t>(), 5);
+}
+
+// A map that is the same around each match makes its neighbours as good a match as the match
+// itself: only the local negatives see that, and their loss pushes the neighbours apart.
+TEST(DescriptorLoss, LocalNegativesPenaliseAMapThatIsFlatAroundTheMatches) {
+  torch::manual_seed(1);
+  // 8 x 8 cells, one match in each 4 x 4 block. `flat` repeats sharp's descriptor at the
+  // match over its whole block.
+  const auto sharp = torch::randn({16, 8, 8});
+  Correspondences corr;
+  corr.cells0 = torch::tensor({1L, 1L, 6L, 1L, 1L, 6L, 6L, 6L}).view({4, 2});
+  corr.cells1 = corr.cells0.clone();
+  auto flat = torch::empty_like(sharp);
+  for (int i = 0; i < 4; ++i) {
+    const int64_t x = corr.cells0[i][0].item<int64_t>(), y = corr.cells0[i][1].item<int64_t>();
+    flat.slice(1, y / 4 * 4, y / 4 * 4 + 4).slice(2, x / 4 * 4, x / 4 * 4 + 4) =
+        sharp.select(1, y).select(1, x).view({16, 1, 1});
+  }
+  const auto match = torch::full({1, 8, 8}, 0.5f);
+  DescriptorLossOptions plain, local;
+  local.local_negatives = 1;
+  auto dual = [&](const torch::Tensor& map, const DescriptorLossOptions& o) {
+    return DescriptorPairLoss(map, map, match, match, corr, o).dual_softmax.item<double>();
+  };
+  // Without local negatives, both maps separate the 4 matches equally well (identical rows).
+  EXPECT_NEAR(dual(flat, plain), dual(sharp, plain), 1e-3);
+  // With them, each match on the flat map ties with its 8 neighbours: P_ii = 1/81 at most.
+  EXPECT_GT(dual(flat, local), 10 * dual(sharp, local));
+  EXPECT_GT(dual(flat, local), 0.25 * std::pow(1 - 1.0 / 81, 2) * std::log(81.0) * 0.9);
+  auto map = flat.clone().set_requires_grad(true);
+  DescriptorPairLoss(map, flat, match, match, corr, local).total.backward();
+  // The gradient reaches the neighbours of the matches, not only the matched cells.
+  EXPECT_GT(map.grad().select(1, 1).select(1, 2).abs().sum().item<double>(), 0.0);
+  DescriptorLossOptions bad;
+  bad.local_negatives = -1;
+  EXPECT_THROW(bad.Check(), std::exception);
+}
+
 TEST(DescriptorLoss, PairLossPartsAndGradient) {
   torch::manual_seed(0);
   auto desc0 = torch::randn({8, 4, 4}).set_requires_grad(true);

@@ -128,6 +128,8 @@ bool TrainDescriptorOptions::Check() const {
   if (max_matches < min_correspondences) {
     THROW_USER_ERROR("--max-matches must be >= --min-correspondences");
   }
+  if (local_negatives < 0)
+    THROW_USER_ERROR("--local-negatives must be >= 0 (cells), got ", local_negatives);
   if (!(homography_fraction >= 0 && homography_fraction <= 1)) {
     THROW_USER_ERROR("--homography-fraction must be in [0, 1], got ", homography_fraction);
   }
@@ -1020,6 +1022,9 @@ TrainSummary TrainDescriptor(const TrainDescriptorOptions& o) {
                  {"focal_gamma", lo.focal_gamma},
                  {"focal_weight", lo.focal_weight},
                  {"model", model->config().ToJson()}};
+  // Recorded only when set, so runs from before the option resume as they were.
+  lo.local_negatives = o.local_negatives;
+  if (o.local_negatives > 0) config["local_negatives"] = o.local_negatives;
   Loop loop(c, config, model, model->descriptor()->parameters(), &dist);
   loader.Seek(loop.start());
   std::unique_ptr<ProgressBar> bar;

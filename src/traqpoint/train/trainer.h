@@ -115,6 +115,9 @@ struct TrainDescriptorOptions {
   // Photos directly inside these folders are never used: the default holds out the photos of
   // `traqpoint demo` (its --image-dir), so the demo stays a test of unseen photos.
   std::vector<std::string> homography_holdout = {"/usr/share/backgrounds"};
+  // Ours (DescriptorLossOptions::local_negatives): each match also competes with the 8 cells
+  // this many cells around it. 0 = off, the reference's loss.
+  int local_negatives = 0;
   bool Check() const;
 };
 
