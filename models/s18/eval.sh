@@ -5,11 +5,12 @@
 # file (git show 7343869:models/traqpoint-s.tqp), SIFT and ORB in the same commands: KITTI 00
 # frames 100-119 (`eval vo`, `eval sfm`), graf1 -> graf3, the ScanNet sample, the demo.
 #   WORK=/work/s18 SHARED=../shared/data models/s18/eval.sh
-# (scripts/eval-sets.sh runs the commands.)
+# (scripts/eval-sets.sh runs the commands.) NEW=FILE evaluates FILE as "shipped": after a later
+# session replaced models/traqpoint-s.tqp, this session's file is git show 9a8efe0:models/traqpoint-s.tqp.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s18}"
 old="$work/s16_shipped.tqp"
 [ -f "$old" ] || { mkdir -p "$work" && git -C "$root" show 7343869:models/traqpoint-s.tqp > "$old"; }
 TRAQPOINT_BIN="${BIN:-$root/build/bin/traqpoint}" bash "$root/scripts/eval-sets.sh" "$work/eval_sets" \
-  "${SHARED:-$root/../shared/data}" "shipped=$root/models/traqpoint-s.tqp" "s16=$old"
+  "${SHARED:-$root/../shared/data}" "shipped=${NEW:-$root/models/traqpoint-s.tqp}" "s16=$old"
