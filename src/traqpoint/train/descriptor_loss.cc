@@ -253,6 +253,16 @@ torch::Tensor DualSoftmaxDiagonalWithNegatives(const torch::Tensor& d0, const to
   return (2.0 * s.diagonal() - row - col).exp();
 }
 
+namespace {
+
+// The L2-normalised descriptors [M,D] of the cells at flat indices y*w+x [M] of desc [D,h,w].
+torch::Tensor CellDescriptors(const torch::Tensor& desc, const torch::Tensor& flat) {
+  const auto d = desc.reshape({desc.size(0), -1}).index_select(1, flat).t();
+  return F::normalize(d, F::NormalizeFuncOptions().dim(1));
+}
+
+}  // namespace
+
 std::pair<torch::Tensor, torch::Tensor> NeighbourDescriptors(const torch::Tensor& desc,
                                                              const torch::Tensor& cells,
                                                              int radius) {
@@ -266,9 +276,7 @@ std::pair<torch::Tensor, torch::Tensor> NeighbourDescriptors(const torch::Tensor
   const auto x = n.select(2, 0), y = n.select(2, 1);
   const auto inside = (x >= 0) & (x < w) & (y >= 0) & (y < h);
   const auto flat = (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)).reshape({-1});
-  const auto d = desc.reshape({desc.size(0), -1}).index_select(1, flat).t();  // [M*8,D]
-  return {F::normalize(d, F::NormalizeFuncOptions().dim(1)).view({cells.size(0), 8, -1}),
-          inside};
+  return {CellDescriptors(desc, flat).view({cells.size(0), 8, -1}), inside};
 }
 
 torch::Tensor FocalPositiveLoss(const torch::Tensor& p, double alpha, double gamma) {
@@ -292,10 +300,7 @@ DescriptorLossParts DescriptorPairLoss(const torch::Tensor& desc0, const torch::
   THROW_CHECK_EQ(desc0.dim(), 3, "descriptor maps must be [D,h,w]");
   THROW_CHECK_GT(corr.cells0.size(0), 0, "a pair without correspondences");
   auto gather = [](const torch::Tensor& desc, const torch::Tensor& cells) {
-    const int64_t w = desc.size(2);
-    const auto flat = cells.select(1, 1) * w + cells.select(1, 0);
-    const auto d = desc.reshape({desc.size(0), -1}).index_select(1, flat).t();  // [M,D]
-    return F::normalize(d, F::NormalizeFuncOptions().dim(1));
+    return CellDescriptors(desc, cells.select(1, 1) * desc.size(2) + cells.select(1, 0));
   };
   const auto d0 = gather(desc0, corr.cells0), d1 = gather(desc1, corr.cells1);
   torch::Tensor pos;
