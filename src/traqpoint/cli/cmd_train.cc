@@ -113,6 +113,10 @@ TRAQPOINT_COMMAND(
                      "the FAST warm-up weight never drops below this (0 = the paper's 10 -> 0 "
                      "over the first 10% of steps)")
           ->capture_default_str();
+      app.add_option("--warmup-sigma", o->warmup_sigma,
+                     "blur of the FAST warm-up target, px (reference: 2; smaller = a sharper "
+                     "map whose maxima sit on the corner)")
+          ->capture_default_str();
       app.add_option("--entropy-scale", o->entropy_scale,
                      "multiplies the entropy weight, 0.015 -> 0.005 linearly over the run "
                      "(reference schedule)")

@@ -50,7 +50,8 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   for (const char* k : {"seq_len", "num_samples", "reward", "rank_reward", "dist_reward",
                         "supervised_only", "credit", "set_samples", "grid_logp",
                         "warmup_floor", "reward_aggregation", "bn", "pretrain_steps",
-                        "rank_patch", "entropy_scale", "redetect_radius", "redetect_topk"})
+                        "rank_patch", "entropy_scale", "redetect_radius", "redetect_topk",
+                        "warmup_sigma"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -118,6 +119,12 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   const Json head = get("detector_head", nullptr);
   if (head.is_number() && head.get<int>() > 0)
     v.label += ", head " + std::to_string(head.get<int>());
+  const Json sigma = get("warmup_sigma", nullptr);
+  if (sigma.is_number()) {
+    std::ostringstream s;
+    s << sigma.get<double>();
+    v.label += ", FAST sigma " + s.str();
+  }
   return v;
 }
 

@@ -67,6 +67,9 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
   c["detector_head"] = 4;
   EXPECT_EQ(ReadAblationVariant(WriteRun("head", c)).label,
             "no RL (FAST-supervised), frozen BN, pretrain 120, head 4");
+  c["warmup_sigma"] = 1.0;
+  EXPECT_EQ(ReadAblationVariant(WriteRun("sigma", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120, head 4, FAST sigma 1");
   // Configs written before these options existed still read.
   const auto old = ReadAblationVariant(
       WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));

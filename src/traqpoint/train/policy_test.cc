@@ -252,6 +252,12 @@ TEST(Policy, FastWarmupTargetOfASinglePixel) {
   EXPECT_EQ(t.max().item<double>(), 1.0);
   // A flat image has no corner: all zeros (no division by zero).
   EXPECT_EQ(FastWarmupTarget(torch::full({1, 3, 16, 16}, 0.5)).abs().sum().item<double>(), 0.0);
+  // --warmup-sigma 1: the same corner, a peak 4x narrower in area.
+  const auto sharp = FastWarmupTarget(img, 20, 1.0);
+  EXPECT_NEAR(sharp[0][0][20][17].item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(sharp[0][0][20][19].item<double>(), std::exp(-4.0 / 2.0), 1e-5);
+  EXPECT_NEAR(sharp[0][0][21][18].item<double>(), std::exp(-2.0 / 2.0), 1e-5);
+  EXPECT_LT(sharp.sum().item<double>(), 0.3 * t.sum().item<double>());
 }
 
 TEST(Policy, WarmupLossByHand) {

@@ -46,7 +46,11 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   Stage2StepResult res;
   Timer timer;
   torch::Tensor logits_all, ref_logits;  // [B,F,1,H,W] and [B,1,H,W] (with gradient)
-  if (o.frozen_bn) {
+  if (o.frozen_bn && o.supervised_only) {
+    // Frozen statistics: a frame's logits do not depend on the others, and the FAST loss
+    // reads the reference frame only, so the targets need no forward at all.
+    ref_logits = logits_fn(batch.images.select(1, 0));
+  } else if (o.frozen_bn) {
     ref_logits = logits_fn(batch.images.select(1, 0));
     torch::Tensor targets;
     {
@@ -62,7 +66,7 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   res.seconds_forward = timer.Seconds();
   timer.Reset();
   res.weights = Stage2WeightsAt(step, total_steps, o.schedule);
-  const auto target = FastWarmupTarget(batch.images.select(1, 0));
+  const auto target = FastWarmupTarget(batch.images.select(1, 0), 20, o.warmup_sigma);
   const auto warm = WarmupLoss(ref_logits, target, o.warmup_bce);
   res.warmup_loss = warm.item<double>();
   if (o.supervised_only) {

@@ -20,6 +20,7 @@ struct Stage2Options {
   std::string reward_type = "track";  // "track" (paper) | "match" (plain pairwise ablation)
   bool supervised_only = false;    // ablation: warm-up loss only, no RL (weight kept at its max)
   bool warmup_bce = false;         // BCE warm-up (paper) instead of MSE (reference)
+  double warmup_sigma = 2.0;       // blur of the FAST warm-up target, px (reference: 2)
   // REINFORCE credit assignment. "set" (paper and reference): every sample of a sequence is
   // weighted by the set reward R(A). "point" (our variance reduction for short CPU runs):
   // sample i is weighted by its own track reward R_i minus the batch mean of R_i, so points

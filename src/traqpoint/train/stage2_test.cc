@@ -74,6 +74,14 @@ TEST(Stage2, LossCombinesTheTermsWithTheSchedule) {
   sup.supervised_only = true;
   const auto s = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
   EXPECT_NEAR(s.loss.item<double>(), 10.0 * s.warmup_loss, 1e-6);
+  // --warmup-sigma reaches the target: the loss is the one against the sigma-1 FAST map.
+  sup.warmup_sigma = 1.0;
+  const auto sharp = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  torch::NoGradGuard no_grad;
+  const auto ref = batch.images.select(1, 0);
+  const double by_hand = WarmupLoss(fn(ref), FastWarmupTarget(ref, 20, 1.0), false).item<double>();
+  EXPECT_NEAR(sharp.warmup_loss, by_hand, 1e-6 * std::abs(by_hand));
+  EXPECT_NE(sharp.warmup_loss, s.warmup_loss);
 }
 
 TEST(Stage2, FrozenBatchNormRunsTheTargetsWithoutGradientAndChangesNothingElse) {

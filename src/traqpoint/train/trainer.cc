@@ -103,6 +103,8 @@ bool TrainPolicyOptions::Check() const {
     if (d <= 0) THROW_USER_ERROR("--detector-dims: widths must be > 0, got ", d);
   if (detector_head < 0) THROW_USER_ERROR("--detector-head must be > 0");
   if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
+  if (!(warmup_sigma >= 0.3 && warmup_sigma <= 3))
+    THROW_USER_ERROR("--warmup-sigma must be in [0.3, 3] px, got ", warmup_sigma);
   if (!(entropy_scale >= 0)) {
     THROW_USER_ERROR("--entropy-scale must be >= 0, got ", entropy_scale);
   }
@@ -676,6 +678,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.set_samples = o.set_samples;
   s.warmup_bce = o.warmup_bce;
   s.schedule.warmup_floor = o.warmup_floor;
+  s.warmup_sigma = o.warmup_sigma;
   s.schedule.lambda0 *= o.entropy_scale;
   s.schedule.lambda1 *= o.entropy_scale;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
@@ -812,6 +815,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   // Only when set, so the configs of earlier runs still equal theirs on --resume.
   if (!o.detector_dims.empty()) config["detector_dims"] = o.detector_dims;
   if (o.detector_head > 0) config["detector_head"] = o.detector_head;
+  if (o.warmup_sigma != 2.0) config["warmup_sigma"] = o.warmup_sigma;
   if (o.redetect_radius > 0) {
     config["redetect_radius"] = o.redetect_radius;
     config["redetect_topk"] = o.redetect_topk > 0 ? o.redetect_topk : o.num_samples;
@@ -845,7 +849,8 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
     for (int i = 0; i < local; ++i) {
       const int g = dist.rank() * local + i;  // index in the global batch
       Stage2Batch sb = SequenceBatch(batch.samples[g], c.height, c.width);
-      sb.desc_maps = cache.Get(batch.samples[g]).unsqueeze(0);
+      // The FAST-supervised baseline has no reward, so it needs no descriptors.
+      if (!o.supervised_only) sb.desc_maps = cache.Get(batch.samples[g]).unsqueeze(0);
       if (i == 0) first_frames = sb.images.select(0, 0);
       // One sequence per forward pass: BatchNorm sees the same frames whatever the number
       // of ranks, so 1 x batch 2 equals 2 x batch 1.

@@ -70,6 +70,9 @@ struct TrainPolicyOptions {
   int set_samples = 4;
   bool warmup_bce = false;      // BCE warm-up instead of MSE
   double warmup_floor = 0.0;    // the warm-up weight never drops below this (0 = paper)
+  // Blur of the FAST warm-up target (px). The reference's 2 makes a peak 5 px wide, so the
+  // detector's maxima sit 1-2 px off the corner; smaller values ask for a sharper map (ours).
+  double warmup_sigma = 2.0;
   double entropy_scale = 1.0;   // multiplies the entropy weight schedule (0.015 -> 0.005)
   // "global" (paper): every sample's log-probability from the global log-softmax; "local":
   // grid samples use their cell's log-softmax, the distribution they were drawn from.
