@@ -490,6 +490,30 @@ TEST(TrainPolicy, EntropyScaleMultipliesTheEntropyWeight) {
   EXPECT_NE(bad.output.find("--entropy-scale"), std::string::npos) << bad.output;
 }
 
+// --warmup-sigma sets the FAST target's blur: recorded only when set (so older configs still
+// match on --resume), it changes the warm-up loss of the same frames, and a bad value names
+// the flag. The supervised baseline under frozen BN also trains without descriptors.
+TEST(TrainPolicy, WarmupSigmaChangesTheTargetAndIsRecordedOnlyWhenSet) {
+  const auto dir = FreshTempDir("train_policy_warmup_sigma");
+  const std::string common = "--steps 2 --log-every 1 --batch 1 --seed 4 --supervised-only";
+  ASSERT_EQ(RunCli(Policy(dir / "ref", common)).code, 0);
+  const auto r = RunCli(Policy(dir / "s1", common + " --warmup-sigma 1"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_FALSE(ReadJsonFile(dir / "ref" / "config.json").contains("warmup_sigma"));
+  EXPECT_EQ(ReadJsonFile(dir / "s1" / "config.json")["warmup_sigma"].get<double>(), 1.0);
+  const auto ref = Rows(dir / "ref"), s1 = Rows(dir / "s1");
+  ASSERT_EQ(ref.size(), 2u);
+  ASSERT_EQ(s1.size(), 2u);
+  // Step 0 sees the same frames and weights in both runs; only the target differs.
+  EXPECT_NE(ref[0]["warmup_loss"].get<double>(), s1[0]["warmup_loss"].get<double>());
+  const auto frozen = RunCli(Policy(dir / "fz", common + " --warmup-sigma 1 --bn frozen"));
+  ASSERT_EQ(frozen.code, 0) << frozen.output;
+  EXPECT_TRUE(fs::exists(dir / "fz" / "model.tqp"));
+  const auto bad = RunCli(Policy(dir / "bad", common + " --warmup-sigma 5"));
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--warmup-sigma"), std::string::npos) << bad.output;
+}
+
 // --redetect-radius replaces the reference's patch rank by the re-detection score: the same
 // seed and samples give another rank part, and the run's config records the term.
 TEST(TrainPolicy, RedetectRadiusReplacesTheRankTermAndIsRecorded) {

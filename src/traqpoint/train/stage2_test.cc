@@ -111,6 +111,21 @@ TEST(Stage2, FrozenBatchNormRunsTheTargetsWithoutGradientAndChangesNothingElse) 
   EXPECT_NEAR(split.mean_reward, joint.mean_reward, 1e-6);
   EXPECT_LT((det->c1->weight.grad() - g_joint).abs().max().item<double>(),
             1e-4 * g_joint.abs().max().item<double>() + 1e-7);
+  // The supervised baseline reads the reference frames only: under frozen statistics the
+  // targets are not run at all, and the loss is the one of the joint forward.
+  std::vector<int64_t> all_frames;
+  auto counting = [&](const torch::Tensor& x) {
+    all_frames.push_back(x.size(0));
+    return det->forward(x);
+  };
+  o.supervised_only = true;
+  const auto sup_split = Stage2Loss(counting, batch, 5, 20, o, StepGenerator(1, 1));
+  EXPECT_EQ(all_frames, std::vector<int64_t>({2}));
+  all_frames.clear();
+  o.frozen_bn = false;
+  const auto sup_joint = Stage2Loss(counting, batch, 5, 20, o, StepGenerator(1, 1));
+  EXPECT_EQ(all_frames, std::vector<int64_t>({6}));
+  EXPECT_NEAR(sup_split.warmup_loss, sup_joint.warmup_loss, 1e-6 * sup_joint.warmup_loss);
 }
 
 std::vector<double> Train(TinyDetector det, torch::optim::Optimizer& opt, int64_t from,
