@@ -14,7 +14,8 @@
 #               (stopped at step 200 in session 19, see below);
 #   q_sig2, q_sig1: sig2 and sig1 at 320x240, the shipped detector's training size (the same
 #               scenes, resized by the loader). At 640x480 both arms lost pose AUC to the
-#               shipped detector while their repeatability rose (models/s19/README.md).
+#               shipped detector while their repeatability rose (models/s19/README.md);
+#   q_bce2, q_bce1: the BCE pair at 320x240 (session 19's last runs).
 # Then `eval ablation` on the validation scenes at 640x480 with every arm trained so far
 # (eval/val: sig2 and sig1, the first pair run; eval/val_all: all arms).
 #   SCENES=/work/s13/scenes/train_all VAL=/work/s14/scenes/val640 WORK=/work/s19/sigma \
@@ -52,6 +53,8 @@ for arm in ${ARMS:-sig2 sig1}; do
     bce1) train bce1 480 640 --warmup-bce --warmup-sigma 1 & ;;
     q_sig2) train q_sig2 240 320 & ;;
     q_sig1) train q_sig1 240 320 --warmup-sigma 1 & ;;
+    q_bce2) train q_bce2 240 320 --warmup-bce & ;;
+    q_bce1) train q_bce1 240 320 --warmup-bce --warmup-sigma 1 & ;;
     *) echo "unknown arm $arm" >&2; exit 1 ;;
   esac
   pids+=($!)
@@ -63,7 +66,7 @@ if [ ! -f "$work/eval/val/summary.json" ]; then
     --out "$work/eval/val" --quiet
 fi
 trained=()
-for arm in sig2 sig1 bce2 bce1 q_sig2 q_sig1; do
+for arm in sig2 sig1 bce2 bce1 q_sig2 q_sig1 q_bce2 q_bce1; do
   [ -f "$work/runs/$arm/model.tqp" ] && trained+=("$work/runs/$arm")
 done
 if [ "${#trained[@]}" -gt 2 ]; then
