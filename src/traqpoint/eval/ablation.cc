@@ -17,6 +17,15 @@
 namespace traqpoint {
 namespace fs = std::filesystem;
 
+namespace {
+// A config number as a label writes it: shortest form (1, 0.5, 4).
+std::string Short(double x) {
+  std::ostringstream o;
+  o << x;
+  return o.str();
+}
+}  // namespace
+
 bool AblationOptions::Check() const {
   if (runs.empty()) THROW_USER_ERROR("--runs: give at least one train-policy run folder");
   for (const auto& r : runs) {
@@ -75,11 +84,8 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     const Json logp = get("grid_logp", nullptr);
     if (logp.is_string() && logp != "global") v.label += ", " + logp.get<std::string>() + " grid log p";
     const Json floor = get("warmup_floor", nullptr);
-    if (floor.is_number() && floor.get<double>() > 0) {
-      std::ostringstream f;
-      f << floor.get<double>();
-      v.label += ", warm-up floor " + f.str();
-    }
+    if (floor.is_number() && floor.get<double>() > 0)
+      v.label += ", warm-up floor " + Short(floor.get<double>());
     // The rank patch is recorded in px; the default is 60 px at 480 px scaled with the height.
     const Json patch = get("rank_patch", nullptr);
     if (patch.is_number() && c.contains("common") && c["common"].contains("height")) {
@@ -88,20 +94,15 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     }
     const Json redetect = get("redetect_radius", nullptr);
     if (redetect.is_number() && redetect.get<double>() > 0) {
-      std::ostringstream r;
-      r << redetect.get<double>();
-      v.label += ", re-detect " + r.str() + " px";
+      v.label += ", re-detect " + Short(redetect.get<double>()) + " px";
       const Json k = get("redetect_topk", nullptr);
       if (k.is_number()) v.label += " top " + std::to_string(k.get<int>());
     }
     const Json agg = get("reward_aggregation", nullptr);
     if (agg.is_string() && agg != "reference") v.label += ", " + agg.get<std::string>() + " R_i";
     const Json ent = get("entropy_scale", nullptr);
-    if (ent.is_number() && ent.get<double>() != 1.0) {
-      std::ostringstream e;
-      e << ent.get<double>();
-      v.label += ", entropy x" + e.str();
-    }
+    if (ent.is_number() && ent.get<double>() != 1.0)
+      v.label += ", entropy x" + Short(ent.get<double>());
   }
   // Shared by the RL variants and the supervised baseline.
   const Json bn = get("bn", nullptr);
@@ -120,11 +121,7 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   if (head.is_number() && head.get<int>() > 0)
     v.label += ", head " + std::to_string(head.get<int>());
   const Json sigma = get("warmup_sigma", nullptr);
-  if (sigma.is_number()) {
-    std::ostringstream s;
-    s << sigma.get<double>();
-    v.label += ", FAST sigma " + s.str();
-  }
+  if (sigma.is_number()) v.label += ", FAST sigma " + Short(sigma.get<double>());
   return v;
 }
 

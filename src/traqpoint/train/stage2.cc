@@ -46,19 +46,16 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   Stage2StepResult res;
   Timer timer;
   torch::Tensor logits_all, ref_logits;  // [B,F,1,H,W] and [B,1,H,W] (with gradient)
-  if (o.frozen_bn && o.supervised_only) {
-    // Frozen statistics: a frame's logits do not depend on the others, and the FAST loss
-    // reads the reference frame only, so the targets need no forward at all.
+  if (o.frozen_bn) {
     ref_logits = logits_fn(batch.images.select(1, 0));
-  } else if (o.frozen_bn) {
-    ref_logits = logits_fn(batch.images.select(1, 0));
-    torch::Tensor targets;
-    {
+    // Frozen statistics: a frame's logits do not depend on the others. The supervised
+    // baseline's FAST loss reads the reference frame only, so it runs no target at all.
+    if (!o.supervised_only) {
       torch::NoGradGuard no_grad;
-      targets = logits_fn(batch.images.slice(1, 1).reshape({b * (f - 1), 3, h, w}));
+      const auto targets = logits_fn(batch.images.slice(1, 1).reshape({b * (f - 1), 3, h, w}));
+      logits_all = torch::cat(
+          {ref_logits.detach().unsqueeze(1), targets.view({b, f - 1, 1, h, w})}, 1);
     }
-    logits_all = torch::cat({ref_logits.detach().unsqueeze(1), targets.view({b, f - 1, 1, h, w})},
-                            1);
   } else {
     logits_all = logits_fn(batch.images.reshape({b * f, 3, h, w})).view({b, f, 1, h, w});
     ref_logits = logits_all.select(1, 0);
