@@ -514,6 +514,44 @@ TEST(TrainPolicy, WarmupSigmaChangesTheTargetAndIsRecordedOnlyWhenSet) {
   EXPECT_NE(bad.output.find("--warmup-sigma"), std::string::npos) << bad.output;
 }
 
+// --warmup-cells and --warmup-repeat-radius (ours) reach the warm-up loss of the same frames,
+// are recorded in config.json (the radius only when set), the kept share of the FAST corners
+// goes into the metrics, and bad combinations name the flag.
+TEST(TrainPolicy, CellWiseAndReDetectedWarmUpsAreUsedAndRecorded) {
+  const auto dir = FreshTempDir("train_policy_warmup_cells");
+  const std::string common =
+      "--steps 2 --log-every 1 --batch 1 --seed 4 --supervised-only --bn frozen";
+  ASSERT_EQ(RunCli(Policy(dir / "ref", common)).code, 0);
+  const auto r = RunCli(Policy(dir / "cells", common + " --warmup-cells"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto rr = RunCli(Policy(dir / "rep", common + " --warmup-cells --warmup-repeat-radius 1"));
+  ASSERT_EQ(rr.code, 0) << rr.output;
+  EXPECT_EQ(ReadJsonFile(dir / "ref" / "config.json")["warmup"], "mse");
+  EXPECT_EQ(ReadJsonFile(dir / "cells" / "config.json")["warmup"], "cells");
+  EXPECT_FALSE(ReadJsonFile(dir / "cells" / "config.json").contains("warmup_repeat_radius"));
+  EXPECT_EQ(ReadJsonFile(dir / "rep" / "config.json")["warmup_repeat_radius"].get<int>(), 1);
+  const auto ref = Rows(dir / "ref"), cells = Rows(dir / "cells"), rep = Rows(dir / "rep");
+  ASSERT_EQ(cells.size(), 2u);
+  ASSERT_EQ(rep.size(), 2u);
+  // A cross-entropy over 65 classes starts near log 65, far above the MSE of a sparse map.
+  EXPECT_GT(cells[0]["warmup_loss"].get<double>(), 10 * ref[0]["warmup_loss"].get<double>());
+  EXPECT_FALSE(cells[0].contains("warmup_kept"));
+  const double kept = rep[0]["warmup_kept"].get<double>();
+  EXPECT_GT(kept, 0.0);
+  EXPECT_LT(kept, 1.0);  // generated scenes move: some corners are not found again
+  EXPECT_NE(rep[0]["warmup_loss"].get<double>(), cells[0]["warmup_loss"].get<double>());
+  EXPECT_TRUE(fs::exists(dir / "rep" / "model.tqp"));
+  for (const std::string bad_flags :
+       {" --warmup-cells --warmup-bce", " --warmup-repeat-radius 9",
+        " --warmup-cells --warmup-sigma 1"}) {
+    const auto bad = RunCli(Policy(dir / "bad", common + bad_flags));
+    EXPECT_NE(bad.code, 0) << bad_flags;
+    EXPECT_NE(bad.output.find(bad_flags.substr(1, bad_flags.find(' ', 1) - 1)),
+              std::string::npos)
+        << bad.output;
+  }
+}
+
 // --redetect-radius replaces the reference's patch rank by the re-detection score: the same
 // seed and samples give another rank part, and the run's config records the term.
 TEST(TrainPolicy, RedetectRadiusReplacesTheRankTermAndIsRecorded) {

@@ -117,6 +117,14 @@ TRAQPOINT_COMMAND(
                      "blur of the FAST warm-up target, px (reference: 2; smaller = a sharper "
                      "map whose maxima sit on the corner)")
           ->capture_default_str();
+      app.add_flag("--warmup-cells", o->warmup_cells,
+                   "warm-up as a softmax over each 8x8 cell's pixels plus 'no corner' (ours, "
+                   "after SuperPoint) instead of the regression to the blurred FAST map");
+      app.add_option("--warmup-repeat-radius", o->warmup_repeat_radius,
+                     "warm up on the FAST corners re-detected within this many px in the "
+                     "sequence's other frames where depth and pose put them in view (ours; 0 = "
+                     "every corner, the reference)")
+          ->capture_default_str();
       app.add_option("--entropy-scale", o->entropy_scale,
                      "multiplies the entropy weight, 0.015 -> 0.005 linearly over the run "
                      "(reference schedule)")

@@ -60,7 +60,7 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
                         "supervised_only", "credit", "set_samples", "grid_logp",
                         "warmup_floor", "reward_aggregation", "bn", "pretrain_steps",
                         "rank_patch", "entropy_scale", "redetect_radius", "redetect_topk",
-                        "warmup_sigma"})
+                        "warmup_sigma", "warmup", "warmup_repeat_radius"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -122,6 +122,10 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
     v.label += ", head " + std::to_string(head.get<int>());
   const Json sigma = get("warmup_sigma", nullptr);
   if (sigma.is_number()) v.label += ", FAST sigma " + Short(sigma.get<double>());
+  if (get("warmup", nullptr) == "cells") v.label += ", cell-wise warm-up";
+  const Json repeat = get("warmup_repeat_radius", nullptr);
+  if (repeat.is_number())
+    v.label += ", FAST re-detected within " + std::to_string(repeat.get<int>()) + " px";
   return v;
 }
 

@@ -70,6 +70,16 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
   c["warmup_sigma"] = 1.0;
   EXPECT_EQ(ReadAblationVariant(WriteRun("sigma", c)).label,
             "no RL (FAST-supervised), frozen BN, pretrain 120, head 4, FAST sigma 1");
+  c.erase("warmup_sigma");
+  c["warmup"] = "cells";
+  c["warmup_repeat_radius"] = 1;
+  EXPECT_EQ(ReadAblationVariant(WriteRun("cells", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120, head 4, cell-wise warm-up, FAST "
+            "re-detected within 1 px");
+  c["warmup"] = "mse";  // the reference's loss is not named
+  c.erase("warmup_repeat_radius");
+  EXPECT_EQ(ReadAblationVariant(WriteRun("mse", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120, head 4");
   // Configs written before these options existed still read.
   const auto old = ReadAblationVariant(
       WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));

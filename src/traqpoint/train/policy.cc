@@ -6,6 +6,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "traqpoint/train/rewards.h"
 #include "traqpoint/util/check.h"
 
 namespace traqpoint {
@@ -144,7 +145,7 @@ torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Te
   return -(mean_over_points ? per_sample / log_probs.size(1) : per_sample).mean();
 }
 
-torch::Tensor FastWarmupTarget(const torch::Tensor& rgb01, int fast_threshold, double sigma) {
+torch::Tensor FastCornerMap(const torch::Tensor& rgb01, int fast_threshold) {
   THROW_CHECK_EQ(rgb01.dim(), 4, "images must be [B,3,H,W]");
   THROW_CHECK_EQ(rgb01.size(1), 3);
   const int64_t b = rgb01.size(0), h = rgb01.size(2), w = rgb01.size(3);
@@ -161,19 +162,114 @@ torch::Tensor FastWarmupTarget(const torch::Tensor& rgb01, int fast_threshold, d
     cv::cvtColor(rgb, gray, cv::COLOR_RGB2GRAY);
     std::vector<cv::KeyPoint> kps;
     detector->detect(gray, kps);
-    cv::Mat heat = cv::Mat::zeros(gray.size(), CV_32F);
+    float* map = out[i][0].data_ptr<float>();
     for (const auto& kp : kps) {
       const int x = static_cast<int>(kp.pt.x), y = static_cast<int>(kp.pt.y);
-      if (x >= 0 && y >= 0 && x < w && y < h) heat.at<float>(y, x) = 1.f;
+      if (x >= 0 && y >= 0 && x < w && y < h) {
+        float& v = map[static_cast<int64_t>(y) * w + x];
+        v = std::max(v, std::max(kp.response, 1.f));
+      }
     }
+  }
+  return out.to(rgb01.device());
+}
+
+torch::Tensor BlurredCornerTarget(const torch::Tensor& corners, double sigma) {
+  THROW_CHECK(corners.dim() == 4 && corners.size(1) == 1, "corner maps must be [B,1,H,W]");
+  const int64_t b = corners.size(0), h = corners.size(2), w = corners.size(3);
+  const auto heat = (corners.detach().cpu() > 0).to(torch::kFloat).contiguous();
+  auto out = torch::zeros({b, 1, h, w}, torch::kFloat);
+  for (int64_t i = 0; i < b; ++i) {
+    cv::Mat src(static_cast<int>(h), static_cast<int>(w), CV_32F, heat[i][0].data_ptr<float>());
     cv::Mat blurred;
-    cv::GaussianBlur(heat, blurred, cv::Size(13, 13), sigma);
+    cv::GaussianBlur(src, blurred, cv::Size(13, 13), sigma);
     double mx = 0;
     cv::minMaxLoc(blurred, nullptr, &mx);
     if (mx > 0) blurred /= mx;
     std::memcpy(out[i][0].data_ptr<float>(), blurred.ptr<float>(), sizeof(float) * h * w);
   }
-  return out.to(rgb01.device());
+  return out.to(corners.device());
+}
+
+torch::Tensor FastWarmupTarget(const torch::Tensor& rgb01, int fast_threshold, double sigma) {
+  return BlurredCornerTarget(FastCornerMap(rgb01, fast_threshold), sigma);
+}
+
+torch::Tensor RepeatableCorners(const torch::Tensor& corner_maps, const torch::Tensor& depths,
+                                const torch::Tensor& intrinsics,
+                                const torch::Tensor& target_from_ref, int radius,
+                                double depth_rel_thresh, double* kept_fraction) {
+  THROW_CHECK(corner_maps.dim() == 5 && corner_maps.size(2) == 1,
+              "corner maps must be [B,F,1,H,W], got ", corner_maps.sizes());
+  const int64_t b = corner_maps.size(0), f = corner_maps.size(1);
+  const int64_t h = corner_maps.size(3), w = corner_maps.size(4);
+  THROW_CHECK_GE(f, 2, "re-detection needs at least one target frame (--seq-len >= 2)");
+  THROW_CHECK(depths.dim() == 4 && depths.size(0) == b && depths.size(1) == f &&
+                  depths.size(2) == h && depths.size(3) == w,
+              "depths must be [B,F,H,W] like the corner maps, got ", depths.sizes());
+  THROW_CHECK(intrinsics.dim() == 4 && intrinsics.size(1) == f, "intrinsics must be [B,F,3,3]");
+  THROW_CHECK(target_from_ref.dim() == 4 && target_from_ref.size(1) == f - 1,
+              "target_from_ref must be [B,F-1,4,4]");
+  THROW_CHECK_GE(radius, 0, "re-detection radius");
+  const auto maps = corner_maps.detach().cpu().to(torch::kFloat);
+  const auto dep = depths.detach().cpu().to(torch::kFloat);
+  const auto K = intrinsics.detach().cpu().to(torch::kFloat);
+  const auto T = target_from_ref.detach().cpu().to(torch::kFloat);
+  // A target pixel "has a corner within radius" after a (2r+1)^2 max filter of its corners.
+  const auto targets = maps.slice(1, 1).reshape({b * (f - 1), 1, h, w});
+  const auto near = F::max_pool2d(targets, F::MaxPool2dFuncOptions(2 * radius + 1)
+                                               .stride(1)
+                                               .padding(radius))
+                        .view({b, f - 1, h, w}) > 0;
+  auto out = maps.select(1, 0).clone();  // [B,1,H,W]
+  int64_t all = 0, kept = 0;
+  for (int64_t i = 0; i < b; ++i) {
+    const auto yx = out[i][0].nonzero();  // [N,2]
+    const int64_t n = yx.size(0);
+    all += n;
+    if (n == 0) continue;
+    const auto y = yx.select(1, 0), x = yx.select(1, 1);
+    const auto d = dep[i][0].index({y, x});
+    const auto uv = torch::stack({x, y}, 1).to(torch::kFloat).unsqueeze(0);  // [1,N,2]
+    const auto pts = Unproject(uv, d.unsqueeze(0), K[i][0].unsqueeze(0));    // [1,N,3]
+    auto consistent = torch::ones({n}, torch::kBool);  // no in-view target has missed it
+    for (int64_t t = 0; t + 1 < f; ++t) {
+      const auto p = ProjectPoints(pts, T[i][t].unsqueeze(0), K[i][t + 1].unsqueeze(0));
+      const auto u = p.uv[0].select(1, 0).round(), v = p.uv[0].select(1, 1).round();
+      const auto z = p.z[0];
+      const auto inside = (d > 0) & (z > 0) & (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1);
+      const auto ui = u.clamp(0, w - 1).to(torch::kLong), vi = v.clamp(0, h - 1).to(torch::kLong);
+      const auto zt = dep[i][t + 1].index({vi, ui});
+      const auto depth_ok = (zt <= 0) | ((z - zt).abs() < depth_rel_thresh * zt);
+      const auto in_view = inside & depth_ok;
+      const auto found = near[i][t].index({vi, ui});
+      consistent = consistent & (~in_view | found);
+    }
+    const auto dropped = ~consistent;
+    kept += n - dropped.sum().item<int64_t>();
+    out[i][0].index_put_({y.index({dropped}), x.index({dropped})}, 0.f);
+  }
+  if (kept_fraction) *kept_fraction = all > 0 ? double(kept) / double(all) : 1.0;
+  return out.to(corner_maps.device());
+}
+
+torch::Tensor CellWarmupLoss(const torch::Tensor& logits, const torch::Tensor& corners,
+                             int cell) {
+  THROW_CHECK(logits.dim() == 4 && logits.size(1) == 1, "logits must be [B,1,H,W]");
+  THROW_CHECK(logits.sizes() == corners.sizes(), "corner map shape ", corners.sizes(),
+              " differs from the logits' ", logits.sizes());
+  THROW_CHECK_GT(cell, 0, "cell size");
+  const int64_t hc = logits.size(2) / cell * cell, wc = logits.size(3) / cell * cell;
+  THROW_CHECK(hc > 0 && wc > 0, "a ", logits.size(2), "x", logits.size(3),
+              " map holds no whole ", cell, "x", cell, " cell");
+  const auto l = torch::pixel_unshuffle(logits.slice(2, 0, hc).slice(3, 0, wc), cell);
+  const auto c = torch::pixel_unshuffle(
+      corners.detach().to(logits.device(), torch::kFloat).slice(2, 0, hc).slice(3, 0, wc), cell);
+  const auto best = c.max(1);  // strongest corner of each cell and its pixel
+  const auto label = torch::where(std::get<0>(best) > 0, std::get<1>(best),
+                                  torch::full_like(std::get<1>(best), int64_t(cell) * cell));
+  const auto scores = torch::cat({l, torch::zeros_like(l.slice(1, 0, 1))}, 1);
+  return F::cross_entropy(scores, label);
 }
 
 torch::Tensor WarmupLoss(const torch::Tensor& logits, const torch::Tensor& target, bool bce) {

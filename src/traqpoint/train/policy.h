@@ -70,6 +70,40 @@ torch::Tensor PointReinforceLoss(const torch::Tensor& per_point, const torch::Te
 torch::Tensor FastWarmupTarget(const torch::Tensor& rgb01, int fast_threshold = 20,
                                double sigma = 2.0);
 
+// The corners behind that target: cv::FAST (non-max suppression) on the RGB [0,1] images
+// [B,3,H,W], as a map [B,1,H,W] float holding each corner's FAST response at its pixel (at
+// least 1) and 0 elsewhere.
+torch::Tensor FastCornerMap(const torch::Tensor& rgb01, int fast_threshold = 20);
+
+// corners [B,1,H,W] (> 0 at a corner) -> the blurred target of FastWarmupTarget (13x13
+// Gaussian of the given sigma over the corner pixels, divided by each map's max).
+torch::Tensor BlurredCornerTarget(const torch::Tensor& corners, double sigma = 2.0);
+
+// Ours: the corners of frame 0 that FAST finds again where the geometry says they go.
+// corner_maps [B,F,1,H,W] (FastCornerMap of every frame), depths [B,F,H,W] (metres, 0 =
+// missing), intrinsics [B,F,3,3], target_from_ref [B,F-1,4,4]. A reference corner with depth
+// is projected into each target; where it lands inside the image with a consistent depth
+// (|z - z_t| / z_t < depth_rel_thresh, or no target depth) it is "in view", and it is
+// re-detected when a target corner lies within `radius` px (Chebyshev distance to the rounded
+// projection). Kept: the corners re-detected in every target where they are in view, and the
+// corners in view in none (no evidence either way: dropping them would teach the detector
+// where the training cameras keep points in view). Returns frame 0's map with the dropped
+// corners zeroed, [B,1,H,W]; `kept_fraction` (optional) receives kept / all corners.
+torch::Tensor RepeatableCorners(const torch::Tensor& corner_maps, const torch::Tensor& depths,
+                                const torch::Tensor& intrinsics,
+                                const torch::Tensor& target_from_ref, int radius,
+                                double depth_rel_thresh = 0.2,
+                                double* kept_fraction = nullptr);
+
+// Ours, after SuperPoint's detector loss: the logits [B,1,H,W] of each cell x cell block plus
+// a "no corner" logit fixed at 0 form a softmax over cell^2 + 1 classes; the class is the
+// pixel of the block's strongest corner (corners [B,1,H,W], > 0 at a corner, the value its
+// strength) or "no corner". Mean cross-entropy over the blocks; rows and columns past the last
+// whole block are left out. Unlike the blurred target it asks for the exact pixel, and a lone
+// peak's softmax probability equals sigmoid(logit), so extraction's scores keep their meaning.
+torch::Tensor CellWarmupLoss(const torch::Tensor& logits, const torch::Tensor& corners,
+                             int cell = 8);
+
 // Warm-up loss between sigmoid(logits) and the target: MSE by default (reference), BCE on the
 // logits when `bce` (the paper's wording).
 torch::Tensor WarmupLoss(const torch::Tensor& logits, const torch::Tensor& target, bool bce);

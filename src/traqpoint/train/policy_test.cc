@@ -260,6 +260,101 @@ TEST(Policy, FastWarmupTargetOfASinglePixel) {
   EXPECT_LT(sharp.sum().item<double>(), 0.3 * t.sum().item<double>());
 }
 
+TEST(Policy, CellWarmupLossByHand) {
+  // One 8x8 cell (plus a 3-px strip the loss leaves out), zero logits: 65 equal classes.
+  auto logits = torch::zeros({1, 1, 8, 11}, torch::requires_grad());
+  auto corners = torch::zeros({1, 1, 8, 11});
+  EXPECT_NEAR(CellWarmupLoss(logits, corners).item<double>(), std::log(65.0), 1e-6);
+  corners[0][0][8 - 3][10] = 99.f;  // in the strip past the last whole cell: ignored
+  EXPECT_NEAR(CellWarmupLoss(logits, corners).item<double>(), std::log(65.0), 1e-6);
+  // Two corners in the cell: the class is the stronger one's pixel (x=5, y=2).
+  corners[0][0][6][1] = 20.f;
+  corners[0][0][2][5] = 40.f;
+  torch::Tensor l = torch::zeros({1, 1, 8, 11});
+  l[0][0][2][5] = 3.f;
+  l[0][0][6][1] = 1.f;
+  // -log softmax of the corner pixel over its 64 logits and the "no corner" logit 0.
+  const double denom = std::exp(3.0) + std::exp(1.0) + 62 + 1;
+  EXPECT_NEAR(CellWarmupLoss(l, corners).item<double>(), -std::log(std::exp(3.0) / denom),
+              1e-6);
+  // A cell without a corner asks for "no corner": -log(1 / (1 + sum exp(l))).
+  EXPECT_NEAR(CellWarmupLoss(l, torch::zeros_like(l)).item<double>(), std::log(denom), 1e-6);
+  // Two cells: the mean of the two cross-entropies; the gradient raises the corner's logit.
+  auto two = torch::zeros({1, 1, 8, 16}, torch::requires_grad());
+  auto c2 = torch::zeros({1, 1, 8, 16});
+  c2[0][0][4][12] = 25.f;
+  const auto loss = CellWarmupLoss(two, c2);
+  EXPECT_NEAR(loss.item<double>(), std::log(65.0), 1e-6);
+  loss.backward();
+  EXPECT_LT(two.grad()[0][0][4][12].item<double>(), 0.0);
+  EXPECT_GT(two.grad()[0][0][4][11].item<double>(), 0.0);
+  EXPECT_GT(two.grad()[0][0][0][0].item<double>(), 0.0);  // the empty cell pushes its logits down
+  // A lone strong peak: the softmax probability equals sigmoid(logit).
+  auto peak = torch::full({1, 1, 8, 8}, -30.f);
+  peak[0][0][3][3] = 2.f;
+  auto c1 = torch::zeros({1, 1, 8, 8});
+  c1[0][0][3][3] = 1.f;
+  EXPECT_NEAR(std::exp(-CellWarmupLoss(peak, c1).item<double>()), 1 / (1 + std::exp(-2.0)),
+              1e-6);
+  EXPECT_THROW(CellWarmupLoss(torch::zeros({1, 1, 7, 16}), torch::zeros({1, 1, 7, 16})),
+               std::exception);
+  EXPECT_THROW(CellWarmupLoss(torch::zeros({1, 1, 8, 8}), torch::zeros({1, 1, 8, 9})),
+               std::exception);
+}
+
+TEST(Policy, FastCornerMapHoldsTheResponseAndFeedsTheBlurredTarget) {
+  auto img = torch::zeros({1, 3, 40, 40});
+  img.select(2, 20).select(2, 17).fill_(1.0);
+  const auto c = FastCornerMap(img);
+  EXPECT_EQ((c > 0).sum().item<int64_t>(), 1);
+  EXPECT_GE(c[0][0][20][17].item<double>(), 20.0);  // FAST's score: at least the threshold
+  EXPECT_TRUE(torch::equal(BlurredCornerTarget(c), FastWarmupTarget(img)));
+}
+
+TEST(Policy, RepeatableCornersKeepWhatTheTargetsFindAgain) {
+  // Two frames 40x30, depth 2 m, fx = fy = 100; the target camera sits 0.1 m to the left
+  // (x_target = x_ref + 0.1), so a point moves 100 * 0.1 / 2 = 5 px to the right.
+  const int64_t h = 30, w = 40;
+  auto maps = torch::zeros({1, 2, 1, h, w});
+  auto depths = torch::full({1, 2, h, w}, 2.f);
+  const auto K = torch::tensor({100.f, 0.f, 20.f, 0.f, 100.f, 15.f, 0.f, 0.f, 1.f}).view({3, 3});
+  const auto intr = K.expand({1, 2, 3, 3}).contiguous();
+  auto T = torch::eye(4).view({1, 1, 4, 4}).clone();
+  T[0][0][0][3] = 0.1f;
+  auto ref = maps[0][0][0];
+  auto tgt = maps[0][1][0];
+  ref[10][5] = 30.f;  // A: re-detected 1 px off its projection (10, 10) -> kept
+  tgt[11][10] = 25.f;
+  ref[20][8] = 30.f;  // B: no target corner near (20, 13) -> dropped
+  tgt[20][16] = 25.f;  //    (3 px off: outside radius 1)
+  ref[5][37] = 30.f;  // C: projects to x = 42, off the image -> no evidence, kept
+  ref[25][3] = 30.f;  // D: target depth 1 m there (an occluder) -> not in view, kept
+  depths[0][1][25][8] = 1.f;
+  ref[2][2] = 30.f;  // E: no reference depth -> cannot be projected, kept
+  depths[0][0][2][2] = 0.f;
+  double kept = 0;
+  const auto out = RepeatableCorners(maps, depths, intr, T, 1, 0.2, &kept);
+  ASSERT_EQ(out.sizes(), (std::vector<int64_t>{1, 1, h, w}));
+  EXPECT_EQ(out[0][0][10][5].item<double>(), 30.0);
+  EXPECT_EQ(out[0][0][20][8].item<double>(), 0.0);
+  EXPECT_EQ(out[0][0][5][37].item<double>(), 30.0);
+  EXPECT_EQ(out[0][0][25][3].item<double>(), 30.0);
+  EXPECT_EQ(out[0][0][2][2].item<double>(), 30.0);
+  EXPECT_EQ((out > 0).sum().item<int64_t>(), 4);
+  EXPECT_NEAR(kept, 4.0 / 5.0, 1e-12);
+  // Radius 3 finds B's neighbour too.
+  EXPECT_EQ(RepeatableCorners(maps, depths, intr, T, 3)[0][0][20][8].item<double>(), 30.0);
+  // With a third frame that misses A while A is in view, A goes: every in-view target counts.
+  auto maps3 = torch::cat({maps, torch::zeros({1, 1, 1, h, w})}, 1);
+  auto T3 = torch::cat({T, torch::eye(4).view({1, 1, 4, 4})}, 1);
+  const auto out3 = RepeatableCorners(maps3, torch::cat({depths, depths.slice(1, 0, 1)}, 1),
+                                      K.expand({1, 3, 3, 3}).contiguous(), T3, 1);
+  EXPECT_EQ(out3[0][0][10][5].item<double>(), 0.0);
+  EXPECT_THROW(RepeatableCorners(maps.slice(1, 0, 1), depths.slice(1, 0, 1),
+                                 intr.slice(1, 0, 1), T.slice(1, 0, 0), 1),
+               std::exception);
+}
+
 TEST(Policy, WarmupLossByHand) {
   const auto logits = torch::zeros({1, 1, 2, 2});
   EXPECT_NEAR(WarmupLoss(logits, torch::zeros({1, 1, 2, 2}), false).item<double>(), 0.25, 1e-7);

@@ -20,6 +20,8 @@ bool Stage2Options::Check() const {
               "--credit must be set, set-loo, point, point-mean or covisible, not ", credit);
   if (credit == "set-loo")
     THROW_CHECK_GE(set_samples, 2, "--set-samples must be >= 2 with --credit set-loo");
+  THROW_CHECK(!(warmup_cells && warmup_bce), "the cell-wise warm-up has no BCE variant");
+  THROW_CHECK_GE(warmup_repeat_radius, 0, "warmup_repeat_radius");
   return true;
 }
 
@@ -63,8 +65,20 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   res.seconds_forward = timer.Seconds();
   timer.Reset();
   res.weights = Stage2WeightsAt(step, total_steps, o.schedule);
-  const auto target = FastWarmupTarget(batch.images.select(1, 0), 20, o.warmup_sigma);
-  const auto warm = WarmupLoss(ref_logits, target, o.warmup_bce);
+  torch::Tensor corners;  // the FAST corners the warm-up asks for, [B,1,H,W]
+  if (o.warmup_repeat_radius > 0) {
+    THROW_CHECK_GE(f, 2, "a re-detected FAST warm-up needs sequences of >= 2 frames");
+    const auto maps = FastCornerMap(batch.images.reshape({b * f, 3, h, w})).view({b, f, 1, h, w});
+    corners = RepeatableCorners(maps, batch.depths, batch.intrinsics, batch.target_from_ref,
+                                o.warmup_repeat_radius, o.reward.depth_rel_thresh,
+                                &res.warmup_kept);
+  } else {
+    corners = FastCornerMap(batch.images.select(1, 0));
+  }
+  const auto warm = o.warmup_cells
+                        ? CellWarmupLoss(ref_logits, corners)
+                        : WarmupLoss(ref_logits, BlurredCornerTarget(corners, o.warmup_sigma),
+                                     o.warmup_bce);
   res.warmup_loss = warm.item<double>();
   if (o.supervised_only) {
     // Baseline without RL: the detector regresses the FAST map for the whole run.

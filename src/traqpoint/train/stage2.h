@@ -21,6 +21,12 @@ struct Stage2Options {
   bool supervised_only = false;    // ablation: warm-up loss only, no RL (weight kept at its max)
   bool warmup_bce = false;         // BCE warm-up (paper) instead of MSE (reference)
   double warmup_sigma = 2.0;       // blur of the FAST warm-up target, px (reference: 2)
+  // Ours: the warm-up as a cell-wise softmax over 8x8 blocks (CellWarmupLoss) instead of the
+  // regression to the blurred map; warmup_sigma and warmup_bce do not apply.
+  bool warmup_cells = false;
+  // Ours: > 0 keeps only the FAST corners of the reference frame that are re-detected within
+  // this many px in the sequence's targets where they are in view (RepeatableCorners).
+  int warmup_repeat_radius = 0;
   // REINFORCE credit assignment. "set" (paper and reference): every sample of a sequence is
   // weighted by the set reward R(A). "point" (our variance reduction for short CPU runs):
   // sample i is weighted by its own track reward R_i minus the batch mean of R_i, so points
@@ -56,7 +62,8 @@ struct Stage2StepResult {
   torch::Tensor loss;         // scalar with gradient to the detector
   double rl_loss = 0;         // -mean(R sum log p)
   double entropy = 0;         // H(P)
-  double warmup_loss = 0;     // MSE/BCE to the FAST map
+  double warmup_loss = 0;     // MSE/BCE to the FAST map (or the cell-wise cross-entropy)
+  double warmup_kept = 1;     // fraction of the FAST corners kept by warmup_repeat_radius
   double mean_reward = 0;     // mean over the batch of R(A)
   double rank_part = 0;       // mean rank reward over visible (point, frame)
   double dist_part = 0;       // mean distinctiveness reward over visible (point, frame)

@@ -84,6 +84,51 @@ TEST(Stage2, LossCombinesTheTermsWithTheSchedule) {
   EXPECT_NE(sharp.warmup_loss, s.warmup_loss);
 }
 
+TEST(Stage2, CellWiseAndReDetectedWarmUpsReachTheLoss) {
+  torch::manual_seed(0);
+  TinyDetector det;
+  auto batch = ToyBatch();
+  auto fn = [&](const torch::Tensor& x) { return det->forward(x); };
+  auto sup = ToyOptions();
+  sup.supervised_only = true;
+  sup.frozen_bn = true;
+  const auto ref = batch.images.select(1, 0);
+  // --warmup-cells: the cell-wise cross-entropy against frame 0's FAST corners.
+  sup.warmup_cells = true;
+  const auto cells = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  {
+    torch::NoGradGuard no_grad;
+    const double by_hand = CellWarmupLoss(fn(ref), FastCornerMap(ref)).item<double>();
+    EXPECT_NEAR(cells.warmup_loss, by_hand, 1e-6 * by_hand);
+    EXPECT_NEAR(cells.loss.item<double>(), 10.0 * by_hand, 1e-5 * by_hand);
+    EXPECT_EQ(cells.warmup_kept, 1.0);
+  }
+  // --warmup-repeat-radius: the toy targets are frame 0 under the identity pose, so every
+  // corner is found again and the loss is unchanged ...
+  sup.warmup_repeat_radius = 1;
+  const auto same = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  EXPECT_EQ(same.warmup_kept, 1.0);
+  EXPECT_NEAR(same.warmup_loss, cells.warmup_loss, 1e-6 * cells.warmup_loss);
+  // ... until a target frame in which every corner is in view shows none of them (a flat
+  // grey): then no corner is kept and every cell asks for "no corner".
+  batch.images.select(1, 2).fill_(0.5);
+  const auto fewer = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  EXPECT_EQ(fewer.warmup_kept, 0.0);
+  EXPECT_NE(fewer.warmup_loss, cells.warmup_loss);
+  torch::NoGradGuard no_grad;
+  const auto maps = FastCornerMap(batch.images.reshape({6, 3, 32, 32})).view({2, 3, 1, 32, 32});
+  const auto kept = RepeatableCorners(maps, batch.depths, batch.intrinsics,
+                                      batch.target_from_ref, 1);
+  const double by_hand = CellWarmupLoss(fn(ref), kept).item<double>();
+  EXPECT_NEAR(fewer.warmup_loss, by_hand, 1e-6 * by_hand);
+  // The regression target is built from the same kept corners.
+  sup.warmup_cells = false;
+  const auto mse = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  const double mse_by_hand =
+      WarmupLoss(fn(ref), BlurredCornerTarget(kept, 2.0), false).item<double>();
+  EXPECT_NEAR(mse.warmup_loss, mse_by_hand, 1e-6 * mse_by_hand);
+}
+
 TEST(Stage2, FrozenBatchNormRunsTheTargetsWithoutGradientAndChangesNothingElse) {
   // With a detector whose output does not depend on the other images of the batch, running
   // the reference with gradient and the targets without gives the same loss and gradient.

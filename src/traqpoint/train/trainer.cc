@@ -105,6 +105,12 @@ bool TrainPolicyOptions::Check() const {
   if (!(warmup_floor >= 0)) THROW_USER_ERROR("--warmup-floor must be >= 0, got ", warmup_floor);
   if (!(warmup_sigma >= 0.3 && warmup_sigma <= 3))
     THROW_USER_ERROR("--warmup-sigma must be in [0.3, 3] px, got ", warmup_sigma);
+  if (warmup_cells && warmup_bce)
+    THROW_USER_ERROR("--warmup-cells is a cross-entropy of its own; drop --warmup-bce");
+  if (warmup_cells && warmup_sigma != 2.0)
+    THROW_USER_ERROR("--warmup-sigma blurs the regression target; --warmup-cells has none");
+  if (warmup_repeat_radius < 0 || warmup_repeat_radius > 8)
+    THROW_USER_ERROR("--warmup-repeat-radius must be in [0, 8] px, got ", warmup_repeat_radius);
   if (!(entropy_scale >= 0)) {
     THROW_USER_ERROR("--entropy-scale must be >= 0, got ", entropy_scale);
   }
@@ -679,6 +685,8 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.warmup_bce = o.warmup_bce;
   s.schedule.warmup_floor = o.warmup_floor;
   s.warmup_sigma = o.warmup_sigma;
+  s.warmup_cells = o.warmup_cells;
+  s.warmup_repeat_radius = o.warmup_repeat_radius;
   s.schedule.lambda0 *= o.entropy_scale;
   s.schedule.lambda1 *= o.entropy_scale;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
@@ -802,7 +810,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
                  {"supervised_only", o.supervised_only},
                  {"credit", o.credit},
                  {"set_samples", o.credit == "set-loo" ? o.set_samples : 1},
-                 {"warmup", o.warmup_bce ? "bce" : "mse"},
+                 {"warmup", o.warmup_cells ? "cells" : o.warmup_bce ? "bce" : "mse"},
                  {"warmup_floor", o.warmup_floor},
                  {"entropy_scale", o.entropy_scale},
                  {"entropy_weight", {s2.schedule.lambda0, s2.schedule.lambda1}},
@@ -816,6 +824,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   if (!o.detector_dims.empty()) config["detector_dims"] = o.detector_dims;
   if (o.detector_head > 0) config["detector_head"] = o.detector_head;
   if (o.warmup_sigma != 2.0) config["warmup_sigma"] = o.warmup_sigma;
+  if (o.warmup_repeat_radius > 0) config["warmup_repeat_radius"] = o.warmup_repeat_radius;
   if (o.redetect_radius > 0) {
     config["redetect_radius"] = o.redetect_radius;
     config["redetect_topk"] = o.redetect_topk > 0 ? o.redetect_topk : o.num_samples;
@@ -868,6 +877,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
       m["rl_loss"] += r.rl_loss / c.batch;
       m["entropy"] += r.entropy / c.batch;
       m["warmup_loss"] += r.warmup_loss / c.batch;
+      if (o.warmup_repeat_radius > 0) m["warmup_kept"] += r.warmup_kept / c.batch;
       m["mean_reward"] += r.mean_reward / c.batch;
       m["rank_part"] += r.rank_part / c.batch;
       m["dist_part"] += r.dist_part / c.batch;

@@ -73,6 +73,12 @@ struct TrainPolicyOptions {
   // Blur of the FAST warm-up target (px). The reference's 2 makes a peak 5 px wide, so the
   // detector's maxima sit 1-2 px off the corner; smaller values ask for a sharper map (ours).
   double warmup_sigma = 2.0;
+  // Ours (stage2.h): the warm-up as a cell-wise softmax over 8x8 blocks (SuperPoint's loss)
+  // instead of the regression to the blurred map, and/or only the FAST corners re-detected
+  // within this many px in the sequence's targets where depth and pose put them in view
+  // (0 = every corner, the reference).
+  bool warmup_cells = false;
+  int warmup_repeat_radius = 0;
   double entropy_scale = 1.0;   // multiplies the entropy weight schedule (0.015 -> 0.005)
   // "global" (paper): every sample's log-probability from the global log-softmax; "local":
   // grid samples use their cell's log-softmax, the distribution they were drawn from.
