@@ -21,13 +21,7 @@ scenes="$work/scenes/train_all"
 if [ -n "${SCENES:-}" ] && [ ! -e "$scenes" ]; then
   mkdir -p "$work/scenes" && ln -s "$(cd "$SCENES" && pwd)" "$scenes"
 fi
-if [ ! -f "$scenes/a/manifest.json" ] || [ ! -f "$scenes/b/manifest.json" ]; then
-  bash "$root/scripts/check-photos.sh" "$bin"
-  [ -f "$scenes/a/manifest.json" ] || "$bin" make-scenes --out "$scenes/a" --scenes 200 \
-    --frames 12 --seed 0 --width 640 --height 480 --quiet
-  [ -f "$scenes/b/manifest.json" ] || "$bin" make-scenes --out "$scenes/b" --scenes 400 \
-    --frames 12 --seed 1 --width 640 --height 480 --quiet
-fi
+bash "$root/scripts/train-scenes.sh" "$scenes" "$bin"
 run="$work/runs/s1_more"
 saved="$root/models/s17/s1_more"
 if [ ! -f "$run/checkpoint.pt" ] && [ -f "$saved/checkpoint.pt" ]; then

@@ -15,9 +15,9 @@
 #   cells_rep: both.
 #   WORK=/work/s20/cells ARMS="cells rep cells_rep" nohup models/s20/detector_cells.sh > cells.log 2>&1 &
 # SCENES: an existing copy of models/s13's 640x480 training scenes (folders a and b); else
-# they are made under WORK/scenes/train_all (about 7 min, the photos of
-# `scripts/install-deps.sh --photos`). Rerun after a kill: each arm resumes from its
-# checkpoint. The arms of ARMS train side by side (1 thread each).
+# they are made under WORK/scenes/train_all by scripts/train-scenes.sh (about 11 min).
+# Rerun after a kill: each arm resumes from its checkpoint. The arms of ARMS train side by
+# side (1 thread each): 1500 steps took 25 min of wall time for three arms on 2 cores.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s20/cells}"
@@ -25,13 +25,7 @@ bin="${BIN:-$root/build/bin/traqpoint}"
 mkdir -p "$work/runs"
 export GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=2147483647
 scenes="${SCENES:-$work/scenes/train_all}"
-if [ ! -f "$scenes/a/manifest.json" ] || [ ! -f "$scenes/b/manifest.json" ]; then
-  bash "$root/scripts/check-photos.sh" "$bin"
-  [ -f "$scenes/a/manifest.json" ] || "$bin" make-scenes --out "$scenes/a" --scenes 200 \
-    --frames 12 --seed 0 --width 640 --height 480 --quiet
-  [ -f "$scenes/b/manifest.json" ] || "$bin" make-scenes --out "$scenes/b" --scenes 400 \
-    --frames 12 --seed 1 --width 640 --height 480 --quiet
-fi
+bash "$root/scripts/train-scenes.sh" "$scenes" "$bin"
 init="$work/init.tqp"
 # Session 18's shipped file: the start of session 19's q_sig2 (today's shipped file).
 [ -f "$init" ] || git -C "$root" show ece96b1:models/traqpoint-s.tqp > "$init"
