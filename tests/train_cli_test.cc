@@ -541,9 +541,18 @@ TEST(TrainPolicy, CellWiseAndReDetectedWarmUpsAreUsedAndRecorded) {
   EXPECT_LT(kept, 1.0);  // generated scenes move: some corners are not found again
   EXPECT_NE(rep[0]["warmup_loss"].get<double>(), cells[0]["warmup_loss"].get<double>());
   EXPECT_TRUE(fs::exists(dir / "rep" / "model.tqp"));
+  // --warmup-cells-mix: the MSE plus a share of the cell-wise loss, recorded only when set.
+  const auto mix = RunCli(Policy(dir / "mix", common + " --warmup-cells-mix 0.01"));
+  ASSERT_EQ(mix.code, 0) << mix.output;
+  EXPECT_EQ(ReadJsonFile(dir / "mix" / "config.json")["warmup_cells_mix"].get<double>(), 0.01);
+  EXPECT_FALSE(ReadJsonFile(dir / "cells" / "config.json").contains("warmup_cells_mix"));
+  EXPECT_NEAR(Rows(dir / "mix")[0]["warmup_loss"].get<double>(),
+              ref[0]["warmup_loss"].get<double>() + 0.01 * cells[0]["warmup_loss"].get<double>(),
+              1e-4 * ref[0]["warmup_loss"].get<double>());
   for (const std::string bad_flags :
        {" --warmup-cells --warmup-bce", " --warmup-repeat-radius 9",
-        " --warmup-cells --warmup-sigma 1"}) {
+        " --warmup-cells --warmup-sigma 1", " --warmup-cells-mix -1",
+        " --warmup-cells-mix 0.1 --warmup-cells"}) {
     const auto bad = RunCli(Policy(dir / "bad", common + bad_flags));
     EXPECT_NE(bad.code, 0) << bad_flags;
     EXPECT_NE(bad.output.find(bad_flags.substr(1, bad_flags.find(' ', 1) - 1)),

@@ -12,7 +12,11 @@
 #   rep:       --warmup-repeat-radius 1 (the MSE map of only the FAST corners that FAST finds
 #              again within 1 px in the sequence's other frame, where depth and pose put
 #              them in view);
-#   cells_rep: both.
+#   cells_rep: both;
+#   mix003, mix01, mix03 (the second round): the reference's MSE plus 0.003 / 0.01 / 0.03 x
+#              the cell-wise loss (--warmup-cells-mix). In the first round `cells` gained
+#              repeatability and match precision but lost pose AUC, as sigma 1 did in
+#              session 19; at 0.01 the two terms' gradients at a corner are of one size.
 #   WORK=/work/s20/cells ARMS="cells rep cells_rep" nohup models/s20/detector_cells.sh > cells.log 2>&1 &
 # SCENES: an existing copy of models/s13's 640x480 training scenes (folders a and b); else
 # they are made under WORK/scenes/train_all by scripts/train-scenes.sh (about 11 min).
@@ -46,6 +50,9 @@ for arm in ${ARMS:-cells rep cells_rep}; do
     cells) train cells --warmup-cells & ;;
     rep) train rep --warmup-repeat-radius 1 & ;;
     cells_rep) train cells_rep --warmup-cells --warmup-repeat-radius 1 & ;;
+    mix003) train mix003 --warmup-cells-mix 0.003 & ;;
+    mix01) train mix01 --warmup-cells-mix 0.01 & ;;
+    mix03) train mix03 --warmup-cells-mix 0.03 & ;;
     *) echo "unknown arm $arm" >&2; exit 1 ;;
   esac
   pids+=($!)

@@ -120,6 +120,10 @@ TRAQPOINT_COMMAND(
       app.add_flag("--warmup-cells", o->warmup_cells,
                    "warm-up as a softmax over each 8x8 cell's pixels plus 'no corner' (ours, "
                    "after SuperPoint) instead of the regression to the blurred FAST map");
+      app.add_option("--warmup-cells-mix", o->warmup_cells_mix,
+                     "add this weight x the cell-wise loss of --warmup-cells to the regression "
+                     "to the blurred FAST map (ours; 0 = off)")
+          ->capture_default_str();
       app.add_option("--warmup-repeat-radius", o->warmup_repeat_radius,
                      "warm up on the FAST corners re-detected within this many px in the "
                      "sequence's other frames where depth and pose put them in view (ours; 0 = "

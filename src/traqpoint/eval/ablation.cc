@@ -60,7 +60,8 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
                         "supervised_only", "credit", "set_samples", "grid_logp",
                         "warmup_floor", "reward_aggregation", "bn", "pretrain_steps",
                         "rank_patch", "entropy_scale", "redetect_radius", "redetect_topk",
-                        "warmup_sigma", "warmup", "warmup_repeat_radius"})
+                        "warmup_sigma", "warmup", "warmup_repeat_radius",
+                        "warmup_cells_mix"})
     v.fields[k] = get(k, nullptr);
   if (c.contains("common") && c["common"].contains("steps")) v.fields["steps"] = c["common"]["steps"];
   if (get("supervised_only", false).get<bool>()) {
@@ -123,6 +124,8 @@ AblationVariant ReadAblationVariant(const fs::path& run) {
   const Json sigma = get("warmup_sigma", nullptr);
   if (sigma.is_number()) v.label += ", FAST sigma " + Short(sigma.get<double>());
   if (get("warmup", nullptr) == "cells") v.label += ", cell-wise warm-up";
+  const Json mix = get("warmup_cells_mix", nullptr);
+  if (mix.is_number()) v.label += ", + " + Short(mix.get<double>()) + " x cell-wise warm-up";
   const Json repeat = get("warmup_repeat_radius", nullptr);
   if (repeat.is_number())
     v.label += ", FAST re-detected within " + std::to_string(repeat.get<int>()) + " px";

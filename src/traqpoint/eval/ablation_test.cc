@@ -80,6 +80,9 @@ TEST(AblationVariant, LabelNamesTheRecipe) {
   c.erase("warmup_repeat_radius");
   EXPECT_EQ(ReadAblationVariant(WriteRun("mse", c)).label,
             "no RL (FAST-supervised), frozen BN, pretrain 120, head 4");
+  c["warmup_cells_mix"] = 0.01;
+  EXPECT_EQ(ReadAblationVariant(WriteRun("mix", c)).label,
+            "no RL (FAST-supervised), frozen BN, pretrain 120, head 4, + 0.01 x cell-wise warm-up");
   // Configs written before these options existed still read.
   const auto old = ReadAblationVariant(
       WriteRun("old", {{"seq_len", 5}, {"num_samples", 128}, {"supervised_only", false}}));

@@ -22,6 +22,8 @@ bool Stage2Options::Check() const {
     THROW_CHECK_GE(set_samples, 2, "--set-samples must be >= 2 with --credit set-loo");
   THROW_CHECK(!(warmup_cells && warmup_bce), "the cell-wise warm-up has no BCE variant");
   THROW_CHECK_GE(warmup_repeat_radius, 0, "warmup_repeat_radius");
+  THROW_CHECK(warmup_cells_mix >= 0 && !(warmup_cells && warmup_cells_mix > 0),
+              "warmup_cells_mix adds the cell-wise loss to the regression (not to itself)");
   return true;
 }
 
@@ -75,10 +77,11 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   } else {
     corners = FastCornerMap(batch.images.select(1, 0));
   }
-  const auto warm = o.warmup_cells
-                        ? CellWarmupLoss(ref_logits, corners)
-                        : WarmupLoss(ref_logits, BlurredCornerTarget(corners, o.warmup_sigma),
-                                     o.warmup_bce);
+  auto warm = o.warmup_cells
+                  ? CellWarmupLoss(ref_logits, corners)
+                  : WarmupLoss(ref_logits, BlurredCornerTarget(corners, o.warmup_sigma),
+                               o.warmup_bce);
+  if (o.warmup_cells_mix > 0) warm = warm + o.warmup_cells_mix * CellWarmupLoss(ref_logits, corners);
   res.warmup_loss = warm.item<double>();
   if (o.supervised_only) {
     // Baseline without RL: the detector regresses the FAST map for the whole run.

@@ -24,6 +24,8 @@ struct Stage2Options {
   // Ours: the warm-up as a cell-wise softmax over 8x8 blocks (CellWarmupLoss) instead of the
   // regression to the blurred map; warmup_sigma and warmup_bce do not apply.
   bool warmup_cells = false;
+  // Ours: > 0 adds this weight x the cell-wise loss to the regression (with warmup_cells off).
+  double warmup_cells_mix = 0;
   // Ours: > 0 keeps only the FAST corners of the reference frame that are re-detected within
   // this many px in the sequence's targets where they are in view (RepeatableCorners).
   int warmup_repeat_radius = 0;

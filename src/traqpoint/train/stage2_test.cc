@@ -127,6 +127,12 @@ TEST(Stage2, CellWiseAndReDetectedWarmUpsReachTheLoss) {
   const double mse_by_hand =
       WarmupLoss(fn(ref), BlurredCornerTarget(kept, 2.0), false).item<double>();
   EXPECT_NEAR(mse.warmup_loss, mse_by_hand, 1e-6 * mse_by_hand);
+  // --warmup-cells-mix adds the cell-wise term to the regression.
+  sup.warmup_cells_mix = 0.5;
+  const auto mix = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
+  EXPECT_NEAR(mix.warmup_loss, mse_by_hand + 0.5 * by_hand, 1e-6 * by_hand);
+  sup.warmup_cells = true;
+  EXPECT_THROW(Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1)), std::exception);
 }
 
 TEST(Stage2, FrozenBatchNormRunsTheTargetsWithoutGradientAndChangesNothingElse) {

@@ -109,6 +109,11 @@ bool TrainPolicyOptions::Check() const {
     THROW_USER_ERROR("--warmup-cells is a cross-entropy of its own; drop --warmup-bce");
   if (warmup_cells && warmup_sigma != 2.0)
     THROW_USER_ERROR("--warmup-sigma blurs the regression target; --warmup-cells has none");
+  if (!(warmup_cells_mix >= 0 && warmup_cells_mix <= 100))
+    THROW_USER_ERROR("--warmup-cells-mix must be in [0, 100], got ", warmup_cells_mix);
+  if (warmup_cells && warmup_cells_mix > 0)
+    THROW_USER_ERROR("--warmup-cells-mix adds the cell-wise loss to the regression; "
+                     "--warmup-cells replaces the regression by it");
   if (warmup_repeat_radius < 0 || warmup_repeat_radius > 8)
     THROW_USER_ERROR("--warmup-repeat-radius must be in [0, 8] px, got ", warmup_repeat_radius);
   if (!(entropy_scale >= 0)) {
@@ -686,6 +691,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.schedule.warmup_floor = o.warmup_floor;
   s.warmup_sigma = o.warmup_sigma;
   s.warmup_cells = o.warmup_cells;
+  s.warmup_cells_mix = o.warmup_cells_mix;
   s.warmup_repeat_radius = o.warmup_repeat_radius;
   s.schedule.lambda0 *= o.entropy_scale;
   s.schedule.lambda1 *= o.entropy_scale;
@@ -825,6 +831,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   if (o.detector_head > 0) config["detector_head"] = o.detector_head;
   if (o.warmup_sigma != 2.0) config["warmup_sigma"] = o.warmup_sigma;
   if (o.warmup_repeat_radius > 0) config["warmup_repeat_radius"] = o.warmup_repeat_radius;
+  if (o.warmup_cells_mix > 0) config["warmup_cells_mix"] = o.warmup_cells_mix;
   if (o.redetect_radius > 0) {
     config["redetect_radius"] = o.redetect_radius;
     config["redetect_topk"] = o.redetect_topk > 0 ? o.redetect_topk : o.num_samples;

@@ -78,6 +78,7 @@ struct TrainPolicyOptions {
   // within this many px in the sequence's targets where depth and pose put them in view
   // (0 = every corner, the reference).
   bool warmup_cells = false;
+  double warmup_cells_mix = 0;  // > 0: MSE/BCE + this x the cell-wise loss
   int warmup_repeat_radius = 0;
   double entropy_scale = 1.0;   // multiplies the entropy weight schedule (0.015 -> 0.005)
   // "global" (paper): every sample's log-probability from the global log-softmax; "local":
