@@ -4,12 +4,16 @@
 # validation data only: scripts/validate-stage1.sh (generated validation pairs, slambook2,
 # aloe, the demo pairs), models/s19/repeatability.py (the demo pairs' repeatability at
 # 1 / 1.5 / 3 px) and `eval ablation` on the generated validation scenes (VO, AKTL).
-#   WORK=/work/s20/cells SHARED=/work/shared/data models/s20/validate.sh
+#   WORK=/work/s20/cells SHARED=/work/shared/data models/s20/validate.sh       (round 1)
+#   WORK=/work/s20/cells SHARED=/work/shared/data ARMS="mix003 mix01 mix03" VAL=val2 \
+#     models/s20/validate.sh                                                   (round 2)
+# The tables go to WORK/VAL (default val); copies are in models/s20/val/.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s20/cells}"
 shared="${SHARED:-$root/../shared/data}"
 bin="${BIN:-$root/build/bin/traqpoint}"
+val="$work/${VAL:-val}"
 specs=("shipped=$root/models/traqpoint-s.tqp")
 files=("$root/models/traqpoint-s.tqp")
 # The control as a run folder for `eval ablation`: session 19's q_sig2 config with the
@@ -26,10 +30,10 @@ for arm in ${ARMS:-cells rep cells_rep}; do
   files+=("$work/runs/$arm/model.tqp")
   runs+=("$work/runs/$arm")
 done
-bash "$root/scripts/validate-stage1.sh" "$work/val" "$shared" "${specs[@]}"
-/usr/bin/python3 "$root/models/s19/repeatability.py" "$work/val/demo_pairs" "${files[@]}" sift fast |
-  tee "$work/val/repeatability.txt"
-if [ ! -f "$work/val/ablation/summary.json" ]; then
-  "$bin" eval ablation --runs "${runs[@]}" --scenes "$work/val/scenes/val640" \
-    --out "$work/val/ablation" --quiet
+bash "$root/scripts/validate-stage1.sh" "$val" "$shared" "${specs[@]}"
+/usr/bin/python3 "$root/models/s19/repeatability.py" "$val/demo_pairs" "${files[@]}" sift fast |
+  tee "$val/repeatability.txt"
+if [ ! -f "$val/ablation/summary.json" ]; then
+  "$bin" eval ablation --runs "${runs[@]}" --scenes "$val/scenes/val640" \
+    --out "$val/ablation" --quiet
 fi
