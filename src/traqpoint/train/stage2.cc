@@ -84,8 +84,12 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   if (o.warmup_cells_mix > 0) warm = warm + o.warmup_cells_mix * CellWarmupLoss(ref_logits, corners);
   res.warmup_loss = warm.item<double>();
   if (o.supervised_only) {
-    // Baseline without RL: the detector regresses the FAST map for the whole run.
-    res.loss = o.schedule.warmup_weight0 * warm;
+    // Baseline without RL: the detector regresses the FAST map for the whole run, and the
+    // weights reported are the ones used (not the RL schedule's).
+    res.weights.rl = 0.0;
+    res.weights.entropy = 0.0;
+    res.weights.warmup = o.schedule.warmup_weight0;
+    res.loss = res.weights.warmup * warm;
     res.seconds_reward = timer.Seconds();
     return res;
   }

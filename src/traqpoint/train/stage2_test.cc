@@ -74,6 +74,12 @@ TEST(Stage2, LossCombinesTheTermsWithTheSchedule) {
   sup.supervised_only = true;
   const auto s = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
   EXPECT_NEAR(s.loss.item<double>(), 10.0 * s.warmup_loss, 1e-6);
+  // It reports the weights it used: the warm-up's at its maximum, no RL, no entropy (the
+  // metrics' w_warmup read 0 after the first 10% of a supervised run before session 20).
+  const auto late = Stage2Loss(fn, batch, 15, 20, sup, StepGenerator(1, 1));
+  EXPECT_EQ(late.weights.warmup, 10.0);
+  EXPECT_EQ(late.weights.rl, 0.0);
+  EXPECT_EQ(late.weights.entropy, 0.0);
   // --warmup-sigma reaches the target: the loss is the one against the sigma-1 FAST map.
   sup.warmup_sigma = 1.0;
   const auto sharp = Stage2Loss(fn, batch, 1, 20, sup, StepGenerator(1, 1));
