@@ -136,6 +136,35 @@ TEST(EvalPose, MinProbabilityIsRecordedAndOnlyRemovesMatches) {
   EXPECT_NE(r.output.find("--min-probability"), std::string::npos) << r.output;
 }
 
+// COLMAP's worker threads seed their random generators from the clock, so `eval sfm` runs
+// COLMAP on one thread by default: the same matches give the same reconstruction every run.
+TEST(EvalSfm, OneColmapThreadGivesTheSameReconstructionEveryRun) {
+  const auto dir = FreshTempDir("eval_sfm_repeat");
+  const auto made = RunCli("make-scenes --out " + (dir / "scenes").string() +
+                           " --scenes 1 --frames 16 --width 640 --height 480 --seed 2000"
+                           " --trajectories orbit --quiet --threads 1");
+  ASSERT_EQ(made.code, 0) << made.output;
+  const std::string cmd = "eval sfm --images " + (dir / "scenes" / "scene_0000" / "images").string() +
+                          " --methods sift --init-min-inliers 30 --threads 2 --quiet --out ";
+  std::vector<Json> runs;
+  for (const char* name : {"a", "b"}) {
+    const auto r = RunCli(cmd + (dir / name).string());
+    ASSERT_EQ(r.code, 0) << r.output;
+    runs.push_back(ReadJsonFile(dir / name / "summary.json")["sift"]);
+  }
+  EXPECT_GE(runs[0]["registered_images"].get<double>(), 12.0) << runs[0].dump();
+  EXPECT_GT(runs[0]["num_points"].get<double>(), 500.0) << runs[0].dump();
+  EXPECT_EQ(runs[0], runs[1]);  // every statistic, to the last digit
+  // The kept command lines show the thread count COLMAP was given.
+  for (const char* step : {"mapper", "matches_importer"}) {
+    const std::string line = ReadFile(dir / "a" / "sift" / "logs" / (std::string(step) + ".log.cmd"));
+    EXPECT_NE(line.find("num_threads 1 "), std::string::npos) << line;
+  }
+  const auto bad = RunCli(cmd + (dir / "bad").string() + " --colmap-threads -1");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--colmap-threads"), std::string::npos) << bad.output;
+}
+
 TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
   const fs::path img = Work() / "photo.png";
   cv::Mat m(120, 160, CV_8UC3);

@@ -148,6 +148,22 @@ std::function<int()> SetupVo(CLI::App& app) {
   };
 }
 
+// COLMAP's worker threads seed their random generators from the clock, so a multi-threaded
+// mapper gives another reconstruction each run (session 20: 2306 and then 1584 points for the
+// same SIFT matches at 2 threads; two 1-thread runs equal to the last digit). The default is
+// therefore 1 thread for COLMAP's steps, whatever --threads gives extraction and matching.
+std::shared_ptr<int> AddColmapThreadsOption(CLI::App& app) {
+  auto n = std::make_shared<int>(1);
+  app.add_option("--colmap-threads", *n,
+                 "threads of COLMAP's verification and mapper (1: the same reconstruction every "
+                 "run; 0: --threads)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  return n;
+}
+
+int ColmapThreads(int option) { return option > 0 ? option : NumThreads(); }
+
 std::function<int()> SetupSfm(CLI::App& app) {
   auto o = std::make_shared<SfmBenchmarkOptions>();
   AddDeviceOption(app);
@@ -172,11 +188,12 @@ std::function<int()> SetupSfm(CLI::App& app) {
   app.add_option("--init-min-inliers", o->colmap.init_min_num_inliers,
                  "colmap mapper: inliers of the initial pair")
       ->capture_default_str();
+  auto colmap_threads = AddColmapThreadsOption(app);
   app.add_option("--out", o->out, "Output folder")->required();
-  return [o, methods]() {
+  return [o, methods, colmap_threads]() {
     o->methods = SplitMethods(*methods);
     if (o->camera.fx > 0 && o->camera.fy <= 0) o->camera.fy = o->camera.fx;
-    o->colmap.num_threads = NumThreads();
+    o->colmap.num_threads = ColmapThreads(*colmap_threads);
     RunSfmBenchmark(*o);
     return PrintSummary(o->out);
   };
@@ -211,10 +228,11 @@ std::function<int()> SetupLocalize(CLI::App& app) {
   app.add_option("--init-min-inliers", o->colmap.init_min_num_inliers,
                  "colmap mapper: inliers of the initial pair")
       ->capture_default_str();
+  auto colmap_threads = AddColmapThreadsOption(app);
   app.add_option("--out", o->out, "Output folder")->required();
-  return [o, methods]() {
+  return [o, methods, colmap_threads]() {
     o->methods = SplitMethods(*methods);
-    o->colmap.num_threads = NumThreads();
+    o->colmap.num_threads = ColmapThreads(*colmap_threads);
     RunLocalizeBenchmark(*o);
     return PrintSummary(o->out);
   };
