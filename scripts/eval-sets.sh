@@ -10,7 +10,9 @@
 #
 # OUT receives kitti/, graf/, graf_r2/, scannet/, demo_NAME/ and sfm_kitti/ (SIFT only as the
 # SfM baseline); a step whose summary.json exists is not run again. Environment:
-# TRAQPOINT_BIN, THREADS (2).
+# TRAQPOINT_BIN, THREADS (2). Since session 20, `eval sfm` runs COLMAP on one thread
+# (--colmap-threads 1, its default), so the SfM figures are the same every run (about 3 min a
+# method).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 out="$(mkdir -p "$1" && cd "$1" && pwd)"
