@@ -144,7 +144,8 @@ TEST(EvalSfm, OneColmapThreadGivesTheSameReconstructionEveryRun) {
                            " --scenes 1 --frames 16 --width 640 --height 480 --seed 2000"
                            " --trajectories orbit --quiet --threads 1");
   ASSERT_EQ(made.code, 0) << made.output;
-  const std::string cmd = "eval sfm --images " + (dir / "scenes" / "scene_0000" / "images").string() +
+  const fs::path images = dir / "scenes" / "scene_0000" / "images";
+  const std::string cmd = "eval sfm --images " + images.string() +
                           " --methods sift --init-min-inliers 30 --threads 2 --quiet --out ";
   std::vector<Json> runs;
   for (const char* name : {"a", "b"}) {
@@ -157,7 +158,8 @@ TEST(EvalSfm, OneColmapThreadGivesTheSameReconstructionEveryRun) {
   EXPECT_EQ(runs[0], runs[1]);  // every statistic, to the last digit
   // The kept command lines show the thread count COLMAP was given.
   for (const char* step : {"mapper", "matches_importer"}) {
-    const std::string line = ReadFile(dir / "a" / "sift" / "logs" / (std::string(step) + ".log.cmd"));
+    const fs::path cmd_file = dir / "a" / "sift" / "logs" / (std::string(step) + ".log.cmd");
+    const std::string line = ReadFile(cmd_file);
     EXPECT_NE(line.find("num_threads 1 "), std::string::npos) << line;
   }
   const auto bad = RunCli(cmd + (dir / "bad").string() + " --colmap-threads -1");

@@ -81,7 +81,8 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
                   ? CellWarmupLoss(ref_logits, corners)
                   : WarmupLoss(ref_logits, BlurredCornerTarget(corners, o.warmup_sigma),
                                o.warmup_bce);
-  if (o.warmup_cells_mix > 0) warm = warm + o.warmup_cells_mix * CellWarmupLoss(ref_logits, corners);
+  if (o.warmup_cells_mix > 0)
+    warm = warm + o.warmup_cells_mix * CellWarmupLoss(ref_logits, corners);
   res.warmup_loss = warm.item<double>();
   if (o.supervised_only) {
     // Baseline without RL: the detector regresses the FAST map for the whole run, and the
