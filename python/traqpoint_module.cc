@@ -135,9 +135,10 @@ Features DictToFeatures(const py::dict& d, const char* which) {
 class PyExtractor {
  public:
   PyExtractor(const std::string& model, int max_keypoints, float score_threshold, int resize,
-              const std::string& subpixel) {
+              const std::string& subpixel, int nms_radius) {
     options_.model = model;
     options_.subpixel = subpixel;
+    options_.nms_radius = nms_radius;
     options_.max_keypoints = max_keypoints;
     options_.score_threshold = score_threshold;
     options_.resize = resize;
@@ -267,13 +268,14 @@ PYBIND11_MODULE(traqpoint, m) {
         "One image's features from a features.h5 file, as Extractor.extract returns them.");
 
   py::class_<PyExtractor>(m, "Extractor")
-      .def(py::init<const std::string&, int, float, int, const std::string&>(),
+      .def(py::init<const std::string&, int, float, int, const std::string&, int>(),
            py::arg("model") = "auto", py::arg("max_keypoints") = 4096,
            py::arg("score_threshold") = 0.0f, py::arg("resize") = 0,
-           py::arg("subpixel") = "softargmax",
+           py::arg("subpixel") = "softargmax", py::arg("nms_radius") = 2,
            "model: 'auto' (the shipped model), a model file, a .pth checkpoint, a preset, or "
            "a baseline ('sift', 'rootsift', 'orb', 'akaze'). subpixel: 'softargmax' (the "
-           "reference's) or 'parabola' (a parabola per axis on the detector logits).")
+           "reference's) or 'parabola' (a parabola per axis on the detector logits). "
+           "nms_radius: NMS window radius in px (the reference's 2).")
       .def("extract", &PyExtractor::Extract, py::arg("image"), py::arg("color") = "rgb",
            "image: HxW or HxWx3 (or HxWx4) uint8. Returns a dict: keypoints [N,2] float32 "
            "(x, y pixels), scores [N] float32, descriptors [N,D] (float32, uint8 for ORB), "

@@ -136,6 +136,25 @@ TEST(EvalPose, MinProbabilityIsRecordedAndOnlyRemovesMatches) {
   EXPECT_NE(r.output.find("--min-probability"), std::string::npos) << r.output;
 }
 
+// --nms-radius reaches the TraqPoint extractor of `eval pose` (fewer keypoints with a wider
+// window, the SIFT row unchanged) and is recorded in config.json only when it is not 2.
+TEST(EvalPose, NmsRadiusIsRecordedAndThinsOnlyTraqPointKeypoints) {
+  const std::string base = "eval pose --layout scenes --images " + (Work() / "scenes").string() +
+                           " --resize none --pairs-per-scene 3 --methods sift,full=" +
+                           (Work() / "full" / "model.tqp").string() + " --threads 1 --quiet";
+  const fs::path r2 = Work() / "pose_nms2", r4 = Work() / "pose_nms4";
+  auto r = RunCli(base + " --out " + r2.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli(base + " --out " + r4.string() + " --nms-radius 4");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_FALSE(ReadJsonFile(r2 / "config.json").contains("nms_radius"));
+  EXPECT_EQ(ReadJsonFile(r4 / "config.json")["nms_radius"].get<int>(), 4);
+  const Json s2 = ReadJsonFile(r2 / "summary.json"), s4 = ReadJsonFile(r4 / "summary.json");
+  EXPECT_LT(s4["full"]["num_keypoints"].get<double>(),
+            0.75 * s2["full"]["num_keypoints"].get<double>());
+  EXPECT_EQ(s4["sift"]["num_keypoints"].get<double>(), s2["sift"]["num_keypoints"].get<double>());
+}
+
 // COLMAP's worker threads seed their random generators from the clock, so `eval sfm` runs
 // COLMAP on one thread by default: the same matches give the same reconstruction every run.
 TEST(EvalSfm, OneColmapThreadGivesTheSameReconstructionEveryRun) {

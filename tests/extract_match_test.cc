@@ -131,6 +131,50 @@ TEST(ExtractMatch, SubpixelParabolaRefinesTheSamePeaksWithinHalfAPixel) {
   EXPECT_TRUE(Contains(r.output, "traqpoint extract")) << r.output;
 }
 
+// --nms-radius R: with the parabola (offsets within half a pixel) no two keypoints lie
+// within R - 1 px of each other in both x and y, which the default radius 2 breaks at R = 5;
+// the wider window keeps fewer peaks. Out-of-range radii are flag errors that write nothing,
+// and match --pairs refuses the flag.
+TEST(ExtractMatch, NmsRadiusSpreadsTheKeypoints) {
+  const fs::path dir = MakeImages("nms");
+  const auto extract = [&](const std::string& flags, const std::string& out) {
+    const auto r = RunCli("extract " + (dir / "imgs" / "one.png").string() +
+                          " --model auto --max-keypoints 4096 --subpixel parabola --quiet -o " +
+                          (dir / out).string() + flags);
+    EXPECT_EQ(r.code, 0) << r.output;
+    return traqpoint::ReadFeatures(dir / out, "one.png");
+  };
+  const auto min_gap = [](const traqpoint::Features& f) {
+    float gap = 1e9f;  // smallest Chebyshev distance between two keypoints
+    for (int i = 0; i < f.keypoints.rows; ++i)
+      for (int j = i + 1; j < f.keypoints.rows; ++j)
+        gap = std::min(gap, std::max(std::abs(f.keypoints.at<float>(i, 0) -
+                                              f.keypoints.at<float>(j, 0)),
+                                     std::abs(f.keypoints.at<float>(i, 1) -
+                                              f.keypoints.at<float>(j, 1))));
+    return gap;
+  };
+  const traqpoint::Features r2 = extract("", "r2.h5");
+  const traqpoint::Features r5 = extract(" --nms-radius 5", "r5.h5");
+  ASSERT_GT(r5.size(), 20);
+  EXPECT_LT(r5.size(), r2.size() * 2 / 3);
+  EXPECT_GT(min_gap(r5), 4.0f);
+  EXPECT_LT(min_gap(r2), 4.0f);
+  for (const char* bad : {"0", "17"}) {
+    const auto r = RunCli("extract " + (dir / "imgs" / "one.png").string() + " --nms-radius " +
+                          bad + " -o " + (dir / "bad.h5").string());
+    EXPECT_NE(r.code, 0);
+    EXPECT_TRUE(Contains(r.output, "--nms-radius must be in [1, 16]")) << r.output;
+    EXPECT_FALSE(fs::exists(dir / "bad.h5"));
+  }
+  std::ofstream(dir / "p.txt") << "one.png one.png\n";
+  const auto r = RunCli("match --pairs " + (dir / "p.txt").string() + " --features " +
+                        (dir / "r2.h5").string() + " --nms-radius 4 -o " +
+                        (dir / "m.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_TRUE(Contains(r.output, "--nms-radius acts at extraction")) << r.output;
+}
+
 TEST(ExtractMatch, MissingFileFailsNamingItAndWritesNothing) {
   const fs::path dir = FreshTempDir("missing");
   const fs::path out = dir / "f.h5";

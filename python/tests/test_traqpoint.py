@@ -183,6 +183,19 @@ class MatchTest(unittest.TestCase):
         with self.assertRaisesRegex(traqpoint.Error, "--subpixel"):
             traqpoint.Extractor(model="auto", subpixel="cubic")
 
+    def test_nms_radius_spreads_the_keypoints(self):
+        img = np.ascontiguousarray(self.img[:224])
+        near = traqpoint.Extractor(model="auto", subpixel="parabola").extract(img)
+        far = traqpoint.Extractor(model="auto", subpixel="parabola", nms_radius=5).extract(img)
+        def min_gap(kp):  # smallest Chebyshev distance between two keypoints
+            d = np.abs(kp[:, None, :] - kp[None, :, :]).max(axis=2)
+            return (d + np.eye(len(kp)) * 1e9).min()
+        self.assertLess(len(far["keypoints"]), len(near["keypoints"]))
+        self.assertGreater(min_gap(far["keypoints"]), 4.0)
+        self.assertLess(min_gap(near["keypoints"]), 4.0)
+        with self.assertRaisesRegex(traqpoint.Error, "--nms-radius"):
+            traqpoint.Extractor(model="auto", nms_radius=0)
+
 
 if __name__ == "__main__":
     unittest.main()

@@ -178,6 +178,7 @@ std::function<int()> SetupSfm(CLI::App& app) {
   app.add_option("--score-threshold", o->score_threshold, "TraqPoint score threshold")
       ->capture_default_str();
   app.add_option("--resize", o->resize, "Extract at this long side (0 = full size)");
+  AddNmsRadiusOption(app, &o->nms_radius);
   app.add_option("--min-matches", o->min_matches, "Pairs with fewer matches are dropped")
       ->capture_default_str();
   app.add_option("--fx", o->camera.fx, "Known shared intrinsics (PINHOLE); default: unknown");
@@ -254,6 +255,7 @@ std::function<int()> SetupAblation(CLI::App& app) {
   app.add_option("--score-threshold", o->score_threshold,
                  "TraqPoint score threshold (0 = top-k only)")
       ->capture_default_str();
+  AddNmsRadiusOption(app, &o->nms_radius);
   app.add_option("--max-frames", o->max_frames, "Frames per scene sequence (0 = all)")
       ->capture_default_str();
   app.add_option("--pairs-per-scene", o->pairs_per_scene, "Pose pairs per scene")

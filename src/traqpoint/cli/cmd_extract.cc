@@ -37,6 +37,7 @@ TRAQPOINT_COMMAND(
                      "TraqPoint: drop keypoints with score <= this (after top-k)")
           ->capture_default_str();
       AddSubpixelOption(app, &a->extractor.subpixel);
+      AddNmsRadiusOption(app, &a->extractor.nms_radius);
       app.add_flag("--reference-quirk", a->extractor.reference_coordinate_quirk,
                    "Reproduce the reference code's (w-1)/w keypoint scaling (parity only)");
       app.add_option("--image-dir", a->image_dir,

@@ -53,12 +53,16 @@ TRAQPOINT_COMMAND(
       return [a]() {
         a->refine.Check();
         a->extractor.subpixel = a->refine.subpixel;
+        a->extractor.nms_radius = a->refine.nms_radius;
         if (!a->pairs.empty()) {
           if (!a->images.empty()) THROW_USER_ERROR("give either two images or --pairs, not both");
           if (a->refine.radius > 0)
             THROW_USER_ERROR("--refine-radius needs the images (two-image mode), not --pairs");
           if (a->refine.subpixel != "softargmax")
             THROW_USER_ERROR("--subpixel acts at extraction: give it to `traqpoint extract`, "
+                             "not to match --pairs");
+          if (a->refine.nms_radius != RefineOptions().nms_radius)
+            THROW_USER_ERROR("--nms-radius acts at extraction: give it to `traqpoint extract`, "
                              "not to match --pairs");
           if (a->features.empty()) THROW_USER_ERROR("--pairs needs --features FEATURES.h5");
           const auto pairs = ReadPairs(a->pairs);

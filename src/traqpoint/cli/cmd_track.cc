@@ -28,6 +28,7 @@ TRAQPOINT_COMMAND(
       app.add_option("--score-threshold", o->extractor.score_threshold,
                      "TraqPoint: drop keypoints with score <= this")
           ->capture_default_str();
+      AddNmsRadiusOption(app, &o->extractor.nms_radius);
       app.add_option("--resize", o->extractor.resize,
                      "Extract at this long side (0: keep); tracks are in frame pixels")
           ->capture_default_str();

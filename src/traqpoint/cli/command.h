@@ -38,9 +38,11 @@ void AddMinProbabilityOption(CLI::App& app);
 // --refine-radius R and --refine-step S (features/refine.h) into *refine, for a command that
 // matches pairs of images: TraqPoint's matched keypoints of the second image move to the most
 // similar descriptor within R px.
-void AddRefineOptions(CLI::App& app, RefineOptions* refine);  // also adds --subpixel
+void AddRefineOptions(CLI::App& app, RefineOptions* refine);  // + --subpixel, --nms-radius
 // --subpixel: ExtractorOptions::subpixel.
 void AddSubpixelOption(CLI::App& app, std::string* subpixel);
+// --nms-radius: ExtractorOptions::nms_radius.
+void AddNmsRadiusOption(CLI::App& app, int* radius);
 
 }  // namespace traqpoint::cli
 

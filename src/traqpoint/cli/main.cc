@@ -41,6 +41,14 @@ void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
   app.add_option("--refine-step", refine->step, "Grid step of --refine-radius, px")
       ->capture_default_str();
   AddSubpixelOption(app, &refine->subpixel);
+  AddNmsRadiusOption(app, &refine->nms_radius);
+}
+
+void AddNmsRadiusOption(CLI::App& app, int* radius) {
+  app.add_option("--nms-radius", *radius,
+                 "TraqPoint keypoints: NMS window radius in px (the window is 2r+1 wide; the "
+                 "reference's 2). Larger = keypoints further apart")
+      ->capture_default_str();
 }
 
 void AddSubpixelOption(CLI::App& app, std::string* subpixel) {

@@ -169,6 +169,7 @@ Json RunAblation(const AblationOptions& o) {
   Json variant_fields = Json::object();
   for (const auto& v : variants) variant_fields[v.name] = v.fields;
   config["variants"] = variant_fields;
+  if (o.nms_radius != AblationOptions().nms_radius) config["nms_radius"] = o.nms_radius;
   PrepareRunDir(o.out, config);
 
   // Tracking and VO on every held-out scene.
@@ -186,6 +187,7 @@ Json RunAblation(const AblationOptions& o) {
     vo.methods = methods;
     vo.max_keypoints = o.max_keypoints;
     vo.score_threshold = o.score_threshold;
+    vo.refine.nms_radius = o.nms_radius;
     vo.max_frames = o.max_frames;
     vo.out = o.out / "vo" / scene.root.filename();
     LogInfo("ablation: tracking on " + scene.root.string());
@@ -205,6 +207,7 @@ Json RunAblation(const AblationOptions& o) {
   pose.methods = methods;
   pose.max_keypoints = o.max_keypoints;
   pose.score_threshold = o.score_threshold;
+  pose.refine.nms_radius = o.nms_radius;
   pose.out = o.out / "pose";
   const Json ps = RunPoseBenchmark(pose);
 

@@ -24,6 +24,7 @@ struct AblationOptions {
   // budget (a policy's logits are shift-invariant under the softmax, so absolute scores
   // differ between variants).
   float score_threshold = 0.0f;
+  int nms_radius = 2;        // TraqPoint's NMS window radius (ExtractorOptions::nms_radius)
   int max_frames = 0;        // per scene sequence (0 = all)
   int pairs_per_scene = 25;  // pose pairs per scene
   bool Check() const;

@@ -183,6 +183,7 @@ Matches MatchAndRefine(Method& method, const Features& f0, Features& f1,
 void AddRefineConfig(const RefineOptions& refine, Json* config) {
   refine.Check();
   if (refine.subpixel != "softargmax") (*config)["subpixel"] = refine.subpixel;
+  if (refine.nms_radius != RefineOptions().nms_radius) (*config)["nms_radius"] = refine.nms_radius;
   if (refine.radius <= 0) return;
   (*config)["refine_radius"] = refine.radius;
   (*config)["refine_step"] = refine.step;

@@ -140,6 +140,7 @@ Json RunHomographyBenchmark(const HomographyBenchmarkOptions& options) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
       eo.subpixel = options.refine.subpixel;
+      eo.nms_radius = options.refine.nms_radius;
       Method method = CreateMethod(spec, eo, options.matcher);
       items = Json::array();
       ProgressBar bar("homography " + name, int64_t(pairs.size()), "pairs");

@@ -197,6 +197,7 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
       eo.subpixel = options.refine.subpixel;
+      eo.nms_radius = options.refine.nms_radius;
       eo.score_threshold = config["score_threshold"].get<float>();
       Method method = CreateMethod(spec, eo, options.matcher);
       items = Json::array();

@@ -42,7 +42,7 @@ bool SfmBenchmarkOptions::Check() const {
 }
 
 Json SfmBenchmarkOptions::ToJson() const {
-  return Json{{"benchmark", "sfm"},
+  Json j{{"benchmark", "sfm"},
               {"images", fs::absolute(images).string()},
               {"pairs", pairs.empty() ? "" : fs::absolute(pairs).string()},
               {"max_images", max_images},
@@ -56,6 +56,8 @@ Json SfmBenchmarkOptions::ToJson() const {
               {"colmap_max_num_trials", colmap.max_num_trials},
               {"colmap_min_inlier_ratio", colmap.min_inlier_ratio},
               {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
+  if (nms_radius != SfmBenchmarkOptions().nms_radius) j["nms_radius"] = nms_radius;
+  return j;
 }
 
 std::vector<std::pair<int, int>> SfmPairList(const std::vector<std::string>& names,
@@ -145,6 +147,7 @@ Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
       eo.max_keypoints = options.max_keypoints;
       eo.score_threshold = options.score_threshold;
       eo.resize = options.resize;
+      eo.nms_radius = options.nms_radius;
       Method method = CreateMethod(spec, eo, options.matcher);
       SfmInputs in = ExtractAndMatchForSfm(options.images, names, pair_list, method,
                                            options.min_matches, /*keep_descriptors=*/false);

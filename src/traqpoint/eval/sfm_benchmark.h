@@ -21,6 +21,7 @@ struct SfmBenchmarkOptions {
   // model's scores are calibrated differently: since session 16 only a few hundred of its
   // points per small image pass 0.3, too few for the mapper. So the default keeps the top-k.
   float score_threshold = 0.0f;
+  int nms_radius = 2;  // TraqPoint's NMS window radius (ExtractorOptions::nms_radius)
   int resize = 0;                // > 0: extract at this long side (keypoints mapped back)
   int min_matches = 15;          // pairs with fewer matches are not imported
   ColmapCameraOptions camera;

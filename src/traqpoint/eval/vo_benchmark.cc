@@ -240,6 +240,7 @@ Json RunVoBenchmark(const VoBenchmarkOptions& options) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
       eo.subpixel = options.refine.subpixel;
+      eo.nms_radius = options.refine.nms_radius;
       eo.score_threshold = options.score_threshold;
       Method method = CreateMethod(spec, eo, options.matcher);
       Tracker tracker(options.tracker);

@@ -177,6 +177,7 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
     eo.max_keypoints = options.max_keypoints;
     eo.score_threshold = options.score_threshold;
     eo.subpixel = options.refine.subpixel;
+    eo.nms_radius = options.refine.nms_radius;
     const auto extractor = CreateExtractor(eo);
     MatcherOptions mo;
     mo.method = extractor->default_matcher();
@@ -262,7 +263,8 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
                      {"refine_radius", options.refine.radius},
                      {"score_threshold", options.score_threshold},
                      {"refine_step", options.refine.step},
-                     {"subpixel", options.refine.subpixel}});
+                     {"subpixel", options.refine.subpixel},
+                     {"nms_radius", options.refine.nms_radius}});
   std::fputs(text.c_str(), stdout);
   return results;
 }

@@ -20,6 +20,8 @@ bool ExtractorOptions::Check() const {
   if (resize > 0 && resize < 32) THROW_USER_ERROR("--resize must be >= 32, got ", resize);
   if (subpixel != "softargmax" && subpixel != "parabola")
     THROW_USER_ERROR("--subpixel must be softargmax or parabola, got '", subpixel, "'");
+  if (nms_radius < 1 || nms_radius > kMaxNmsRadius)
+    THROW_USER_ERROR("--nms-radius must be in [1, ", kMaxNmsRadius, "] px, got ", nms_radius);
   const InputLimits limits = CurrentLimits();
   if (resize > limits.max_image_side)
     THROW_USER_ERROR("--resize ", resize, " exceeds the limit of ", limits.max_image_side,

@@ -9,6 +9,8 @@
 
 namespace traqpoint {
 
+inline constexpr int kMaxNmsRadius = 16;  // --nms-radius: the largest window radius accepted
+
 struct ExtractorOptions {
   // A preset ("traqpoint-s", "traqpoint-b", ...), a model file (ours or a PyTorch .pth),
   // or a baseline: "sift", "rootsift", "orb", "akaze".
@@ -23,6 +25,9 @@ struct ExtractorOptions {
   // "softargmax" (the reference's 5x5 soft-argmax of the scores) or "parabola" (a parabola
   // per axis on the logits).
   std::string subpixel = "softargmax";
+  // TraqPoint's NMS window is (2r+1)^2 px (features/detect.h; the reference's r = 2). A
+  // larger r spreads the keypoints: a peak suppresses every other within r px in x and y.
+  int nms_radius = 2;
   // Where the network runs: "cpu", "cuda" or "cuda:N" (TraqPoint models; the OpenCV
   // baselines always run on the CPU). "" = DefaultDevice() (util/runtime.h; "cpu" unless the
   // CLI's --device set it). "cuda" on a libtorch without CUDA throws.

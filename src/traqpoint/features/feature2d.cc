@@ -17,6 +17,7 @@ TraqPointFeature2D::TraqPointFeature2D(const ExtractorOptions& options) {
     THROW_USER_ERROR("TraqPointFeature2D: '", options.model, "' is an OpenCV baseline; use "
                      "cv::SIFT::create() or cv::ORB::create() for it");
   extractor_ = std::make_unique<TraqPointExtractor>(ResolveModel(options.model), options);
+  keypoint_size_ = float(2 * options.nms_radius + 1);
 }
 
 TraqPointFeature2D::~TraqPointFeature2D() = default;
@@ -51,7 +52,7 @@ void TraqPointFeature2D::detectAndCompute(cv::InputArray image_in, cv::InputArra
       const int yi = std::clamp(int(std::lround(y)), 0, mask.rows - 1);
       if (mask.at<uchar>(yi, xi) == 0) continue;
     }
-    keypoints.emplace_back(cv::Point2f(x, y), 5.0f, -1.0f, f.scores.at<float>(i, 0), 0, -1);
+    keypoints.emplace_back(cv::Point2f(x, y), keypoint_size_, -1.0f, f.scores.at<float>(i, 0), 0, -1);
     kept.push_back(i);
   }
   if (!descriptors.needed()) return;

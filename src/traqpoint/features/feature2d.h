@@ -22,8 +22,8 @@ class TraqPointFeature2D : public cv::Feature2D {
   explicit TraqPointFeature2D(const ExtractorOptions& options);
   ~TraqPointFeature2D() override;
 
-  // Keypoints: pt (pixels, OpenCV convention), response = detection score, size 5 (the NMS
-  // window), angle -1, octave 0. A mask drops keypoints where it is 0. With
+  // Keypoints: pt (pixels, OpenCV convention), response = detection score, size 2r+1 (the
+  // NMS window, r = options.nms_radius: 5 by default), angle -1, octave 0. A mask drops keypoints where it is 0. With
   // useProvidedKeypoints the descriptors are sampled at the given keypoints.
   void detectAndCompute(cv::InputArray image, cv::InputArray mask,
                         std::vector<cv::KeyPoint>& keypoints, cv::OutputArray descriptors,
@@ -36,6 +36,7 @@ class TraqPointFeature2D : public cv::Feature2D {
 
  private:
   std::unique_ptr<TraqPointExtractor> extractor_;
+  float keypoint_size_ = 5.0f;  // the NMS window's side
 };
 
 }  // namespace traqpoint

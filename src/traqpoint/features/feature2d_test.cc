@@ -28,6 +28,22 @@ cv::Ptr<cv::Feature2D> Shipped() {
   return TraqPointFeature2D::create(o);
 }
 
+// A keypoint's size is the NMS window's side, 2r+1, and the wider window keeps fewer points.
+TEST(Feature2D, KeypointSizeIsTheNmsWindow) {
+  const cv::Mat img = Textured(320, 256, 5);
+  ExtractorOptions o;
+  o.model = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
+  std::vector<cv::KeyPoint> k2, k4;
+  cv::Mat d;
+  TraqPointFeature2D::create(o)->detectAndCompute(img, cv::noArray(), k2, d);
+  o.nms_radius = 4;
+  TraqPointFeature2D::create(o)->detectAndCompute(img, cv::noArray(), k4, d);
+  ASSERT_GT(k4.size(), 50u);
+  EXPECT_LT(k4.size(), k2.size());
+  EXPECT_FLOAT_EQ(k2.front().size, 5.0f);
+  EXPECT_FLOAT_EQ(k4.front().size, 9.0f);
+}
+
 TEST(Feature2D, WorksWhereSiftCodeDoesAndMatchesOurMatcher) {
   const cv::Mat img0 = Textured(320, 256, 5);
   const cv::Matx33d H(0.95, 0.05, 12, -0.04, 0.97, 6, 1e-5, -2e-5, 1);

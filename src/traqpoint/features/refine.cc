@@ -16,6 +16,8 @@ bool RefineOptions::Check() const {
     THROW_USER_ERROR("--refine-step must be > 0 px, got ", step);
   if (subpixel != "softargmax" && subpixel != "parabola")
     THROW_USER_ERROR("--subpixel must be softargmax or parabola, got '", subpixel, "'");
+  if (nms_radius < 1 || nms_radius > kMaxNmsRadius)
+    THROW_USER_ERROR("--nms-radius must be in [1, ", kMaxNmsRadius, "] px, got ", nms_radius);
   if (radius > 0 && radius / step > 32)
     THROW_USER_ERROR("--refine-radius / --refine-step must be <= 32 (", radius / step,
                      " asks for too many candidates per match)");

@@ -12,9 +12,11 @@ namespace traqpoint {
 struct RefineOptions {
   float radius = 0.0f;  // px around the matched keypoint of image 1; 0 = off
   float step = 1.0f;    // px between candidate points (a square grid of them)
-  // Not a match refinement but the keypoints' own, at detection: the commands that take the
-  // options above copy it into ExtractorOptions::subpixel ("softargmax" | "parabola").
+  // Not match refinements but the keypoints' own, at detection: the commands that take the
+  // options above copy them into ExtractorOptions::subpixel ("softargmax" | "parabola") and
+  // ExtractorOptions::nms_radius.
   std::string subpixel = "softargmax";
+  int nms_radius = 2;   // likewise copied into ExtractorOptions::nms_radius
   bool Check() const;   // throws naming the bad option
 };
 

@@ -52,6 +52,7 @@ TraqPointExtractor::TraqPointExtractor(TraqPoint model, const ExtractorOptions& 
   options_.Check();
   detect_.top_k = options_.max_keypoints;
   detect_.score_threshold = options_.score_threshold;
+  detect_.nms_radius = options_.nms_radius;
   detect_.subpixel = options_.subpixel == "parabola" ? DetectOptions::Subpixel::kParabola
                                                       : DetectOptions::Subpixel::kSoftArgmax;
   detect_.Check();
