@@ -224,6 +224,7 @@ std::function<int()> SetupLocalize(CLI::App& app) {
   app.add_option("--methods", *methods)->capture_default_str();
   app.add_option("--matcher", o->matcher, "Override every method's matcher");
   app.add_option("--max-keypoints", o->max_keypoints)->capture_default_str();
+  AddNmsRadiusOption(app, &o->nms_radius);
   app.add_option("--pnp-px", o->pnp_threshold_px)->capture_default_str();
   app.add_option("--colmap", o->colmap.executable, "colmap executable")->capture_default_str();
   app.add_option("--init-min-inliers", o->colmap.init_min_num_inliers,

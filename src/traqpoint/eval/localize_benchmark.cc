@@ -53,7 +53,7 @@ bool LocalizeBenchmarkOptions::Check() const {
 
 Json LocalizeBenchmarkOptions::ToJson() const {
   auto abs = [](const fs::path& p) { return p.empty() ? "" : fs::absolute(p).string(); };
-  return Json{{"benchmark", "localize"},
+  Json j{{"benchmark", "localize"},
               {"layout", layout},
               {"images", abs(images)},
               {"poses", abs(poses)},
@@ -71,6 +71,8 @@ Json LocalizeBenchmarkOptions::ToJson() const {
               {"pnp_threshold_px", pnp_threshold_px},
               {"min_inliers", min_inliers},
               {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
+  if (nms_radius != LocalizeBenchmarkOptions().nms_radius) j["nms_radius"] = nms_radius;
+  return j;
 }
 
 namespace {
@@ -180,6 +182,7 @@ Json RunLocalizeBenchmark(const LocalizeBenchmarkOptions& options) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
       eo.score_threshold = options.score_threshold;
+      eo.nms_radius = options.nms_radius;
       Method method = CreateMethod(spec, eo, options.matcher);
       std::vector<Features> feats(seq.frames.size());
       {

@@ -34,6 +34,7 @@ struct LocalizeBenchmarkOptions {
   std::string matcher;
   int max_keypoints = 4096;
   float score_threshold = 0.0f;
+  int nms_radius = 2;  // TraqPoint's NMS window radius (ExtractorOptions::nms_radius)
   double pnp_threshold_px = 8.0;  // solvePnPRansac reprojection threshold
   int min_inliers = 12;           // fewer: the query is not localised
   ColmapRunOptions colmap;
