@@ -1,7 +1,9 @@
 // End-to-end tests of the `traqpoint` binary's command dispatch.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <string>
 
@@ -9,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "cli_runner.h"
+#include "traqpoint/features/h5io.h"
 #include "traqpoint/util/json.h"
 
 namespace {
@@ -70,6 +73,46 @@ TEST(BenchTrain, FrozenBatchNormReportsTheNchwBaselineAndTheRatio) {
   const auto bad = RunCli("bench train --model traqpoint-t --bn batch --iters 1");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("--bn must be sequence or frozen"), std::string::npos) << bad.output;
+}
+
+// `deepen` writes a model whose config has the raised depths and that `extract` uses with
+// the original's keypoints (the new block is the identity but for 1e-6); a depth that would
+// shrink is refused naming --depths, and nothing is written.
+TEST(Cli, DeepenWritesADeeperModelThatExtractsAsTheOriginal) {
+  const auto dir = FreshTempDir("deepen");
+  const std::string shipped = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
+  const auto deep = dir / "deep.tqp";
+  auto r = RunCli("deepen " + shipped + " --depths 1,1,2,1 -o " + deep.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("305813 -> 342293 parameters"), std::string::npos) << r.output;
+  r = RunCli("model-info --model " + deep.string() + " --runs 0");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto at = r.output.find("\"depths\"");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  std::string depths = r.output.substr(at, 60);
+  depths.erase(std::remove_if(depths.begin(), depths.end(), ::isspace), depths.end());
+  EXPECT_EQ(depths.rfind("\"depths\":[1,1,2,1]", 0), 0u) << depths;
+  cv::Mat img(96, 128, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::GaussianBlur(img, img, cv::Size(5, 5), 1.5);
+  cv::imwrite((dir / "img.png").string(), img);
+  for (const auto& [name, model] : {std::pair<std::string, std::string>{"a.h5", shipped},
+                                    {"b.h5", deep.string()}}) {
+    r = RunCli("extract " + (dir / "img.png").string() + " --model " + model +
+               " --max-keypoints 100 --quiet -o " + (dir / name).string());
+    ASSERT_EQ(r.code, 0) << r.output;
+  }
+  EXPECT_EQ(traqpoint::ReadFeatures(dir / "a.h5", "img.png").keypoints.rows, 100);
+  const cv::Mat ka = traqpoint::ReadFeatures(dir / "a.h5", "img.png").keypoints;
+  const cv::Mat kb = traqpoint::ReadFeatures(dir / "b.h5", "img.png").keypoints;
+  EXPECT_EQ(cv::norm(ka, kb, cv::NORM_INF), 0.0);  // the detector is not touched
+  const cv::Mat da = traqpoint::ReadFeatures(dir / "a.h5", "img.png").descriptors;
+  const cv::Mat db = traqpoint::ReadFeatures(dir / "b.h5", "img.png").descriptors;
+  EXPECT_LT(cv::norm(da, db, cv::NORM_INF), 1e-4);
+  r = RunCli("deepen " + shipped + " --depths 1,0,1,1 -o " + (dir / "bad.tqp").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("--depths: stage 1 has 1 blocks"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
 }
 
 TEST(Cli, ThreadsFlagIsApplied) {

@@ -3,12 +3,14 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <vector>
 
 #include "traqpoint/cli/command.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/model/name_map.h"
 #include "traqpoint/model/pytorch_checkpoint.h"
 #include "traqpoint/util/check.h"
+#include "traqpoint/util/files.h"
 #include "traqpoint/util/json.h"
 #include "traqpoint/util/log.h"
 
@@ -74,6 +76,55 @@ TRAQPOINT_COMMAND("convert", "Convert a reference PyTorch checkpoint (.pth) to a
                  "Architecture: preset name or config JSON (default: inferred from the shapes)");
   app.add_flag("--list", o->list, "Only list the checkpoint's tensors (name, dtype, shape)");
   return [o]() { return Run(*o); };
+});
+
+struct DeepenOptions {
+  std::string input;   // TraqPoint model file
+  std::string output;  // the deeper model file (atomically)
+  std::vector<int> depths;
+  uint64_t seed = 0;
+};
+
+// Largest |difference| of the dense descriptors of `a` and `b` on a fixed random image.
+double DescriptorGap(TraqPoint& a, TraqPoint& b) {
+  torch::NoGradGuard no_grad;
+  a->eval();
+  b->eval();
+  torch::manual_seed(1);
+  const torch::Tensor x = torch::rand({1, 3, 128, 160});
+  const torch::Tensor da = a->Describe(x, false).descriptors;
+  return (da - b->Describe(x, false).descriptors).abs().max().item<double>() /
+         std::max(1e-12, da.abs().max().item<double>());
+}
+
+int RunDeepen(const DeepenOptions& o) {
+  CheckFileExists(o.input, "deepen: MODEL");
+  TraqPoint from = LoadModel(o.input);
+  TraqPoint grown = DeepenBackbone(from, o.depths, o.seed);
+  const double gap = DescriptorGap(from, grown);
+  Json meta = {{"deepened_from", std::filesystem::absolute(o.input).string()},
+               {"depths", o.depths},
+               {"seed", o.seed}};
+  SaveModel(o.output, grown, meta);
+  std::printf("deepen: %s -> %s: %lld -> %lld parameters; descriptors differ by %.2g of their "
+              "largest value\n",
+              o.input.c_str(), o.output.c_str(), static_cast<long long>(CountParameters(*from)),
+              static_cast<long long>(CountParameters(*grown)), gap);
+  return 0;
+}
+
+TRAQPOINT_COMMAND("deepen",
+                  "Add identity-initialised ConvNeXt blocks to a model's backbone (then train "
+                  "it with train-descriptor --init)",
+                  [](CLI::App& app) {
+  auto o = std::make_shared<DeepenOptions>();
+  app.add_option("MODEL", o->input, "TraqPoint model file")->required();
+  app.add_option("--depths", o->depths, "New blocks per backbone stage, e.g. 1,1,2,1")
+      ->required()
+      ->delimiter(',');
+  app.add_option("--seed", o->seed, "Random weights of the new blocks")->capture_default_str();
+  app.add_option("-o,--output", o->output, "Model file to write")->required();
+  return [o]() { return RunDeepen(*o); };
 });
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -294,6 +295,53 @@ void LoadWeights(TraqPoint& model, const fs::path& path) {
   THROW_USER_ERROR("model file ", path.string(),
                    ": not a TraqPoint model file (bad magic) and no reader for extension '",
                    path.extension().string(), "'");
+}
+
+namespace {
+std::string JoinInts(const std::vector<int>& v, const char* sep) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? sep : "") + std::to_string(v[i]);
+  return s;
+}
+}  // namespace
+
+TraqPoint DeepenBackbone(TraqPoint& from, const std::vector<int>& depths, uint64_t seed) {
+  ModelConfig cfg = from->config();
+  const std::vector<int> old = cfg.backbone.depths;
+  if (cfg.backbone.type != "convnext")
+    THROW_USER_ERROR("--depths: only a ConvNeXt backbone can be deepened (this model's is '",
+                     cfg.backbone.type, "')");
+  if (depths.size() != old.size())
+    THROW_USER_ERROR("--depths: give ", old.size(), " stage depths (the model's are ",
+                     JoinInts(old, "/"), "), got ", depths.size());
+  bool grows = false;
+  for (size_t i = 0; i < old.size(); ++i) {
+    if (depths[i] < old[i])
+      THROW_USER_ERROR("--depths: stage ", i, " has ", old[i], " blocks; it can only grow, got ",
+                       depths[i]);
+    grows = grows || depths[i] > old[i];
+  }
+  if (!grows) THROW_USER_ERROR("--depths ", JoinInts(depths, ","), ": the model already has them");
+  cfg.backbone.depths = depths;
+  torch::manual_seed(seed);
+  TraqPoint grown(cfg);
+  std::map<std::string, torch::Tensor> tensors;
+  for (const auto& [name, t] : NamedStateTensors(*from)) tensors[name] = t.detach();
+  const LoadReport report = LoadStateDictInto(*grown, tensors, /*strict=*/false, "--depths");
+  // Only the new blocks' tensors may be missing: "...stages.S.K.*" with K >= the old depth.
+  for (const auto& key : report.missing) {
+    const auto at = key.find("stages.");
+    size_t stage = 0, block = 0;
+    bool ok = at != std::string::npos &&
+              std::sscanf(key.c_str() + at, "stages.%zu.%zu.", &stage, &block) == 2;
+    ok = ok && stage < old.size() && block >= size_t(old[stage]);
+    if (!ok) THROW_USER_ERROR("--depths: the grown model's tensor '", key, "' has no source");
+  }
+  if (!report.unexpected.empty())
+    THROW_USER_ERROR("--depths: tensor '", report.unexpected[0], "' has no place in the grown "
+                     "model");
+  grown->train(from->is_training());
+  return grown;
 }
 
 TraqPoint LoadModel(const fs::path& path) {

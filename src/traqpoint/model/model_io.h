@@ -46,6 +46,15 @@ LoadReport LoadStateDictInto(torch::nn::Module& model,
                              const std::map<std::string, torch::Tensor>& tensors, bool strict,
                              const std::string& source = "state dict");
 
+// A deeper copy of `from`: the same config with backbone.depths raised to `depths` (one
+// entry per stage, none below the current depth). Every tensor of `from` is copied by name;
+// the new ConvNeXt blocks are appended at the end of their stage with random weights drawn
+// from `seed` and their layer scale (gamma) at the config's layer_scale_init (1e-6), so each
+// is the identity but for that factor and the grown model computes what `from` computes (to
+// about 1e-5 of the descriptors). Only a ConvNeXt backbone can grow this way: other
+// backbones, other lengths, lower depths and no growth at all throw naming the --depths flag.
+TraqPoint DeepenBackbone(TraqPoint& from, const std::vector<int>& depths, uint64_t seed = 0);
+
 // Reader of a foreign state-dict file format, chosen by lower-case extension (".pth").
 using StateDictReader =
     std::function<std::map<std::string, torch::Tensor>(const std::filesystem::path&)>;

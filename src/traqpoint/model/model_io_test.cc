@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/util/check.h"
@@ -110,6 +111,48 @@ TEST_F(ModelIoTest, ShippedModelSearchPathHasTheInstallAndBuildTreeFolders) {
 
 // `--model x.pth` with a checkpoint cut short: named as a truncated PyTorch checkpoint, not as
 // a TraqPoint model file with a bad magic.
+// A deepened model has the new blocks (more parameters, the raised depths in its config),
+// keeps every tensor of the original bit for bit and, its new blocks being the identity but
+// for the 1e-6 layer scale, describes and detects as the original does. Raising a depth by
+// training the new block's scale must change the output (the block is really in the path).
+TEST_F(ModelIoTest, DeepenedBackboneStartsAsTheOriginalModel) {
+  torch::manual_seed(3);
+  TraqPoint from(ModelConfig::Preset("traqpoint-t"));
+  from->eval();
+  TraqPoint grown = DeepenBackbone(from, {1, 2, 1, 3}, 7);
+  EXPECT_EQ(grown->config().backbone.depths, (std::vector<int>{1, 2, 1, 3}));
+  EXPECT_EQ(from->config().backbone.depths, (std::vector<int>{1, 1, 1, 1}));
+  EXPECT_GT(CountParameters(*grown), CountParameters(*from));
+  std::map<std::string, torch::Tensor> old_tensors, new_tensors;
+  for (const auto& [name, t] : NamedStateTensors(*from)) old_tensors[name] = t;
+  for (const auto& [name, t] : NamedStateTensors(*grown)) new_tensors[name] = t;
+  for (const auto& [name, t] : old_tensors) {
+    ASSERT_TRUE(new_tensors.count(name)) << name;
+    EXPECT_TRUE(torch::equal(t, new_tensors.at(name))) << name;
+  }
+  EXPECT_EQ(new_tensors.size() - old_tensors.size(), 3u * 9u);  // 3 blocks of 9 tensors
+  grown->eval();
+  torch::NoGradGuard ng;
+  const auto img = torch::rand({1, 3, 64, 96});
+  const auto a = from->Describe(img).descriptors, b = grown->Describe(img).descriptors;
+  EXPECT_LT((a - b).abs().max().item<float>(), 1e-4f * a.abs().max().item<float>());
+  EXPECT_TRUE(torch::equal(from->DetectorLogits(img), grown->DetectorLogits(img)));
+  std::string gamma;
+  for (const auto& [name, t] : new_tensors)
+    if (!old_tensors.count(name) && name.find("gamma") != std::string::npos) gamma = name;
+  ASSERT_FALSE(gamma.empty());
+  new_tensors.at(gamma).detach().fill_(1.0);
+  EXPECT_GT((a - grown->Describe(img).descriptors).abs().max().item<float>(),
+            1e-3f * a.abs().max().item<float>());
+  // Refused: lower depth, wrong length, no growth.
+  EXPECT_NE(ErrorOf([&] { DeepenBackbone(from, {1, 0, 1, 1}); }).find("can only grow"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { DeepenBackbone(from, {1, 2, 1}); }).find("give 4 stage depths"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { DeepenBackbone(from, {1, 1, 1, 1}); }).find("already has them"),
+            std::string::npos);
+}
+
 TEST_F(ModelIoTest, TruncatedPytorchCheckpointIsNamedAsSuch) {
   const fs::path trunc = fs::path(TRAQPOINT_SOURCE_DIR) / "tests/fixtures/pth/truncated.pth";
   const std::string msg = ErrorOf([&] { ResolveModel(trunc.string()); });
