@@ -12,7 +12,10 @@
 #   3. `eval ablation` on the val640 validation scenes (VAL640: a make-scenes folder, seed
 #      500) with `cells` and the shipped file beside them.
 #   WORK=/work/s21/cells VAL640=/work/s21/nms/scenes/val640 nohup models/s21/rl_cells.sh > rl.log 2>&1 &
-# Rerun after a kill: every run resumes from its checkpoint.
+# Rerun after a kill: every run resumes from its checkpoint. Cost measured in session 21 on
+# 2 cores shared with a test suite: c_ent4 10 s a step before the descriptor cache
+# (--desc-cache, shared by both arms; about 1.2 MB a frame, up to 7200 frames) fills,
+# c_no_rl 2 s; the cells arm 0.7-1.5 s. So run it in the background early in a session.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s21/cells}"
@@ -29,7 +32,8 @@ train() {  # arm flags...
   [ -f "$out/checkpoint.pt" ] && resume="--resume"
   "$bin" train-policy --data "$scenes" --init "$init" --out "$out" --steps 600 --batch 16 \
     --height 240 --width 320 --lr 1e-4 --lr-min 1e-5 --log-every 20 --ckpt-every 50 \
-    --seed 0 --threads 1 --workers 1 --quiet --bn frozen --warmup-cells "$@" $resume \
+    --seed 0 --threads 1 --workers 1 --quiet --bn frozen --warmup-cells \
+    --desc-cache "$work/desc_cache" "$@" $resume \
     > "$out.log" 2>&1
 }
 train c_ent4 --credit set-loo --set-samples 4 --entropy-scale 4 &
