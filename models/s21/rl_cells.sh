@@ -13,9 +13,10 @@
 #      500) with `cells` and the shipped file beside them.
 #   WORK=/work/s21/cells VAL640=/work/s21/nms/scenes/val640 nohup models/s21/rl_cells.sh > rl.log 2>&1 &
 # Rerun after a kill: every run resumes from its checkpoint. Cost measured in session 21 on
-# 2 cores shared with a test suite: c_ent4 10 s a step before the descriptor cache
-# (--desc-cache, shared by both arms; about 1.2 MB a frame, up to 7200 frames) fills,
-# c_no_rl 2 s; the cells arm 0.7-1.5 s. So run it in the background early in a session.
+# 2 cores shared with a test suite, before --desc-cache was added here: c_ent4 10 s a step,
+# c_no_rl 2 s, the cells arm 0.7-1.5 s. The cache (shared by both arms, about 1.2 MB a frame,
+# up to 7200 frames) should cut the RL arm's descriptor forwards once it fills; untimed. So
+# run it in the background early in a session.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${WORK:-/work/s21/cells}"
