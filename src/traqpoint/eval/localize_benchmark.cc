@@ -54,23 +54,23 @@ bool LocalizeBenchmarkOptions::Check() const {
 Json LocalizeBenchmarkOptions::ToJson() const {
   auto abs = [](const fs::path& p) { return p.empty() ? "" : fs::absolute(p).string(); };
   Json j{{"benchmark", "localize"},
-              {"layout", layout},
-              {"images", abs(images)},
-              {"poses", abs(poses)},
-              {"calib", abs(calib)},
-              {"frames", abs(frames)},
-              {"tum_root", abs(tum_root)},
-              {"intrinsics", {fx, fy, cx, cy}},
-              {"query_every", query_every},
-              {"max_frames", max_frames},
-              {"db_window", db_window},
-              {"matcher", matcher},
-              {"min_probability", DefaultMinProbability()},
-              {"max_keypoints", max_keypoints},
-              {"score_threshold", score_threshold},
-              {"pnp_threshold_px", pnp_threshold_px},
-              {"min_inliers", min_inliers},
-              {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
+         {"layout", layout},
+         {"images", abs(images)},
+         {"poses", abs(poses)},
+         {"calib", abs(calib)},
+         {"frames", abs(frames)},
+         {"tum_root", abs(tum_root)},
+         {"intrinsics", {fx, fy, cx, cy}},
+         {"query_every", query_every},
+         {"max_frames", max_frames},
+         {"db_window", db_window},
+         {"matcher", matcher},
+         {"min_probability", DefaultMinProbability()},
+         {"max_keypoints", max_keypoints},
+         {"score_threshold", score_threshold},
+         {"pnp_threshold_px", pnp_threshold_px},
+         {"min_inliers", min_inliers},
+         {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
   if (nms_radius != LocalizeBenchmarkOptions().nms_radius) j["nms_radius"] = nms_radius;
   return j;
 }

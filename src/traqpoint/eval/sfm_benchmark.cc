@@ -43,19 +43,19 @@ bool SfmBenchmarkOptions::Check() const {
 
 Json SfmBenchmarkOptions::ToJson() const {
   Json j{{"benchmark", "sfm"},
-              {"images", fs::absolute(images).string()},
-              {"pairs", pairs.empty() ? "" : fs::absolute(pairs).string()},
-              {"max_images", max_images},
-              {"matcher", matcher},
-              {"min_probability", DefaultMinProbability()},
-              {"max_keypoints", max_keypoints},
-              {"score_threshold", score_threshold},
-              {"resize", resize},
-              {"min_matches", min_matches},
-              {"camera", {camera.fx, camera.fy, camera.cx, camera.cy}},
-              {"colmap_max_num_trials", colmap.max_num_trials},
-              {"colmap_min_inlier_ratio", colmap.min_inlier_ratio},
-              {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
+         {"images", fs::absolute(images).string()},
+         {"pairs", pairs.empty() ? "" : fs::absolute(pairs).string()},
+         {"max_images", max_images},
+         {"matcher", matcher},
+         {"min_probability", DefaultMinProbability()},
+         {"max_keypoints", max_keypoints},
+         {"score_threshold", score_threshold},
+         {"resize", resize},
+         {"min_matches", min_matches},
+         {"camera", {camera.fx, camera.fy, camera.cx, camera.cy}},
+         {"colmap_max_num_trials", colmap.max_num_trials},
+         {"colmap_min_inlier_ratio", colmap.min_inlier_ratio},
+         {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
   if (nms_radius != SfmBenchmarkOptions().nms_radius) j["nms_radius"] = nms_radius;
   return j;
 }

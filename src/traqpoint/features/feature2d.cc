@@ -52,7 +52,8 @@ void TraqPointFeature2D::detectAndCompute(cv::InputArray image_in, cv::InputArra
       const int yi = std::clamp(int(std::lround(y)), 0, mask.rows - 1);
       if (mask.at<uchar>(yi, xi) == 0) continue;
     }
-    keypoints.emplace_back(cv::Point2f(x, y), keypoint_size_, -1.0f, f.scores.at<float>(i, 0), 0, -1);
+    keypoints.emplace_back(cv::Point2f(x, y), keypoint_size_, -1.0f, f.scores.at<float>(i, 0), 0,
+                           -1);
     kept.push_back(i);
   }
   if (!descriptors.needed()) return;

@@ -23,8 +23,9 @@ class TraqPointFeature2D : public cv::Feature2D {
   ~TraqPointFeature2D() override;
 
   // Keypoints: pt (pixels, OpenCV convention), response = detection score, size 2r+1 (the
-  // NMS window, r = options.nms_radius: 5 by default), angle -1, octave 0. A mask drops keypoints where it is 0. With
-  // useProvidedKeypoints the descriptors are sampled at the given keypoints.
+  // NMS window, r = options.nms_radius: 5 by default), angle -1, octave 0. A mask drops
+  // keypoints where it is 0. With useProvidedKeypoints the descriptors are sampled at the
+  // given keypoints.
   void detectAndCompute(cv::InputArray image, cv::InputArray mask,
                         std::vector<cv::KeyPoint>& keypoints, cv::OutputArray descriptors,
                         bool useProvidedKeypoints = false) override;
