@@ -52,8 +52,7 @@ TRAQPOINT_COMMAND(
       AddRefineOptions(app, &a->refine);
       return [a]() {
         a->refine.Check();
-        a->extractor.subpixel = a->refine.subpixel;
-        a->extractor.nms_radius = a->refine.nms_radius;
+        a->refine.CopyDetectionOptionsTo(&a->extractor);
         if (!a->pairs.empty()) {
           if (!a->images.empty()) THROW_USER_ERROR("give either two images or --pairs, not both");
           if (a->refine.radius > 0)

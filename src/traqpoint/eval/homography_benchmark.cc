@@ -139,8 +139,7 @@ Json RunHomographyBenchmark(const HomographyBenchmarkOptions& options) {
     if (!LoadCachedResults(options.out, name, method_config, &items)) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
-      eo.subpixel = options.refine.subpixel;
-      eo.nms_radius = options.refine.nms_radius;
+      options.refine.CopyDetectionOptionsTo(&eo);
       Method method = CreateMethod(spec, eo, options.matcher);
       items = Json::array();
       ProgressBar bar("homography " + name, int64_t(pairs.size()), "pairs");

@@ -196,8 +196,7 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
     if (!LoadCachedResults(options.out, name, method_config, &items)) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
-      eo.subpixel = options.refine.subpixel;
-      eo.nms_radius = options.refine.nms_radius;
+      options.refine.CopyDetectionOptionsTo(&eo);
       eo.score_threshold = config["score_threshold"].get<float>();
       Method method = CreateMethod(spec, eo, options.matcher);
       items = Json::array();

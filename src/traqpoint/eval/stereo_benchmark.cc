@@ -97,8 +97,7 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
     const std::string name = MethodName(spec);
     ExtractorOptions eo;
     eo.max_keypoints = options.max_keypoints;
-    eo.subpixel = options.refine.subpixel;
-    eo.nms_radius = options.refine.nms_radius;
+    options.refine.CopyDetectionOptionsTo(&eo);
     Method method = CreateMethod(spec, eo, options.matcher);
     const Features f0 = method.extractor->Extract(left);
     Features f1 = method.extractor->Extract(right);

@@ -239,8 +239,7 @@ Json RunVoBenchmark(const VoBenchmarkOptions& options) {
     if (!LoadCachedResults(options.out, name, method_config, &res)) {
       ExtractorOptions eo;
       eo.max_keypoints = options.max_keypoints;
-      eo.subpixel = options.refine.subpixel;
-      eo.nms_radius = options.refine.nms_radius;
+      options.refine.CopyDetectionOptionsTo(&eo);
       eo.score_threshold = options.score_threshold;
       Method method = CreateMethod(spec, eo, options.matcher);
       Tracker tracker(options.tracker);

@@ -176,8 +176,7 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
     eo.model = method;
     eo.max_keypoints = options.max_keypoints;
     eo.score_threshold = options.score_threshold;
-    eo.subpixel = options.refine.subpixel;
-    eo.nms_radius = options.refine.nms_radius;
+    options.refine.CopyDetectionOptionsTo(&eo);
     const auto extractor = CreateExtractor(eo);
     MatcherOptions mo;
     mo.method = extractor->default_matcher();

@@ -24,6 +24,11 @@ bool RefineOptions::Check() const {
   return true;
 }
 
+void RefineOptions::CopyDetectionOptionsTo(ExtractorOptions* extractor) const {
+  extractor->subpixel = subpixel;
+  extractor->nms_radius = nms_radius;
+}
+
 namespace {
 
 // Offset in (-0.5, 0.5) steps of the vertex of the parabola through (-1, a), (0, b), (1, c),

@@ -9,6 +9,8 @@
 
 namespace traqpoint {
 
+struct ExtractorOptions;
+
 struct RefineOptions {
   float radius = 0.0f;  // px around the matched keypoint of image 1; 0 = off
   float step = 1.0f;    // px between candidate points (a square grid of them)
@@ -18,6 +20,8 @@ struct RefineOptions {
   std::string subpixel = "softargmax";
   int nms_radius = 2;   // likewise copied into ExtractorOptions::nms_radius
   bool Check() const;   // throws naming the bad option
+  // Copies the two detection options (subpixel, nms_radius) into the extractor's options.
+  void CopyDetectionOptionsTo(ExtractorOptions* extractor) const;
 };
 
 // Descriptors [K,D] CV_32F (L2-normalised rows) of image 1 at points [K,2] CV_32F, pixels of
