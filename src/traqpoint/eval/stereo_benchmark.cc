@@ -54,6 +54,44 @@ std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& di
   return errors;
 }
 
+std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp1,
+                                           const cv::Mat& disparity) {
+  THROW_CHECK_EQ(disparity.type(), CV_32F, "disparity must be CV_32F");
+  THROW_CHECK(kp0.empty() || (kp0.type() == CV_32F && kp0.cols == 2), "kp0 must be [N,2] CV_32F");
+  THROW_CHECK(kp1.empty() || (kp1.type() == CV_32F && kp1.cols == 2), "kp1 must be [M,2] CV_32F");
+  // Buckets of the search radius: the 3x3 buckets around a point hold every keypoint within
+  // the radius of it.
+  const double cell = kPartnerSearchRadius;
+  const int gw = int(disparity.cols / cell) + 3, gh = int(disparity.rows / cell) + 3;
+  const auto bucket = [&](double x, double y) {
+    const int bx = std::clamp(int(std::floor(x / cell)) + 1, 0, gw - 1);
+    const int by = std::clamp(int(std::floor(y / cell)) + 1, 0, gh - 1);
+    return std::pair<int, int>(bx, by);
+  };
+  std::vector<std::vector<int>> grid(size_t(gw) * gh);
+  for (int j = 0; j < kp1.rows; ++j) {
+    const auto [bx, by] = bucket(kp1.at<float>(j, 0), kp1.at<float>(j, 1));
+    grid[size_t(by) * gw + bx].push_back(j);
+  }
+  std::vector<double> out(size_t(kp0.rows), NAN);
+  for (int i = 0; i < kp0.rows; ++i) {
+    const double xl = kp0.at<float>(i, 0), yl = kp0.at<float>(i, 1);
+    const int x = int(std::lround(xl)), y = int(std::lround(yl));
+    if (x < 0 || y < 0 || x >= disparity.cols || y >= disparity.rows) continue;
+    const float d = disparity.at<float>(y, x);
+    if (!(d > 0) || !std::isfinite(d)) continue;
+    const double tx = xl - d, ty = yl;
+    const auto [bx, by] = bucket(tx, ty);
+    double best = INFINITY;
+    for (int gy = std::max(by - 1, 0); gy <= std::min(by + 1, gh - 1); ++gy)
+      for (int gx = std::max(bx - 1, 0); gx <= std::min(bx + 1, gw - 1); ++gx)
+        for (int j : grid[size_t(gy) * gw + gx])
+          best = std::min(best, std::hypot(kp1.at<float>(j, 0) - tx, kp1.at<float>(j, 1) - ty));
+    out[i] = best <= kPartnerSearchRadius ? best : INFINITY;
+  }
+  return out;
+}
+
 namespace {
 
 cv::Mat ReadColour(const fs::path& p, const char* flag) {
@@ -104,9 +142,12 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
     const Matches m = MatchAndRefine(method, f0, f1, right, options.refine);
     const MatchedPoints mp = GatherMatches(f0, f1, m);
     const std::vector<double> errors = StereoMatchErrors(mp, disparity);
+    // After refinement: f1 holds the moved points, the positions the errors are taken at.
+    const std::vector<double> partner = StereoPartnerDistances(f0.keypoints, f1.keypoints,
+                                                               disparity);
     std::vector<bool> correct(size_t(f0.size()), false);
     MetricRow row;
-    int judged = 0, within[3] = {0, 0, 0};
+    int judged = 0, within[3] = {0, 0, 0}, near_misses = 0, near_misses_no_partner = 0;
     double sum = 0;
     const double thr[3] = {1, 3, 5};
     size_t k = 0;
@@ -118,7 +159,21 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
       sum += std::min(e, 100.0);
       for (int t = 0; t < 3; ++t) within[t] += e < thr[t];
       correct[i] = e < 3.0;
+      if (e >= 1.0 && e < 3.0) {
+        ++near_misses;
+        near_misses_no_partner += !(partner[i] < 1.0);
+      }
     }
+    int with_disparity = 0, repeated[2] = {0, 0};
+    for (double p : partner) {
+      if (std::isnan(p)) continue;
+      ++with_disparity;
+      repeated[0] += p < 1.0;
+      repeated[1] += p < 3.0;
+    }
+    row["repeat@1px"] = with_disparity ? 100.0 * repeated[0] / with_disparity : NAN;
+    row["repeat@3px"] = with_disparity ? 100.0 * repeated[1] / with_disparity : NAN;
+    row["near_miss_no_partner"] = near_misses ? 100.0 * near_misses_no_partner / near_misses : NAN;
     for (int t = 0; t < 3; ++t)
       row["prec@" + std::to_string(int(thr[t])) + "px"] = judged ? 100.0 * within[t] / judged : NAN;
     row["correct@3px"] = within[1];
@@ -134,7 +189,8 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
   }
   return WriteSummary(options.out, "Stereo match precision", rows,
                       {"prec@1px", "prec@3px", "prec@5px", "correct@3px", "mean_error",
-                       "num_keypoints", "num_matches", "judged"});
+                       "num_keypoints", "num_matches", "judged", "repeat@1px", "repeat@3px",
+                       "near_miss_no_partner"});
 }
 
 }  // namespace traqpoint

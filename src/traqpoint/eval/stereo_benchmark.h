@@ -28,11 +28,22 @@ struct StereoBenchmarkOptions {
 // without a disparity are not judged. Metrics per method: prec@1px, prec@3px, prec@5px (% of
 // the judged matches within the threshold), correct@3px (their count), mean_error (px, each
 // error capped at 100), num_keypoints, num_matches, judged (% of matches with a disparity).
+// Two more split a match's error between detector and matcher: repeat@1px / repeat@3px (% of
+// the left keypoints with a disparity that have a right keypoint within 1 / 3 px of their
+// true position) and near_miss_no_partner (% of the judged matches off by 1-3 px for which
+// no right keypoint lay within 1 px of the truth: the detector's miss, not the matcher's).
 // Writes out/<method>.png, the matches coloured by the 3 px threshold.
 Json RunStereoBenchmark(const StereoBenchmarkOptions& options);
 
 // Error of each match against the disparity map (CV_32F, pixels; NaN where unknown or the
 // left keypoint is outside the map), in the order of mp.
 std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& disparity);
+
+// For each left keypoint (kp0 [N,2] CV_32F), the distance from its true right position
+// (x - d, y) to the nearest right keypoint (kp1 [M,2]): NaN without a disparity (as
+// StereoMatchErrors), +infinity when no right keypoint is within kPartnerSearchRadius.
+constexpr double kPartnerSearchRadius = 5.0;
+std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp1,
+                                           const cv::Mat& disparity);
 
 }  // namespace traqpoint

@@ -28,6 +28,26 @@ TEST(StereoBenchmark, ErrorsAgainstTheDisparityOfTheLeftPixel) {
   EXPECT_TRUE(std::isnan(e[3]));  // outside the map
 }
 
+TEST(StereoBenchmark, PartnerDistanceIsToTheNearestRightKeypointOfTheTruePosition) {
+  cv::Mat disparity(20, 40, CV_32F, cv::Scalar(10.0f));
+  disparity.at<float>(3, 30) = 0;  // unknown
+  const cv::Mat kp0 = (cv::Mat_<float>(4, 2) << 20, 5,  // truth (10, 5)
+                       30, 3,                            // no disparity
+                       35, 15,                           // truth (25, 15): nothing near
+                       12.4, 8);                         // truth (2.4, 8)
+  const cv::Mat kp1 = (cv::Mat_<float>(4, 2) << 11.5, 5, 10, 7.5, 2, 8, 25, 9.5);
+  const auto d = StereoPartnerDistances(kp0, kp1, disparity);
+  ASSERT_EQ(d.size(), 4u);
+  EXPECT_NEAR(d[0], 1.5, 1e-6);  // (11.5, 5), not (10, 7.5) at 2.5
+  EXPECT_TRUE(std::isnan(d[1]));
+  EXPECT_TRUE(std::isinf(d[2])) << d[2];  // (25, 9.5) is 5.5 px away: beyond the search
+  EXPECT_NEAR(d[3], 0.4, 1e-6);
+  // A keypoint in the next bucket is still found (4.9 px away, across a bucket border).
+  const cv::Mat far = (cv::Mat_<float>(1, 2) << 10, 0.1f);
+  EXPECT_NEAR(StereoPartnerDistances(kp0.row(0), far, disparity)[0], 4.9, 1e-5);
+  EXPECT_TRUE(StereoPartnerDistances(kp0, cv::Mat(), disparity)[0] > 1e9);
+}
+
 // The right image sees the left one shifted left by d = 12 px: x_r = x_l - 12.
 TEST(StereoBenchmark, ShiftedPairIsMatchedWithinThreePixelsAndAWrongMapIsNot) {
   const fs::path dir = fs::temp_directory_path() / "traqpoint_stereo_test";
@@ -54,9 +74,14 @@ TEST(StereoBenchmark, ShiftedPairIsMatchedWithinThreePixelsAndAWrongMapIsNot) {
   EXPECT_GT(good["prec@3px"].get<double>(), 90);
   EXPECT_GT(good["judged"].get<double>(), 90);
   EXPECT_TRUE(fs::exists(dir / "gt" / "sift.png"));
+  // SIFT finds its keypoints again on a shifted copy; the few near misses had no partner.
+  EXPECT_GT(good["repeat@1px"].get<double>(), 60);
+  EXPECT_GE(good["repeat@3px"].get<double>(), good["repeat@1px"].get<double>());
   o.disparity = dir / "wrong.png";
   o.out = dir / "wrong";
-  EXPECT_LT(RunStereoBenchmark(o)["sift"]["prec@3px"].get<double>(), 10);
+  const Json bad = RunStereoBenchmark(o)["sift"];
+  EXPECT_LT(bad["prec@3px"].get<double>(), 10);
+  EXPECT_LT(bad["repeat@3px"].get<double>(), good["repeat@3px"].get<double>() / 2);
   // Half the size: disparities halve with the image.
   o.disparity = dir / "gt.png";
   o.resize = 160;
