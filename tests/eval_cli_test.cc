@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "cli_runner.h"
@@ -153,6 +154,43 @@ TEST(EvalPose, NmsRadiusIsRecordedAndThinsOnlyTraqPointKeypoints) {
   EXPECT_LT(s4["full"]["num_keypoints"].get<double>(),
             0.75 * s2["full"]["num_keypoints"].get<double>());
   EXPECT_EQ(s4["sift"]["num_keypoints"].get<double>(), s2["sift"]["num_keypoints"].get<double>());
+}
+
+// A frame of the generated scene and a copy shifted left by 8 px (two descriptor cells) with a
+// constant disparity map: the oracle rows exist for the TraqPoint model only, and a right
+// keypoint at the true position of each left one is matched at least as often within 1 px as
+// the model's own keypoints are.
+TEST(EvalStereo, OracleRowsForDenseMethodsOnly) {
+  const fs::path dir = Work() / "stereo";
+  fs::create_directories(dir);
+  fs::path frame;
+  for (const auto& e : fs::recursive_directory_iterator(Work() / "scenes"))
+    if (e.path().parent_path().filename() == "images" &&
+        (frame.empty() || e.path() < frame))
+      frame = e.path();
+  ASSERT_FALSE(frame.empty());
+  const cv::Mat left = cv::imread(frame.string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(left.empty()) << frame;
+  cv::Mat right = cv::Mat::zeros(left.size(), left.type());
+  left.colRange(8, left.cols).copyTo(right.colRange(0, left.cols - 8));
+  cv::Mat disparity(left.size(), CV_8U, cv::Scalar(8));
+  disparity.colRange(0, 8).setTo(0);
+  cv::imwrite((dir / "l.png").string(), left);
+  cv::imwrite((dir / "r.png").string(), right);
+  cv::imwrite((dir / "d.png").string(), disparity);
+  const auto r = RunCli("eval stereo --left " + (dir / "l.png").string() + " --right " +
+                        (dir / "r.png").string() + " --disparity " + (dir / "d.png").string() +
+                        " --methods sift,full=" + (Work() / "full" / "model.tqp").string() +
+                        " --out " + (dir / "out").string() + " --threads 1 --quiet");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const Json s = ReadJsonFile(dir / "out" / "summary.json");
+  EXPECT_TRUE(s["sift"]["oracle_prec@1px"].is_null()) << s["sift"].dump();
+  const Json& full = s["full"];
+  ASSERT_TRUE(full["oracle_prec@1px"].is_number()) << full.dump();
+  EXPECT_GT(full["oracle_matches"].get<double>(), 0);
+  EXPECT_GE(full["oracle_prec@1px"].get<double>(), full["prec@1px"].get<double>()) << full.dump();
+  EXPECT_GE(full["oracle_prec@3px"].get<double>(), full["oracle_prec@1px"].get<double>());
+  EXPECT_GE(full["repeat@3px"].get<double>(), full["repeat@1px"].get<double>());
 }
 
 // COLMAP's worker threads seed their random generators from the clock, so `eval sfm` runs

@@ -92,7 +92,54 @@ std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp
   return out;
 }
 
+cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity,
+                            std::vector<int>* index) {
+  THROW_CHECK_EQ(disparity.type(), CV_32F, "disparity must be CV_32F");
+  cv::Mat out(0, 2, CV_32F);
+  if (index) index->clear();
+  for (int i = 0; i < kp0.rows; ++i) {
+    const float xl = kp0.at<float>(i, 0), yl = kp0.at<float>(i, 1);
+    const int x = int(std::lround(xl)), y = int(std::lround(yl));
+    if (x < 0 || y < 0 || x >= disparity.cols || y >= disparity.rows) continue;
+    const float d = disparity.at<float>(y, x);
+    if (!(d > 0) || !std::isfinite(d) || xl - d < 0) continue;
+    const cv::Mat row = (cv::Mat_<float>(1, 2) << xl - d, yl);
+    out.push_back(row);
+    if (index) index->push_back(i);
+  }
+  return out;
+}
+
 namespace {
+
+// Precision at 1 and 3 px and the number of matches when the right image also has a keypoint
+// at the true position of every left keypoint with a disparity (see the header).
+void AddOracleMetrics(Method& method, const Features& f0, const Features& f1,
+                      const cv::Mat& right, const cv::Mat& disparity, MetricRow* row) {
+  (*row)["oracle_prec@1px"] = NAN;
+  (*row)["oracle_prec@3px"] = NAN;
+  (*row)["oracle_matches"] = NAN;
+  if (!method.extractor->dense() || f0.size() == 0) return;
+  const cv::Mat truth = StereoTruePositions(f0.keypoints, disparity);
+  if (truth.empty()) return;
+  Features g1;
+  cv::vconcat(truth, f1.keypoints, g1.keypoints);
+  g1.descriptors = method.extractor->DescribeAt(right, g1.keypoints);
+  g1.scores = cv::Mat::ones(g1.keypoints.rows, 1, CV_32F);
+  g1.image_size = f1.image_size;
+  const Matches m = MatchDescriptors(f0.descriptors, g1.descriptors, method.matcher);
+  const std::vector<double> errors = StereoMatchErrors(GatherMatches(f0, g1, m), disparity);
+  int judged = 0, within1 = 0, within3 = 0;
+  for (double e : errors) {
+    if (!std::isfinite(e)) continue;
+    ++judged;
+    within1 += e < 1.0;
+    within3 += e < 3.0;
+  }
+  (*row)["oracle_prec@1px"] = judged ? 100.0 * within1 / judged : NAN;
+  (*row)["oracle_prec@3px"] = judged ? 100.0 * within3 / judged : NAN;
+  (*row)["oracle_matches"] = double(errors.size());
+}
 
 cv::Mat ReadColour(const fs::path& p, const char* flag) {
   cv::Mat im = cv::imread(p.string(), cv::IMREAD_COLOR);
@@ -174,6 +221,7 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
     row["repeat@1px"] = with_disparity ? 100.0 * repeated[0] / with_disparity : NAN;
     row["repeat@3px"] = with_disparity ? 100.0 * repeated[1] / with_disparity : NAN;
     row["near_miss_no_partner"] = near_misses ? 100.0 * near_misses_no_partner / near_misses : NAN;
+    AddOracleMetrics(method, f0, f1, right, disparity, &row);
     for (int t = 0; t < 3; ++t)
       row["prec@" + std::to_string(int(thr[t])) + "px"] = judged ? 100.0 * within[t] / judged : NAN;
     row["correct@3px"] = within[1];
@@ -190,7 +238,8 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
   return WriteSummary(options.out, "Stereo match precision", rows,
                       {"prec@1px", "prec@3px", "prec@5px", "correct@3px", "mean_error",
                        "num_keypoints", "num_matches", "judged", "repeat@1px", "repeat@3px",
-                       "near_miss_no_partner"});
+                       "near_miss_no_partner", "oracle_prec@1px", "oracle_prec@3px",
+                       "oracle_matches"});
 }
 
 }  // namespace traqpoint

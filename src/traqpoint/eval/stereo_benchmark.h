@@ -32,6 +32,11 @@ struct StereoBenchmarkOptions {
 // the left keypoints with a disparity that have a right keypoint within 1 / 3 px of their
 // true position) and near_miss_no_partner (% of the judged matches off by 1-3 px for which
 // no right keypoint lay within 1 px of the truth: the detector's miss, not the matcher's).
+// For dense methods (TraqPoint models), oracle_prec@1px / oracle_prec@3px / oracle_matches
+// repeat the matching with a right keypoint added at the true position of every left keypoint
+// with a disparity (described on the right image's dense map; the method's own right
+// keypoints stay as distractors): what descriptor and matcher give if the detector repeated
+// every point. NaN for the baselines.
 // Writes out/<method>.png, the matches coloured by the 3 px threshold.
 Json RunStereoBenchmark(const StereoBenchmarkOptions& options);
 
@@ -45,5 +50,11 @@ std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& di
 constexpr double kPartnerSearchRadius = 5.0;
 std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp1,
                                            const cv::Mat& disparity);
+
+// The true right positions (x - d, y) [K,2] CV_32F of the left keypoints kp0 [N,2] that have
+// a disparity and land right of the right image's left border; `index` (optional) receives
+// the left keypoint of each row.
+cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity,
+                            std::vector<int>* index = nullptr);
 
 }  // namespace traqpoint
