@@ -92,11 +92,9 @@ std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp
   return out;
 }
 
-cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity,
-                            std::vector<int>* index) {
+cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity) {
   THROW_CHECK_EQ(disparity.type(), CV_32F, "disparity must be CV_32F");
   cv::Mat out(0, 2, CV_32F);
-  if (index) index->clear();
   for (int i = 0; i < kp0.rows; ++i) {
     const float xl = kp0.at<float>(i, 0), yl = kp0.at<float>(i, 1);
     const int x = int(std::lround(xl)), y = int(std::lround(yl));
@@ -105,7 +103,6 @@ cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity,
     if (!(d > 0) || !std::isfinite(d) || xl - d < 0) continue;
     const cv::Mat row = (cv::Mat_<float>(1, 2) << xl - d, yl);
     out.push_back(row);
-    if (index) index->push_back(i);
   }
   return out;
 }

@@ -52,9 +52,7 @@ std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp
                                            const cv::Mat& disparity);
 
 // The true right positions (x - d, y) [K,2] CV_32F of the left keypoints kp0 [N,2] that have
-// a disparity and land right of the right image's left border; `index` (optional) receives
-// the left keypoint of each row.
-cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity,
-                            std::vector<int>* index = nullptr);
+// a disparity and land right of the right image's left border, in the order of kp0.
+cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity);
 
 }  // namespace traqpoint

@@ -28,7 +28,7 @@ TEST(StereoBenchmark, ErrorsAgainstTheDisparityOfTheLeftPixel) {
   EXPECT_TRUE(std::isnan(e[3]));  // outside the map
 }
 
-TEST(StereoBenchmark, PartnerDistanceIsToTheNearestRightKeypointOfTheTruePosition) {
+TEST(StereoBenchmark, PartnerDistanceAndTruePositionsByHand) {
   cv::Mat disparity(20, 40, CV_32F, cv::Scalar(10.0f));
   disparity.at<float>(3, 30) = 0;  // unknown
   const cv::Mat kp0 = (cv::Mat_<float>(4, 2) << 20, 5,  // truth (10, 5)
@@ -46,6 +46,15 @@ TEST(StereoBenchmark, PartnerDistanceIsToTheNearestRightKeypointOfTheTruePositio
   const cv::Mat far = (cv::Mat_<float>(1, 2) << 10, 0.1f);
   EXPECT_NEAR(StereoPartnerDistances(kp0.row(0), far, disparity)[0], 4.9, 1e-5);
   EXPECT_TRUE(StereoPartnerDistances(kp0, cv::Mat(), disparity)[0] > 1e9);
+  // The true positions of the left keypoints with a disparity, in their order.
+  const cv::Mat truth = StereoTruePositions(kp0, disparity);
+  ASSERT_EQ(truth.rows, 3);
+  EXPECT_FLOAT_EQ(truth.at<float>(0, 0), 10);
+  EXPECT_FLOAT_EQ(truth.at<float>(1, 0), 25);
+  EXPECT_FLOAT_EQ(truth.at<float>(1, 1), 15);
+  EXPECT_NEAR(truth.at<float>(2, 0), 2.4, 1e-5);
+  const cv::Mat off = (cv::Mat_<float>(1, 2) << 8, 5);  // 8 - 10 < 0: leaves the right image
+  EXPECT_EQ(StereoTruePositions(off, disparity).rows, 0);
 }
 
 // The right image sees the left one shifted left by d = 12 px: x_r = x_l - 12.
