@@ -4,7 +4,8 @@
     models/s22/table.py WORK NAME [NAME ...]
 
 Reads WORK/val_eval/stage1/{scenes,slambook2,aloe,demo_NAME}/summary.json and
-WORK/ablation/summary.json: one column per NAME, then SIFT and ORB (from the same commands)."""
+WORK/ablation/summary.json: one column per NAME, then SIFT and ORB (from WORK's commands).
+A NAME written OTHER_WORK:NAME is read from another validate.sh folder."""
 import json
 import pathlib
 import sys
@@ -14,49 +15,55 @@ def load(p):
     return json.loads(p.read_text()) if p.exists() else {}
 
 
+class Column:
+    def __init__(self, work, name, demo_name):
+        st = work / "val_eval" / "stage1"
+        self.name = name
+        self.sums = {k: load(st / k / "summary.json").get(name, {})
+                     for k in ("scenes", "slambook2", "aloe")}
+        self.sums["ablation"] = load(work / "ablation" / "summary.json").get(name, {})
+        # The demo folder of a model holds SIFT's row too; SIFT's column reads the first one.
+        self.demo = load(st / f"demo_{demo_name}" / "summary.json").get("results", [])
+
+    def get(self, part, keys, f="{:.1f}"):
+        row = self.sums[part]
+        if not row:
+            return "-"
+        return " / ".join("-" if row.get(k) is None else f.format(row[k]) for k in keys)
+
+    def demo_pair(self, pair):
+        if self.name == "orb":
+            return "-"
+        for r in self.demo:
+            if r["pair"].lower().startswith(pair) and (r["method"] == "sift") == (self.name == "sift"):
+                return f"{r['inlier_ratio']:.3f} / {r['mean_error_px']:.2f}"
+        return "-"
+
+
 def main():
     work = pathlib.Path(sys.argv[1])
-    names = sys.argv[2:]
-    st = work / "val_eval" / "stage1"
-    sc, sl, al = (load(st / k / "summary.json") for k in ("scenes", "slambook2", "aloe"))
-    abl = load(work / "ablation" / "summary.json")
-    # Summaries key TraqPoint models by their label; the baselines by their method name.
-    cols = names + ["sift", "orb"]
+    specs = [(pathlib.Path(a.rsplit(":", 1)[0]), a.rsplit(":", 1)[1]) if ":" in a else (work, a)
+             for a in sys.argv[2:]]
+    cols = [Column(w, n, n) for w, n in specs]
+    cols += [Column(work, b, specs[0][1]) for b in ("sift", "orb")]
     rows = [
-        ("gen. pairs AUC@5 / @10 / @20", lambda c: fmt3(sc, c, ("auc@5", "auc@10", "auc@20"))),
+        ("gen. pairs AUC@5 / @10 / @20", lambda c: c.get("scenes", ("auc@5", "auc@10", "auc@20"))),
         ("gen. pairs rep@3 / match prec@3 (%)",
-         lambda c: fmt3(sc, c, ("repeatability", "match_precision"))),
-        ("slambook2 AUC@10", lambda c: fmt3(sl, c, ("auc@10",))),
-        ("aloe prec@1 / @3 (%)", lambda c: fmt3(al, c, ("prec@1px", "prec@3px"))),
-        ("aloe repeat@1 / @3 (%)", lambda c: fmt3(al, c, ("repeat@1px", "repeat@3px"))),
-        ("aloe 1-3 px misses with no partner (%)", lambda c: fmt3(al, c, ("near_miss_no_partner",))),
-        ("val640 AKTL / ATE (m)", lambda c: fmt3(abl, c, ("aktl", "ate"), "{:.2f}")),
+         lambda c: c.get("scenes", ("repeatability", "match_precision"))),
+        ("slambook2 AUC@10", lambda c: c.get("slambook2", ("auc@10",))),
+        ("aloe prec@1 / @3 (%)", lambda c: c.get("aloe", ("prec@1px", "prec@3px"))),
+        ("aloe repeat@1 / @3 (%)", lambda c: c.get("aloe", ("repeat@1px", "repeat@3px"))),
+        ("aloe 1-3 px misses with no partner (%)", lambda c: c.get("aloe", ("near_miss_no_partner",))),
+        ("aloe oracle prec@1 / @3 (%)", lambda c: c.get("aloe", ("oracle_prec@1px", "oracle_prec@3px"))),
+        ("val640 AKTL / ATE (m)", lambda c: c.get("ablation", ("aktl", "ate"), "{:.2f}")),
+        ("demo bridge: inlier ratio / mean error (px)", lambda c: c.demo_pair("bridge")),
+        ("demo dragonfly: inlier ratio / mean error (px)", lambda c: c.demo_pair("dragonfly")),
     ]
-    for pair in ("bridge", "dragonfly"):
-        rows.append((f"demo {pair}: inlier ratio / mean error (px)",
-                     lambda c, pair=pair: demo(st, names, c, pair)))
-    print("| validation | " + " | ".join("SIFT" if c == "sift" else "ORB" if c == "orb" else c
-                                       for c in cols) + " |")
+    label = {"sift": "SIFT", "orb": "ORB"}
+    print("| validation | " + " | ".join(label.get(c.name, c.name) for c in cols) + " |")
     print("|---|" + "---|" * len(cols))
-    for label, get in rows:
-        print(f"| {label} | " + " | ".join(get(c) for c in cols) + " |")
-
-
-def fmt3(summary, col, keys, f="{:.1f}"):
-    row = summary.get(col)
-    if not row:
-        return "-"
-    return " / ".join("-" if row.get(k) is None else f.format(row[k]) for k in keys)
-
-
-def demo(st, names, col, pair):
-    if col == "orb":
-        return "-"
-    d = load(st / f"demo_{names[0] if col == 'sift' else col}" / "summary.json")
-    for r in d.get("results", []):
-        if r["pair"].lower().startswith(pair) and (r["method"] == "sift") == (col == "sift"):
-            return f"{r['inlier_ratio']:.3f} / {r['mean_error_px']:.2f}"
-    return "-"
+    for text, get in rows:
+        print(f"| {text} | " + " | ".join(get(c) for c in cols) + " |")
 
 
 if __name__ == "__main__":
