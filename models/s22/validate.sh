@@ -6,8 +6,8 @@
 #   WORK=/work/s22/val SHARED=/work/shared/data models/s22/validate.sh NAME=MODEL ...
 # e.g. shipped=models/traqpoint-s.tqp ctrl=/work/s21/deep/runs/ctrl/model.tqp
 #      hom50=/work/s22/hom/runs/hom50/model.tqp c_ent4=/work/s21/cells/runs/c_ent4/model.tqp
-# Each model becomes a run folder of `eval ablation` (WORK/runs/NAME) with the config.json
-# beside its file, or session 19's q_sig2 config for a file without one (stage-1 files keep
+# Each model becomes a run folder of `eval ablation` (WORK/runs/NAME) with the train-policy
+# config.json beside its file, or else session 19's q_sig2 config (a stage-1 run's files keep
 # that run's detector). VAL640: an existing copy of the val640 scenes (make-scenes seed 500),
 # linked instead of made again. Then: models/s22/table.py WORK NAME ...
 set -euo pipefail
@@ -24,7 +24,7 @@ for spec in "$@"; do
   run="$work/runs/$name"
   mkdir -p "$run"
   config="$(dirname "$model")/config.json"
-  [ -f "$config" ] || config="$root/models/s19/runs/q_sig2/config.json"
+  grep -q '"seq_len"' "$config" 2>/dev/null || config="$root/models/s19/runs/q_sig2/config.json"
   cp "$config" "$run/config.json"
   ln -sf "$model" "$run/model.tqp"
   runs+=("$run")
