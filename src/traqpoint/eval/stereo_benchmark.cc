@@ -41,14 +41,25 @@ Json StereoBenchmarkOptions::ToJson() const {
   return j;
 }
 
+namespace {
+
+// The disparity (px) at the nearest pixel of (x, y), or NaN outside the map or where it is
+// unknown (0 or not finite): one rule for every judgement of this file.
+float DisparityAt(const cv::Mat& disparity, double x, double y) {
+  const int xi = int(std::lround(x)), yi = int(std::lround(y));
+  if (xi < 0 || yi < 0 || xi >= disparity.cols || yi >= disparity.rows) return NAN;
+  const float d = disparity.at<float>(yi, xi);
+  return d > 0 && std::isfinite(d) ? d : NAN;
+}
+
+}  // namespace
+
 std::vector<double> StereoMatchErrors(const MatchedPoints& mp, const cv::Mat& disparity) {
   THROW_CHECK_EQ(disparity.type(), CV_32F, "disparity must be CV_32F");
   std::vector<double> errors(mp.pts0.size(), NAN);
   for (size_t i = 0; i < mp.pts0.size(); ++i) {
-    const int x = int(std::lround(mp.pts0[i].x)), y = int(std::lround(mp.pts0[i].y));
-    if (x < 0 || y < 0 || x >= disparity.cols || y >= disparity.rows) continue;
-    const float d = disparity.at<float>(y, x);
-    if (!(d > 0) || !std::isfinite(d)) continue;
+    const float d = DisparityAt(disparity, mp.pts0[i].x, mp.pts0[i].y);
+    if (std::isnan(d)) continue;
     errors[i] = std::hypot(mp.pts0[i].x - d - mp.pts1[i].x, mp.pts0[i].y - mp.pts1[i].y);
   }
   return errors;
@@ -76,10 +87,8 @@ std::vector<double> StereoPartnerDistances(const cv::Mat& kp0, const cv::Mat& kp
   std::vector<double> out(size_t(kp0.rows), NAN);
   for (int i = 0; i < kp0.rows; ++i) {
     const double xl = kp0.at<float>(i, 0), yl = kp0.at<float>(i, 1);
-    const int x = int(std::lround(xl)), y = int(std::lround(yl));
-    if (x < 0 || y < 0 || x >= disparity.cols || y >= disparity.rows) continue;
-    const float d = disparity.at<float>(y, x);
-    if (!(d > 0) || !std::isfinite(d)) continue;
+    const float d = DisparityAt(disparity, xl, yl);
+    if (std::isnan(d)) continue;
     const double tx = xl - d, ty = yl;
     const auto [bx, by] = bucket(tx, ty);
     double best = INFINITY;
@@ -97,10 +106,8 @@ cv::Mat StereoTruePositions(const cv::Mat& kp0, const cv::Mat& disparity) {
   cv::Mat out(0, 2, CV_32F);
   for (int i = 0; i < kp0.rows; ++i) {
     const float xl = kp0.at<float>(i, 0), yl = kp0.at<float>(i, 1);
-    const int x = int(std::lround(xl)), y = int(std::lround(yl));
-    if (x < 0 || y < 0 || x >= disparity.cols || y >= disparity.rows) continue;
-    const float d = disparity.at<float>(y, x);
-    if (!(d > 0) || !std::isfinite(d) || xl - d < 0) continue;
+    const float d = DisparityAt(disparity, xl, yl);
+    if (std::isnan(d) || xl - d < 0) continue;
     const cv::Mat row = (cv::Mat_<float>(1, 2) << xl - d, yl);
     out.push_back(row);
   }
