@@ -40,10 +40,17 @@ class Column:
         return "-"
 
 
+def parse_spec(work, arg):
+    """NAME -> (work, NAME); OTHER_WORK:NAME -> (OTHER_WORK, NAME)."""
+    if ":" not in arg:
+        return work, arg
+    other, name = arg.rsplit(":", 1)
+    return pathlib.Path(other), name
+
+
 def main():
     work = pathlib.Path(sys.argv[1])
-    specs = [(pathlib.Path(a.rsplit(":", 1)[0]), a.rsplit(":", 1)[1]) if ":" in a else (work, a)
-             for a in sys.argv[2:]]
+    specs = [parse_spec(work, a) for a in sys.argv[2:]]
     cols = [Column(w, n, n) for w, n in specs]
     cols += [Column(work, b, specs[0][1]) for b in ("sift", "orb")]
     rows = [
