@@ -549,10 +549,26 @@ TEST(TrainPolicy, CellWiseAndReDetectedWarmUpsAreUsedAndRecorded) {
   EXPECT_NEAR(Rows(dir / "mix")[0]["warmup_loss"].get<double>(),
               ref[0]["warmup_loss"].get<double>() + 0.01 * cells[0]["warmup_loss"].get<double>(),
               1e-4 * ref[0]["warmup_loss"].get<double>());
+  // --consistency-weight: the cross-view term goes into the metrics and the config (only when
+  // set); the FAST part of the warm-up is the cell-wise run's. (The fresh detector's map is
+  // flat, so the term is tiny here; Stage2.CrossViewConsistency* checks how it is weighted.)
+  const auto cv = RunCli(Policy(dir / "cv", common + " --warmup-cells --consistency-weight 0.5"));
+  ASSERT_EQ(cv.code, 0) << cv.output;
+  EXPECT_EQ(ReadJsonFile(dir / "cv" / "config.json")["consistency_weight"].get<double>(), 0.5);
+  EXPECT_FALSE(ReadJsonFile(dir / "cells" / "config.json").contains("consistency_weight"));
+  const auto cvr = Rows(dir / "cv");
+  ASSERT_EQ(cvr.size(), 2u);
+  EXPECT_NEAR(cvr[0]["warmup_loss"].get<double>(), cells[0]["warmup_loss"].get<double>(),
+              1e-5 * cells[0]["warmup_loss"].get<double>());
+  EXPECT_GT(cvr[0]["consistency_loss"].get<double>(), 0.0);
+  EXPECT_GT(cvr[0]["consistency_seen"].get<double>(), 0.0);
+  EXPECT_LE(cvr[0]["consistency_seen"].get<double>(), 1.0);
+  EXPECT_FALSE(cells[0].contains("consistency_loss"));
   for (const std::string bad_flags :
        {" --warmup-cells --warmup-bce", " --warmup-repeat-radius 9",
         " --warmup-cells --warmup-sigma 1", " --warmup-cells-mix -1",
-        " --warmup-cells-mix 0.1 --warmup-cells"}) {
+        " --warmup-cells-mix 0.1 --warmup-cells",
+        " --consistency-weight -1"}) {
     const auto bad = RunCli(Policy(dir / "bad", common + bad_flags));
     EXPECT_NE(bad.code, 0) << bad_flags;
     EXPECT_NE(bad.output.find(bad_flags.substr(1, bad_flags.find(' ', 1) - 1)),

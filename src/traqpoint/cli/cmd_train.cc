@@ -129,6 +129,11 @@ TRAQPOINT_COMMAND(
                      "sequence's other frames where depth and pose put them in view (ours; 0 = "
                      "every corner, the reference)")
           ->capture_default_str();
+      app.add_option("--consistency-weight", o->consistency_weight,
+                     "adds this weight x a cross-view term to the warm-up: the reference "
+                     "frame's cell-wise detector softmax against the other frames' maps warped "
+                     "by ground-truth depth and pose (ours; 0 = off)")
+          ->capture_default_str();
       app.add_option("--entropy-scale", o->entropy_scale,
                      "multiplies the entropy weight, 0.015 -> 0.005 linearly over the run "
                      "(reference schedule)")

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <vector>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -270,6 +271,98 @@ torch::Tensor CellWarmupLoss(const torch::Tensor& logits, const torch::Tensor& c
                                   torch::full_like(std::get<1>(best), int64_t(cell) * cell));
   const auto scores = torch::cat({l, torch::zeros_like(l.slice(1, 0, 1))}, 1);
   return F::cross_entropy(scores, label);
+}
+
+namespace {
+// [B,1,H,W] -> [B,cell^2+1,H/cell,W/cell] log-softmax over each block's pixels and a "no
+// corner" logit at 0 (the classes of CellWarmupLoss).
+torch::Tensor CellLogSoftmax(const torch::Tensor& logits, int cell) {
+  const auto l = torch::pixel_unshuffle(logits, cell);
+  return torch::log_softmax(torch::cat({l, torch::zeros_like(l.slice(1, 0, 1))}, 1), 1);
+}
+}  // namespace
+
+torch::Tensor CrossViewCellLoss(const torch::Tensor& ref_logits,
+                                const torch::Tensor& target_logits, const torch::Tensor& depths,
+                                const torch::Tensor& intrinsics,
+                                const torch::Tensor& target_from_ref, double depth_rel_thresh,
+                                int cell, double* seen_fraction) {
+  THROW_CHECK(ref_logits.dim() == 4 && ref_logits.size(1) == 1,
+              "reference logits must be [B,1,H,W], got ", ref_logits.sizes());
+  const int64_t b = ref_logits.size(0), h = ref_logits.size(2), w = ref_logits.size(3);
+  THROW_CHECK(target_logits.dim() == 5 && target_logits.size(0) == b &&
+                  target_logits.size(2) == 1 && target_logits.size(3) == h &&
+                  target_logits.size(4) == w,
+              "target logits must be [B,F-1,1,H,W] like the reference, got ",
+              target_logits.sizes());
+  const int64_t nt = target_logits.size(1);
+  THROW_CHECK_GE(nt, 1, "cross-view consistency needs at least one target frame");
+  THROW_CHECK(depths.dim() == 4 && depths.size(0) == b && depths.size(1) == nt + 1 &&
+                  depths.size(2) == h && depths.size(3) == w,
+              "depths must be [B,F,H,W] like the logits, got ", depths.sizes());
+  THROW_CHECK(intrinsics.dim() == 4 && intrinsics.size(1) == nt + 1,
+              "intrinsics must be [B,F,3,3]");
+  THROW_CHECK(target_from_ref.dim() == 4 && target_from_ref.size(1) == nt,
+              "target_from_ref must be [B,F-1,4,4]");
+  THROW_CHECK_GT(cell, 0, "cell size");
+  THROW_CHECK(depth_rel_thresh > 0, "depth_rel_thresh must be > 0");
+  const int64_t hc = h / cell * cell, wc = w / cell * cell;
+  THROW_CHECK(hc > 0 && wc > 0, "a ", h, "x", w, " map holds no whole ", cell, "x", cell,
+              " cell");
+  const auto dev = ref_logits.device();
+  const auto dep = depths.detach().to(dev, torch::kFloat);
+  const auto K = intrinsics.detach().to(dev, torch::kFloat);
+  const auto T = target_from_ref.detach().to(dev, torch::kFloat);
+  const auto tgt = target_logits.detach().to(dev, torch::kFloat);
+  // Pixel centres of the whole blocks, row-major.
+  const auto opts = torch::TensorOptions().dtype(torch::kFloat).device(dev);
+  const auto ys = torch::arange(hc, opts), xs = torch::arange(wc, opts);
+  const auto grid = torch::meshgrid({ys, xs}, "ij");
+  const auto uv = torch::stack({grid[1].flatten(), grid[0].flatten()}, 1).unsqueeze(0);  // [1,P,2]
+  const auto log_p = CellLogSoftmax(ref_logits.slice(2, 0, hc).slice(3, 0, wc), cell);
+  std::vector<torch::Tensor> losses;
+  int64_t blocks = 0, seen_blocks = 0;
+  for (int64_t i = 0; i < b; ++i) {
+    const auto d0 = dep[i][0].slice(0, 0, hc).slice(1, 0, wc).flatten();  // [P]
+    const auto pts = Unproject(uv, d0.unsqueeze(0), K[i][0].unsqueeze(0));  // [1,P,3]
+    auto q_sum = torch::zeros({1, int64_t(cell) * cell + 1, hc / cell, wc / cell}, opts);
+    auto count = torch::zeros({1, 1, hc / cell, wc / cell}, opts);
+    for (int64_t t = 0; t < nt; ++t) {
+      const auto p = ProjectPoints(pts, T[i][t].unsqueeze(0), K[i][t + 1].unsqueeze(0));
+      const auto u = p.uv[0].select(1, 0), v = p.uv[0].select(1, 1), z = p.z[0];
+      const auto inside = (d0 > 0) & (z > 0) & (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1);
+      const auto ui = u.round().clamp(0, w - 1).to(torch::kLong);
+      const auto vi = v.round().clamp(0, h - 1).to(torch::kLong);
+      const auto zt = dep[i][t + 1].index({vi, ui});
+      const auto seen = inside & (zt > 0) & ((z - zt).abs() < depth_rel_thresh * zt);  // [P]
+      // Bilinear target logits at the landings (align_corners: -1 and 1 are pixel centres).
+      const auto g = torch::stack({u / std::max<int64_t>(w - 1, 1) * 2 - 1,
+                                   v / std::max<int64_t>(h - 1, 1) * 2 - 1},
+                                  1)
+                         .view({1, hc, wc, 2});
+      const auto warped = F::grid_sample(tgt[i][t].unsqueeze(0), g,
+                                         F::GridSampleFuncOptions()
+                                             .mode(torch::kBilinear)
+                                             .padding_mode(torch::kBorder)
+                                             .align_corners(true));  // [1,1,hc,wc]
+      const auto block_seen =
+          std::get<0>(torch::pixel_unshuffle(seen.to(torch::kFloat).view({1, 1, hc, wc}), cell)
+                          .min(1, /*keepdim=*/true));  // [1,1,hc/cell,wc/cell], 1 = all seen
+      q_sum = q_sum + CellLogSoftmax(warped, cell).exp() * block_seen;
+      count = count + block_seen;
+    }
+    const auto any = (count > 0).squeeze(1);  // [1,hc/cell,wc/cell]
+    blocks += any.numel();
+    const int64_t n_seen = any.sum().item<int64_t>();
+    seen_blocks += n_seen;
+    if (n_seen == 0) continue;
+    const auto q = q_sum / count.clamp_min(1);
+    const auto kl = (q * (q.clamp_min(1e-12).log() - log_p[i].unsqueeze(0))).sum(1);  // [1,..]
+    losses.push_back(kl.masked_select(any));
+  }
+  if (seen_fraction) *seen_fraction = blocks > 0 ? double(seen_blocks) / double(blocks) : 0.0;
+  if (losses.empty()) return ref_logits.sum() * 0;
+  return torch::cat(losses).mean();
 }
 
 torch::Tensor WarmupLoss(const torch::Tensor& logits, const torch::Tensor& target, bool bce) {

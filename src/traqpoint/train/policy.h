@@ -104,6 +104,27 @@ torch::Tensor RepeatableCorners(const torch::Tensor& corner_maps, const torch::T
 torch::Tensor CellWarmupLoss(const torch::Tensor& logits, const torch::Tensor& corners,
                              int cell = 8);
 
+// Ours: cross-view consistency of the detector's own peaks, from the ground-truth geometry.
+// ref_logits [B,1,H,W] (with gradient); target_logits [B,F-1,1,H,W] (treated as constants);
+// depths [B,F,H,W] (metres, 0 = missing), intrinsics [B,F,3,3], target_from_ref [B,F-1,4,4].
+// Every reference pixel with depth is projected into each target; it is "seen" there when it
+// lands inside the image, in front of the camera, on a target depth within depth_rel_thresh
+// of its own (occluded or depthless landings are not seen). The target logits are sampled
+// bilinearly at the landings, so each reference cell x cell block gets the target's view of
+// the same surface, and CellWarmupLoss's softmax (cell^2 pixels + a "no corner" logit at 0)
+// turns both into distributions. The loss is KL(q || p) with p the reference block's softmax
+// and q the mean of the warped softmaxes over the targets that see all of the block's pixels,
+// averaged over the blocks seen by at least one target (0 when none is). A detector that
+// fires on the same surface point in every view, to the pixel, has loss 0; FAST's corners,
+// which move with the image's sampling, do not. `seen_fraction` (optional) receives the share
+// of blocks that entered the mean.
+torch::Tensor CrossViewCellLoss(const torch::Tensor& ref_logits,
+                                const torch::Tensor& target_logits, const torch::Tensor& depths,
+                                const torch::Tensor& intrinsics,
+                                const torch::Tensor& target_from_ref,
+                                double depth_rel_thresh = 0.2, int cell = 8,
+                                double* seen_fraction = nullptr);
+
 // Warm-up loss between sigmoid(logits) and the target: MSE by default (reference), BCE on the
 // logits when `bce` (the paper's wording).
 torch::Tensor WarmupLoss(const torch::Tensor& logits, const torch::Tensor& target, bool bce);

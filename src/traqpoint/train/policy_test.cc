@@ -355,6 +355,83 @@ TEST(Policy, RepeatableCornersKeepWhatTheTargetsFindAgain) {
                std::exception);
 }
 
+TEST(Policy, CrossViewCellLossByHand) {
+  // 16x28 frames: 2 x 3 whole 8x8 blocks (columns 24-27 are past the last block). Depth 2 m,
+  // fx = fy = 100; the target camera sits 0.16 m to the left, so a reference pixel lands
+  // 100 * 0.16 / 2 = 8 px to the right: block columns 0 and 1 land inside the target, column 2
+  // (x 16-23 -> 24-31) leaves it, so 4 of the 6 blocks are seen.
+  const int64_t h = 16, w = 28;
+  const double a = 4.0;  // a peak's logit; every other pixel has 0, as the "no corner" class
+  auto depths = torch::full({1, 2, h, w}, 2.f);
+  const auto K = torch::tensor({100.f, 0.f, 14.f, 0.f, 100.f, 8.f, 0.f, 0.f, 1.f}).view({3, 3});
+  auto T = torch::eye(4).view({1, 1, 4, 4}).clone();
+  T[0][0][0][3] = 0.16f;
+  auto ref = torch::zeros({1, 1, h, w});
+  auto tgt = torch::zeros({1, 1, 1, h, w});
+  ref[0][0][3][2] = a;  // block (0,0): the target fires where it lands, (3, 10)
+  tgt[0][0][0][3][10] = a;
+  ref[0][0][10][12] = a;  // block (1,1): the target fires 1 px right of its landing (10, 20)
+  tgt[0][0][0][10][21] = a;
+  ref.set_requires_grad(true);
+  double seen = 0;
+  const auto loss = CrossViewCellLoss(ref, tgt, depths, K.expand({1, 2, 3, 3}).contiguous(), T,
+                                      0.2, 8, &seen);
+  EXPECT_NEAR(seen, 4.0 / 6.0, 1e-12);
+  // Only block (1,1) differs: its two distributions swap the peak's and one plain pixel's
+  // probabilities, e^a / Z and 1 / Z with Z = e^a + 64, so KL = a (e^a - 1) / Z; mean over 4.
+  const double z = std::exp(a) + 64;
+  const double kl = a * (std::exp(a) - 1) / z;
+  EXPECT_NEAR(loss.item<double>(), kl / 4, 1e-4 * kl);
+  loss.backward();
+  const auto g = ref.grad()[0][0];
+  // Descent lowers the logit where only the reference fires and raises it where the target does.
+  EXPECT_GT(g[10][12].item<double>(), 0);
+  EXPECT_LT(g[10][13].item<double>(), 0);
+  EXPECT_EQ(g.slice(1, 16).abs().sum().item<double>(), 0.0);  // unseen blocks: no gradient
+  EXPECT_LT(g.slice(0, 0, 8).slice(1, 0, 8).abs().max().item<double>(), 1e-6);  // agreed
+  {
+    torch::NoGradGuard no_grad;
+    // An occluder (target depth 1 m) where (10, 12) lands: block (1,1) is no longer seen.
+    auto occluded = depths.clone();
+    occluded[0][1][10][20] = 1.f;
+    double seen_occ = 0;
+    EXPECT_NEAR(CrossViewCellLoss(ref, tgt, occluded, K.expand({1, 2, 3, 3}).contiguous(), T,
+                                  0.2, 8, &seen_occ)
+                    .item<double>(),
+                0.0, 1e-6);
+    EXPECT_NEAR(seen_occ, 3.0 / 6.0, 1e-12);
+    // A second target identical to the first leaves the mean unchanged ...
+    const auto K3 = K.expand({1, 3, 3, 3}).contiguous();
+    const auto d3 = torch::cat({depths, depths.slice(1, 1)}, 1);
+    EXPECT_NEAR(CrossViewCellLoss(ref, torch::cat({tgt, tgt}, 1), d3, K3, torch::cat({T, T}, 1))
+                    .item<double>(),
+                kl / 4, 1e-4 * kl);
+    // ... and one under the identity pose that shows the reference's own map sees all 6 blocks
+    // and agrees with it: in block (1,1) q = (q_target + p) / 2 gives both pixels
+    // (e^a + 1) / (2 Z), so KL = q (2 log((e^a + 1) / 2) - a); the other blocks add 0.
+    double seen_all = 0;
+    const auto both = CrossViewCellLoss(ref, torch::cat({tgt, ref.detach().unsqueeze(1)}, 1), d3,
+                                        K3, torch::cat({T, torch::eye(4).view({1, 1, 4, 4})}, 1),
+                                        0.2, 8, &seen_all);
+    EXPECT_NEAR(seen_all, 1.0, 1e-12);
+    const double q = (std::exp(a) + 1) / (2 * z);
+    const double kl_mix = q * (2 * std::log((std::exp(a) + 1) / 2) - a);
+    EXPECT_NEAR(both.item<double>(), kl_mix / 6, 1e-4 * kl_mix);
+    // No depth in the reference: nothing is seen and the loss is 0.
+    double seen_none = 1;
+    EXPECT_EQ(CrossViewCellLoss(ref, tgt, torch::cat({torch::zeros({1, 1, h, w}),
+                                                      depths.slice(1, 1)}, 1),
+                                K.expand({1, 2, 3, 3}).contiguous(), T, 0.2, 8, &seen_none)
+                  .item<double>(),
+              0.0);
+    EXPECT_EQ(seen_none, 0.0);
+  }
+  EXPECT_THROW(CrossViewCellLoss(ref, tgt.squeeze(1), depths, K.expand({1, 2, 3, 3}), T),
+               std::exception);
+  EXPECT_THROW(CrossViewCellLoss(ref, tgt, depths.slice(1, 0, 1), K.expand({1, 2, 3, 3}), T),
+               std::exception);
+}
+
 TEST(Policy, WarmupLossByHand) {
   const auto logits = torch::zeros({1, 1, 2, 2});
   EXPECT_NEAR(WarmupLoss(logits, torch::zeros({1, 1, 2, 2}), false).item<double>(), 0.25, 1e-7);

@@ -65,8 +65,8 @@ void RunLog::Plot() const {
     bool log_y;
   };
   const std::vector<Chart> charts = {
-      {"curves_loss.png", "losses", {"loss", "rl_loss", "warmup_loss", "dual_softmax",
-                                     "matchability"}, false},
+      {"curves_loss.png", "losses", {"loss", "rl_loss", "warmup_loss", "consistency_loss",
+                                     "dual_softmax", "matchability"}, false},
       {"curves_reward.png", "reward", {"mean_reward", "rank_part", "dist_part",
                                        "visible_fraction", "positive_prob"}, false},
       {"curves_entropy.png", "policy entropy", {"entropy"}, false},

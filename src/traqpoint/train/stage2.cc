@@ -1,6 +1,7 @@
 // One stage-2 training step (see stage2.h).
 #include "traqpoint/train/stage2.h"
 
+#include <cmath>
 #include <vector>
 
 #include "traqpoint/util/check.h"
@@ -22,6 +23,8 @@ bool Stage2Options::Check() const {
     THROW_CHECK_GE(set_samples, 2, "--set-samples must be >= 2 with --credit set-loo");
   THROW_CHECK(!(warmup_cells && warmup_bce), "the cell-wise warm-up has no BCE variant");
   THROW_CHECK_GE(warmup_repeat_radius, 0, "warmup_repeat_radius");
+  THROW_CHECK(consistency_weight >= 0 && std::isfinite(consistency_weight),
+              "consistency_weight must be >= 0, got ", consistency_weight);
   THROW_CHECK(warmup_cells_mix >= 0 && !(warmup_cells && warmup_cells_mix > 0),
               "warmup_cells_mix adds the cell-wise loss to the regression (not to itself)");
   return true;
@@ -53,8 +56,9 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   if (o.frozen_bn) {
     ref_logits = logits_fn(batch.images.select(1, 0));
     // Frozen statistics: a frame's logits do not depend on the others. The supervised
-    // baseline's FAST loss reads the reference frame only, so it runs no target at all.
-    if (!o.supervised_only) {
+    // baseline's FAST loss reads the reference frame only, so it runs no target at all unless
+    // the cross-view term asks for them.
+    if (!o.supervised_only || o.consistency_weight > 0) {
       torch::NoGradGuard no_grad;
       const auto targets = logits_fn(batch.images.slice(1, 1).reshape({b * (f - 1), 3, h, w}));
       logits_all = torch::cat(
@@ -83,7 +87,15 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
                                o.warmup_bce);
   if (o.warmup_cells_mix > 0)
     warm = warm + o.warmup_cells_mix * CellWarmupLoss(ref_logits, corners);
-  res.warmup_loss = warm.item<double>();
+  res.warmup_loss = warm.item<double>();  // the FAST term alone, comparable across runs
+  if (o.consistency_weight > 0) {
+    THROW_CHECK_GE(f, 2, "the cross-view consistency term needs sequences of >= 2 frames");
+    const auto cons = CrossViewCellLoss(ref_logits, logits_all.slice(1, 1), batch.depths,
+                                        batch.intrinsics, batch.target_from_ref,
+                                        o.reward.depth_rel_thresh, 8, &res.consistency_seen);
+    res.consistency_loss = cons.item<double>();
+    warm = warm + o.consistency_weight * cons;
+  }
   if (o.supervised_only) {
     // Baseline without RL: the detector regresses the FAST map for the whole run, and the
     // weights reported are the ones used (not the RL schedule's).

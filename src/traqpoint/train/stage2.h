@@ -29,6 +29,10 @@ struct Stage2Options {
   // Ours: > 0 keeps only the FAST corners of the reference frame that are re-detected within
   // this many px in the sequence's targets where they are in view (RepeatableCorners).
   int warmup_repeat_radius = 0;
+  // Ours: > 0 adds this weight x CrossViewCellLoss (the reference frame's cell-wise softmax
+  // against the targets' logits warped by the ground-truth depth and pose) to the warm-up
+  // loss, so the detector learns to fire on the same surface point in every view.
+  double consistency_weight = 0;
   // REINFORCE credit assignment. "set" (paper and reference): every sample of a sequence is
   // weighted by the set reward R(A). "point" (our variance reduction for short CPU runs):
   // sample i is weighted by its own track reward R_i minus the batch mean of R_i, so points
@@ -66,6 +70,8 @@ struct Stage2StepResult {
   double entropy = 0;         // H(P)
   double warmup_loss = 0;     // MSE/BCE to the FAST map (or the cell-wise cross-entropy)
   double warmup_kept = 1;     // fraction of the FAST corners kept by warmup_repeat_radius
+  double consistency_loss = 0;  // CrossViewCellLoss (when consistency_weight > 0)
+  double consistency_seen = 0;  // share of reference blocks it averaged over
   double mean_reward = 0;     // mean over the batch of R(A)
   double rank_part = 0;       // mean rank reward over visible (point, frame)
   double dist_part = 0;       // mean distinctiveness reward over visible (point, frame)

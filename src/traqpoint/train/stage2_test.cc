@@ -185,6 +185,49 @@ TEST(Stage2, FrozenBatchNormRunsTheTargetsWithoutGradientAndChangesNothingElse) 
   EXPECT_NEAR(sup_split.warmup_loss, sup_joint.warmup_loss, 1e-6 * sup_joint.warmup_loss);
 }
 
+TEST(Stage2, CrossViewConsistencyRunsTheTargetsAndAddsItsTermToTheWarmUp) {
+  torch::manual_seed(0);
+  TinyDetector det;
+  auto batch = ToyBatch();
+  // The toy targets show frame 0 under the identity pose; a flat grey target frame makes the
+  // views disagree, so the term is > 0.
+  batch.images.select(1, 2).fill_(0.5);
+  std::vector<int64_t> grad_frames, all_frames;
+  auto fn = [&](const torch::Tensor& x) {
+    all_frames.push_back(x.size(0));
+    if (torch::GradMode::is_enabled()) grad_frames.push_back(x.size(0));
+    return det->forward(x);
+  };
+  auto o = ToyOptions();
+  o.supervised_only = true;
+  o.frozen_bn = true;
+  o.warmup_cells = true;
+  const auto plain = Stage2Loss(fn, batch, 1, 20, o, StepGenerator(1, 1));
+  EXPECT_EQ(plain.consistency_loss, 0.0);
+  all_frames.clear();
+  grad_frames.clear();
+  o.consistency_weight = 0.5;
+  const auto cons = Stage2Loss(fn, batch, 1, 20, o, StepGenerator(1, 1));
+  // The reference frames with gradient, then the 2 x 2 targets without.
+  EXPECT_EQ(grad_frames, std::vector<int64_t>({2}));
+  EXPECT_EQ(all_frames, std::vector<int64_t>({2, 4}));
+  EXPECT_NEAR(cons.warmup_loss, plain.warmup_loss, 1e-6 * plain.warmup_loss);
+  torch::NoGradGuard no_grad;
+  const auto ref = fn(batch.images.select(1, 0));
+  const auto tgt = fn(batch.images.slice(1, 1).reshape({4, 3, 32, 32})).view({2, 2, 1, 32, 32});
+  double seen = 0;
+  const double by_hand = CrossViewCellLoss(ref, tgt, batch.depths, batch.intrinsics,
+                                           batch.target_from_ref, 0.2, 8, &seen)
+                             .item<double>();
+  EXPECT_GT(by_hand, 0.0);
+  EXPECT_NEAR(cons.consistency_loss, by_hand, 1e-6 * by_hand);
+  EXPECT_NEAR(cons.consistency_seen, seen, 1e-12);
+  EXPECT_NEAR(cons.loss.item<double>(), 10.0 * (plain.warmup_loss + 0.5 * by_hand),
+              1e-5 * cons.loss.item<double>());
+  o.consistency_weight = -1;
+  EXPECT_THROW(Stage2Loss(fn, batch, 1, 20, o), std::exception);
+}
+
 std::vector<double> Train(TinyDetector det, torch::optim::Optimizer& opt, int64_t from,
                           int64_t to, int64_t total, const Stage2Options& o) {
   const auto batch = ToyBatch();

@@ -116,6 +116,8 @@ bool TrainPolicyOptions::Check() const {
                      "--warmup-cells replaces the regression by it");
   if (warmup_repeat_radius < 0 || warmup_repeat_radius > 8)
     THROW_USER_ERROR("--warmup-repeat-radius must be in [0, 8] px, got ", warmup_repeat_radius);
+  if (!(consistency_weight >= 0 && consistency_weight <= 100))
+    THROW_USER_ERROR("--consistency-weight must be in [0, 100], got ", consistency_weight);
   if (!(entropy_scale >= 0)) {
     THROW_USER_ERROR("--entropy-scale must be >= 0, got ", entropy_scale);
   }
@@ -693,6 +695,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.warmup_cells = o.warmup_cells;
   s.warmup_cells_mix = o.warmup_cells_mix;
   s.warmup_repeat_radius = o.warmup_repeat_radius;
+  s.consistency_weight = o.consistency_weight;
   s.schedule.lambda0 *= o.entropy_scale;
   s.schedule.lambda1 *= o.entropy_scale;
   // The entropy grid must divide the image: the largest divisor of both sides up to 16.
@@ -831,6 +834,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   if (o.detector_head > 0) config["detector_head"] = o.detector_head;
   if (o.warmup_sigma != 2.0) config["warmup_sigma"] = o.warmup_sigma;
   if (o.warmup_repeat_radius > 0) config["warmup_repeat_radius"] = o.warmup_repeat_radius;
+  if (o.consistency_weight > 0) config["consistency_weight"] = o.consistency_weight;
   if (o.warmup_cells_mix > 0) config["warmup_cells_mix"] = o.warmup_cells_mix;
   if (o.redetect_radius > 0) {
     config["redetect_radius"] = o.redetect_radius;
@@ -885,6 +889,10 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
       m["entropy"] += r.entropy / c.batch;
       m["warmup_loss"] += r.warmup_loss / c.batch;
       if (o.warmup_repeat_radius > 0) m["warmup_kept"] += r.warmup_kept / c.batch;
+      if (o.consistency_weight > 0) {
+        m["consistency_loss"] += r.consistency_loss / c.batch;
+        m["consistency_seen"] += r.consistency_seen / c.batch;
+      }
       m["mean_reward"] += r.mean_reward / c.batch;
       m["rank_part"] += r.rank_part / c.batch;
       m["dist_part"] += r.dist_part / c.batch;

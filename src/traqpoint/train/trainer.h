@@ -80,6 +80,7 @@ struct TrainPolicyOptions {
   bool warmup_cells = false;
   double warmup_cells_mix = 0;  // > 0: MSE/BCE + this x the cell-wise loss
   int warmup_repeat_radius = 0;
+  double consistency_weight = 0;  // > 0: + this x CrossViewCellLoss in the warm-up
   double entropy_scale = 1.0;   // multiplies the entropy weight schedule (0.015 -> 0.005)
   // "global" (paper): every sample's log-probability from the global log-softmax; "local":
   // grid samples use their cell's log-softmax, the distribution they were drawn from.
