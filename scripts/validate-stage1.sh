@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Compares stage-1 descriptors on the VALIDATION data only (issue 15: never KITTI, ScanNet or
 # graf): generated validation scenes at 640x480 (seed 500), the slambook2 ch5 RGB-D frames of
-# ../shared (poses from the data set), the opencv_samples aloe stereo pair with its disparity
+# ../shared (poses from the data set), the opencv_samples chessboard stereo rig's 13 pairs
+# (scripts/rig-pose-pairs.py), the opencv_samples aloe stereo pair with its disparity
 # map (`eval stereo`, at 640 px) and the demo's two warped photo pairs. SIFT and ORB run in the
 # same commands.
 #
@@ -9,7 +10,8 @@
 #   e.g. scripts/validate-stage1.sh /work/s7 /work/shared/data shipped=models/traqpoint-s.tqp \
 #          vga=/work/s7/runs/s1_vga/model.tqp
 #
-# WORK_DIR receives scenes/val640 (if missing) and val_eval/stage1/{scenes,slambook2,aloe,demo_NAME};
+# WORK_DIR receives scenes/val640 (if missing), rig/ (the undistorted rig pairs) and
+# val_eval/stage1/{scenes,slambook2,rig,aloe,demo_NAME};
 # a step whose summary.json exists is not run again (delete the folder to redo it).
 # Environment: TRAQPOINT_BIN, THREADS (2), EVAL_FLAGS (extra flags of every eval pose, eval
 # stereo and demo call, e.g. "--refine-radius 2": options of the matcher rather than the model).
@@ -42,6 +44,11 @@ rgbd="$shared/slambook2_rgbd/ch5/rgbd"
   --out "$out/slambook2" --threads "$threads" "${extra[@]}"
 
 samples="$shared/opencv_samples"
+# The chessboard stereo rig: 13 real pairs, the rig pose calibrated again from the boards.
+[ -f "$work/rig/pairs.txt" ] || /usr/bin/python3 "$root/scripts/rig-pose-pairs.py" "$samples" "$work/rig"
+[ -f "$out/rig/summary.json" ] || "$bin" eval pose --pairs "$work/rig/pairs.txt" --images "$work/rig/images" --methods "$methods" \
+  --out "$out/rig" --threads "$threads" "${extra[@]}"
+
 [ -f "$out/aloe/summary.json" ] || "$bin" eval stereo --left "$samples/aloeL.jpg" --right "$samples/aloeR.jpg" \
   --disparity "$samples/aloeGT.png" --resize 640 --methods "$methods" --out "$out/aloe" --threads "$threads" "${extra[@]}"
 

@@ -3,7 +3,8 @@
 
     models/s22/table.py WORK NAME [NAME ...]
 
-Reads WORK/val_eval/stage1/{scenes,slambook2,aloe,demo_NAME}/summary.json and
+Reads WORK/val_eval/stage1/{scenes,slambook2,rig,aloe,demo_NAME}/summary.json (rig: since
+session 23) and
 WORK/ablation/summary.json: one column per NAME, then SIFT and ORB (from WORK's commands).
 A NAME written OTHER_WORK:NAME is read from another validate.sh folder."""
 import json
@@ -20,7 +21,7 @@ class Column:
         st = work / "val_eval" / "stage1"
         self.name = name
         self.sums = {k: load(st / k / "summary.json").get(name, {})
-                     for k in ("scenes", "slambook2", "aloe")}
+                     for k in ("scenes", "slambook2", "rig", "aloe")}
         self.sums["ablation"] = load(work / "ablation" / "summary.json").get(name, {})
         # The demo folder of a model holds SIFT's row too; SIFT's column reads the first one.
         self.demo = load(st / f"demo_{demo_name}" / "summary.json").get("results", [])
@@ -58,6 +59,7 @@ def main():
         ("gen. pairs rep@3 / match prec@3 (%)",
          lambda c: c.get("scenes", ("repeatability", "match_precision"))),
         ("slambook2 AUC@10", lambda c: c.get("slambook2", ("auc@10",))),
+        ("rig AUC@5 / @10 / @20", lambda c: c.get("rig", ("auc@5", "auc@10", "auc@20"))),
         ("aloe prec@1 / @3 (%)", lambda c: c.get("aloe", ("prec@1px", "prec@3px"))),
         ("aloe repeat@1 / @3 (%)", lambda c: c.get("aloe", ("repeat@1px", "repeat@3px"))),
         ("aloe 1-3 px misses with no partner (%)", lambda c: c.get("aloe", ("near_miss_no_partner",))),
