@@ -115,6 +115,44 @@ TEST(Cli, DeepenWritesADeeperModelThatExtractsAsTheOriginal) {
   EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
 }
 
+// `set-detector --shift-average on` writes the same weights with the averaged detector:
+// model-info shows the setting and the keypoints move; "off" gives the original back (same
+// keypoints and descriptors), and a bad value names the flag without writing anything.
+TEST(Cli, SetDetectorShiftAverageChangesTheKeypointsOnly) {
+  const auto dir = FreshTempDir("set_detector");
+  const std::string shipped = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
+  const auto avg = dir / "avg.tqp", back = dir / "back.tqp";
+  auto r = RunCli("set-detector " + shipped + " --shift-average on -o " + avg.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("model-info --model " + avg.string() + " --runs 0");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"shift_average\": true"), std::string::npos) << r.output;
+  r = RunCli("set-detector " + avg.string() + " --shift-average off -o " + back.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  cv::Mat img(128, 160, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::GaussianBlur(img, img, cv::Size(5, 5), 1.5);
+  cv::imwrite((dir / "img.png").string(), img);
+  auto extract = [&](const std::string& model, const std::string& name) {
+    const auto out = dir / (name + ".h5");
+    const auto e = RunCli("extract " + (dir / "img.png").string() + " --model " + model +
+                          " --max-keypoints 200 --quiet -o " + out.string());
+    EXPECT_EQ(e.code, 0) << e.output;
+    return traqpoint::ReadFeatures(out, "img.png");
+  };
+  const auto a = extract(shipped, "a"), b = extract(avg.string(), "b"),
+             c = extract(back.string(), "c");
+  ASSERT_EQ(a.keypoints.rows, 200);
+  ASSERT_EQ(b.keypoints.rows, 200);
+  EXPECT_GT(cv::norm(a.keypoints, b.keypoints, cv::NORM_INF), 0.5);
+  EXPECT_EQ(cv::norm(a.keypoints, c.keypoints, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.descriptors, c.descriptors, cv::NORM_INF), 0.0);
+  r = RunCli("set-detector " + shipped + " --shift-average maybe -o " + (dir / "bad.tqp").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("--shift-average must be on or off"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
+}
+
 TEST(Cli, ThreadsFlagIsApplied) {
   const auto r = RunCli("info --threads 1");
   EXPECT_EQ(r.code, 0);

@@ -58,6 +58,8 @@ def main():
         ("gen. pairs AUC@5 / @10 / @20", lambda c: c.get("scenes", ("auc@5", "auc@10", "auc@20"))),
         ("gen. pairs rep@3 / match prec@3 (%)",
          lambda c: c.get("scenes", ("repeatability", "match_precision"))),
+        ("gen. pairs localisation error (px, repeated within 3 px)",
+         lambda c: c.get("scenes", ("localization_error_px",), "{:.2f}")),
         ("slambook2 AUC@10", lambda c: c.get("slambook2", ("auc@10",))),
         ("rig AUC@5 / @10 / @20", lambda c: c.get("rig", ("auc@5", "auc@10", "auc@20"))),
         ("aloe prec@1 / @3 (%)", lambda c: c.get("aloe", ("prec@1px", "prec@3px"))),

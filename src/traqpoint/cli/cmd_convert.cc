@@ -127,5 +127,45 @@ TRAQPOINT_COMMAND("deepen",
   return [o]() { return RunDeepen(*o); };
 });
 
+struct SetDetectorOptions {
+  std::string input;   // TraqPoint model file
+  std::string output;  // the model file with the new detector settings (atomically)
+  std::string shift_average;  // "on" | "off"
+};
+
+// The same weights under another detector inference setting (DetectorConfig::shift_average).
+int RunSetDetector(const SetDetectorOptions& o) {
+  CheckFileExists(o.input, "set-detector: MODEL");
+  if (o.shift_average != "on" && o.shift_average != "off")
+    THROW_USER_ERROR("set-detector: --shift-average must be on or off, got '", o.shift_average,
+                     "'");
+  const ModelFileHeader header = ReadModelFileHeader(o.input);
+  ModelConfig cfg = LoadModel(o.input)->config();
+  cfg.detector.shift_average = o.shift_average == "on";
+  TraqPoint model(cfg);
+  LoadWeights(model, o.input);
+  Json meta = header.metadata.is_object() ? header.metadata : Json::object();
+  meta["set_detector"] = {{"from", std::filesystem::absolute(o.input).string()},
+                          {"shift_average", cfg.detector.shift_average}};
+  SaveModel(o.output, model, meta);
+  std::printf("set-detector: %s -> %s: shift_average %s\n", o.input.c_str(), o.output.c_str(),
+              o.shift_average.c_str());
+  return 0;
+}
+
+TRAQPOINT_COMMAND("set-detector",
+                  "Write a model file with the same weights and another detector setting",
+                  [](CLI::App& app) {
+  auto o = std::make_shared<SetDetectorOptions>();
+  app.add_option("MODEL", o->input, "TraqPoint model file")->required();
+  app.add_option("--shift-average", o->shift_average,
+                 "on: the detector's logits are the mean over the image and its copies moved "
+                 "1 px right, down and both (four passes; ours, removes the stride-2 pooling's "
+                 "dependence on pixel parity); off: one pass (the reference)")
+      ->required();
+  app.add_option("-o,--output", o->output, "Model file to write")->required();
+  return [o]() { return RunSetDetector(*o); };
+});
+
 }  // namespace
 }  // namespace traqpoint::cli

@@ -138,6 +138,8 @@ Json ModelConfig::ToJson() const {
                   {"bypass_levels", encoder.bypass_levels},
                   {"dropout", encoder.dropout}};
   j["detector"] = {{"block_dims", detector.block_dims}, {"head_dim", detector.head_dim}};
+  // Only when on, so the configs of earlier files and runs stay as they were.
+  if (detector.shift_average) j["detector"]["shift_average"] = true;
   j["descriptor_dim"] = descriptor_dim;
   return j;
 }
@@ -170,6 +172,7 @@ ModelConfig ModelConfig::FromJson(const Json& j) {
   if (j.contains("detector")) {
     Get(j["detector"], "block_dims", &c.detector.block_dims);
     Get(j["detector"], "head_dim", &c.detector.head_dim);
+    Get(j["detector"], "shift_average", &c.detector.shift_average);
   }
   Get(j, "descriptor_dim", &c.descriptor_dim);
   c.Check();

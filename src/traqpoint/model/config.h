@@ -32,6 +32,12 @@ struct EncoderConfig {
 struct DetectorConfig {
   std::vector<int> block_dims{8, 16, 32, 64};
   int head_dim = 16;  // per-scale 1x1 conv width before concatenation
+  // Ours: the logits are the mean of the network's logits on the input and on its copies
+  // shifted by one pixel right, down and both (shifted back). The stride-2 pooling after the
+  // full-resolution block makes a plain forward depend on the parity of an image's position:
+  // shifting an image by 1 px moved the shipped detector's peaks where a 2 px shift did not.
+  // Averaging the four phases removes that dependence, at four detector passes.
+  bool shift_average = false;
 };
 
 struct ModelConfig {

@@ -160,9 +160,41 @@ DetectorImpl::DetectorImpl(const DetectorConfig& cfg) {
   conv3 = register_module("conv3", Conv1x1(c[2], cfg.head_dim));
   conv4 = register_module("conv4", Conv1x1(c[3], cfg.head_dim));
   policy_head = register_module("policy_head", Conv1x1(4 * cfg.head_dim, 1));
+  shift_average = cfg.shift_average;
 }
 
 torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
+  if (!shift_average) return forward_once(rgb01);
+  THROW_CHECK_EQ(rgb01.dim(), 4, "detector input must be [B,3,H,W]");
+  const int64_t h = rgb01.size(2), w = rgb01.size(3);
+  // Copy (dy, dx) holds the image moved dy px down and dx px right (the first row / column
+  // repeated, the last dropped), so its logit at (y + dy, x + dx) belongs to pixel (y, x).
+  // Each pixel averages the copies that saw it: all four but in the last row and column.
+  torch::Tensor sum, count;
+  for (int64_t dy = 0; dy < 2; ++dy) {
+    for (int64_t dx = 0; dx < 2; ++dx) {
+      torch::Tensor l;
+      if (dy == 0 && dx == 0) {
+        l = forward_once(rgb01);
+        sum = l;
+        count = torch::ones({1, 1, h, w}, l.options().requires_grad(false));
+        continue;
+      }
+      const auto moved =
+          F::pad(rgb01, F::PadFuncOptions({dx, 0, dy, 0}).mode(torch::kReplicate))
+              .slice(2, 0, h)
+              .slice(3, 0, w);
+      l = forward_once(moved.contiguous()).slice(2, dy, h).slice(3, dx, w);
+      const auto back = F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
+      sum = sum + back;
+      count = count + F::pad(torch::ones({1, 1, h - dy, w - dx}, count.options()),
+                             F::PadFuncOptions({0, dx, 0, dy}));
+    }
+  }
+  return (sum / count).contiguous();
+}
+
+torch::Tensor DetectorImpl::forward_once(const torch::Tensor& rgb01) {
   const int64_t h = rgb01.size(2), w = rgb01.size(3);
   THROW_CHECK(h % 32 == 0 && w % 32 == 0, "detector input must be a multiple of 32, got ", h,
               "x", w);

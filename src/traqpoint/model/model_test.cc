@@ -390,6 +390,61 @@ TEST(Detector, FastPathEqualsReferenceFormulation) {
   }
 }
 
+// shift_average (ours): the mean of one pass on the image and on its copies moved 1 px right,
+// down and both, each shifted back; the last row and column average the copies that saw them.
+TEST(Detector, ShiftAverageIsTheMeanOfTheFourOnePixelShiftsByHand) {
+  Detector det = RandomDetector(13, 0.3);
+  det->eval();
+  const int64_t h = 64, w = 96;
+  const auto img = torch::rand({1, 3, h, w});
+  torch::NoGradGuard ng;
+  const auto plain = det->forward(img);
+  det->shift_average = true;
+  const auto avg = det->forward(img);
+  ASSERT_EQ(avg.sizes(), plain.sizes());
+  // Copy (dy, dx) by hand: row / column 0 repeated, the last dropped.
+  auto moved = [&](int dy, int dx) {
+    auto m = img.clone();
+    if (dx) m.slice(3, 1, w).copy_(img.slice(3, 0, w - 1));
+    if (dy) m.slice(2, 1, h).copy_(m.clone().slice(2, 0, h - 1));
+    return det->forward_once(m);
+  };
+  const auto l01 = moved(0, 1), l10 = moved(1, 0), l11 = moved(1, 1);
+  for (const auto& [y, x] : std::vector<std::pair<int, int>>{{5, 7}, {31, 50}, {62, 94}}) {
+    const double by_hand = (plain[0][0][y][x] + l01[0][0][y][x + 1] + l10[0][0][y + 1][x] +
+                            l11[0][0][y + 1][x + 1])
+                               .item<double>() / 4;
+    EXPECT_NEAR(avg[0][0][y][x].item<double>(), by_hand, 1e-5 * (1 + std::abs(by_hand)));
+  }
+  // The last column: the copies moved right do not see it.
+  const double last_col = (plain[0][0][10][w - 1] + l10[0][0][11][w - 1]).item<double>() / 2;
+  EXPECT_NEAR(avg[0][0][10][w - 1].item<double>(), last_col, 1e-5 * (1 + std::abs(last_col)));
+  const double corner = plain[0][0][h - 1][w - 1].item<double>();
+  EXPECT_NEAR(avg[0][0][h - 1][w - 1].item<double>(), corner, 1e-5 * (1 + std::abs(corner)));
+  EXPECT_GT((avg - plain).abs().max().item<double>(), 1e-3);  // it is not the plain pass
+  // Gradients reach the weights through all four passes (training with the averaged map).
+  torch::GradMode::set_enabled(true);
+  det->train();
+  det->zero_grad();
+  det->forward(torch::rand({2, 3, 64, 64})).sum().backward();
+  EXPECT_GT(det->block1->conv1->weight.grad().abs().sum().item<double>(), 0.0);
+  torch::GradMode::set_enabled(false);
+}
+
+TEST(ModelConfig, ShiftAverageIsWrittenOnlyWhenOn) {
+  ModelConfig c = ModelConfig::Preset("traqpoint-s");
+  EXPECT_FALSE(c.ToJson()["detector"].contains("shift_average"));
+  c.detector.shift_average = true;
+  const Json j = c.ToJson();
+  EXPECT_TRUE(j["detector"]["shift_average"].get<bool>());
+  EXPECT_TRUE(ModelConfig::FromJson(Json::parse(j.dump())).detector.shift_average);
+  Json bad = j;
+  bad["detector"]["shift_average"] = "yes";
+  EXPECT_THROW(ModelConfig::FromJson(bad), Error);
+  // The model built from it averages.
+  EXPECT_TRUE(TraqPoint(c)->detector()->shift_average);
+}
+
 // Stage 2 with frozen BatchNorm trains the detector in train mode with its BatchNorm layers
 // in eval mode: that path must compute the map extraction computes, to the bit, and its
 // gradients must match the NCHW path's.

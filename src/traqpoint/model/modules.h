@@ -220,7 +220,12 @@ TORCH_MODULE(ResBlock);
 class DetectorImpl : public torch::nn::Module {
  public:
   explicit DetectorImpl(const DetectorConfig& cfg);
+  // Logits [B,1,H,W] of RGB [0,1] images [B,3,H,W] (H, W multiples of 32); the mean over the
+  // four 1-px shifts when shift_average is on (DetectorConfig).
   torch::Tensor forward(const torch::Tensor& rgb01);
+  // One pass of the network, whatever shift_average says.
+  torch::Tensor forward_once(const torch::Tensor& rgb01);
+  bool shift_average = false;
   ConvBlock block1{nullptr};
   ResBlock block2{nullptr}, block3{nullptr}, block4{nullptr};
   torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr}, conv4{nullptr},
