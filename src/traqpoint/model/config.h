@@ -36,7 +36,8 @@ struct DetectorConfig {
   // shifted by one pixel right, down and both (shifted back). The stride-2 pooling after the
   // full-resolution block makes a plain forward depend on the parity of an image's position:
   // shifting an image by 1 px moved the shipped detector's peaks where a 2 px shift did not.
-  // Averaging the four phases removes that dependence, at four detector passes.
+  // Averaging the four phases removes that dependence. The full-resolution block runs once
+  // (it is shift-equivariant); the pooled levels run four times.
   bool shift_average = false;
 };
 

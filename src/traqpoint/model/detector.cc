@@ -165,36 +165,44 @@ DetectorImpl::DetectorImpl(const DetectorConfig& cfg) {
 
 torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   if (!shift_average) return forward_once(rgb01);
-  THROW_CHECK_EQ(rgb01.dim(), 4, "detector input must be [B,3,H,W]");
   const int64_t h = rgb01.size(2), w = rgb01.size(3);
-  // Copy (dy, dx) holds the image moved dy px down and dx px right (the first row / column
-  // repeated, the last dropped), so its logit at (y + dy, x + dx) belongs to pixel (y, x).
-  // Each pixel averages the copies that saw it: all four but in the last row and column.
+  // The full-resolution block and its head are shift-equivariant (stride-1 convolutions), so
+  // they run once; only the pooled levels see the four phases. Phase (dy, dx) moves the
+  // block's output dy px down and dx px right (its first row / column repeated, the last
+  // dropped), so its coarse logit at (y + dy, x + dx) belongs to pixel (y, x). Each pixel
+  // averages the phases that saw it: all four but in the last row and column.
+  const auto x1 = FullResolution(rgb01);
+  const auto s1 = FullResolutionLogits(x1);
+  const auto zero = torch::zeros_like(s1);
   torch::Tensor sum, count;
   for (int64_t dy = 0; dy < 2; ++dy) {
     for (int64_t dx = 0; dx < 2; ++dx) {
-      torch::Tensor l;
       if (dy == 0 && dx == 0) {
-        l = forward_once(rgb01);
-        sum = l;
-        count = torch::ones({1, 1, h, w}, l.options().requires_grad(false));
+        sum = CoarseLogits(x1, zero);
+        count = torch::ones({1, 1, h, w}, s1.options().requires_grad(false));
         continue;
       }
-      const auto moved =
-          F::pad(rgb01, F::PadFuncOptions({dx, 0, dy, 0}).mode(torch::kReplicate))
-              .slice(2, 0, h)
-              .slice(3, 0, w);
-      l = forward_once(moved.contiguous()).slice(2, dy, h).slice(3, dx, w);
-      const auto back = F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
-      sum = sum + back;
+      auto moved = F::pad(x1, F::PadFuncOptions({dx, 0, dy, 0}).mode(torch::kReplicate))
+                       .slice(2, 0, h)
+                       .slice(3, 0, w);
+      moved = moved.contiguous(x1.is_contiguous(torch::MemoryFormat::ChannelsLast)
+                                   ? torch::MemoryFormat::ChannelsLast
+                                   : torch::MemoryFormat::Contiguous);
+      const auto l = CoarseLogits(moved, zero).slice(2, dy, h).slice(3, dx, w);
+      sum = sum + F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
       count = count + F::pad(torch::ones({1, 1, h - dy, w - dx}, count.options()),
                              F::PadFuncOptions({0, dx, 0, dy}));
     }
   }
-  return (sum / count).contiguous();
+  return (s1 + sum / count).contiguous();
 }
 
 torch::Tensor DetectorImpl::forward_once(const torch::Tensor& rgb01) {
+  const auto x1 = FullResolution(rgb01);
+  return CoarseLogits(x1, FullResolutionLogits(x1));
+}
+
+torch::Tensor DetectorImpl::FullResolution(const torch::Tensor& rgb01) {
   const int64_t h = rgb01.size(2), w = rgb01.size(3);
   THROW_CHECK(h % 32 == 0 && w % 32 == 0, "detector input must be a multiple of 32, got ", h,
               "x", w);
@@ -205,24 +213,30 @@ torch::Tensor DetectorImpl::forward_once(const torch::Tensor& rgb01) {
   // order: 8e-5).
   const bool batch_statistics =
       is_training() && (block1->bn1->is_training() || !channels_last_with_running_stats);
-  auto x1 = block1(batch_statistics ? rgb01
-                                    : rgb01.contiguous(torch::MemoryFormat::ChannelsLast));
-  auto x2 = block2(MaxPoolStride(x1, 2));  // stride 2
-  auto x3 = block3(MaxPoolStride(x2, 4));  // stride 8
-  auto x4 = block4(MaxPoolStride(x3, 4));  // stride 32
-  // policy_head(cat(f1, up(f2), up(f3), up(f4))) with a bias-free 1x1 head equals
-  // sum_k up(W_k * f_k), because bilinear upsampling is linear: applying each slice of the
-  // head before upsampling moves 1 instead of head_dim channels at full resolution.
-  auto wk = policy_head->weight.chunk(4, 1);
+  return block1(batch_statistics ? rgb01 : rgb01.contiguous(torch::MemoryFormat::ChannelsLast));
+}
+
+// policy_head(cat(f1, up(f2), up(f3), up(f4))) with a bias-free 1x1 head equals
+// sum_k up(W_k * f_k), because bilinear upsampling is linear: applying each slice of the
+// head before upsampling moves 1 instead of head_dim channels at full resolution.
+torch::Tensor DetectorImpl::FullResolutionLogits(const torch::Tensor& x1) {
+  const auto w1 = policy_head->weight.chunk(4, 1)[0];
   torch::Tensor s1;
   if (!torch::GradMode::is_enabled() && x1.device().is_cpu() &&
       x1.scalar_type() == torch::kFloat && !conv1->bias.defined() &&
       x1.is_contiguous(torch::MemoryFormat::ChannelsLast) &&
-      PointwiseHeadCpu(x1, conv1->weight, wk[0], &s1)) {
-    // s1 computed by the kernel (traqpoint-s's 4 -> 8 channels)
-  } else {
-    s1 = torch::conv2d(conv1(x1).relu_(), wk[0]);
+      PointwiseHeadCpu(x1, conv1->weight, w1, &s1)) {
+    return s1;  // computed by the kernel (traqpoint-s's 4 -> 8 channels)
   }
+  return torch::conv2d(conv1(x1).relu_(), w1);
+}
+
+torch::Tensor DetectorImpl::CoarseLogits(const torch::Tensor& x1, const torch::Tensor& s1) {
+  const int64_t h = x1.size(2), w = x1.size(3);
+  auto x2 = block2(MaxPoolStride(x1, 2));  // stride 2
+  auto x3 = block3(MaxPoolStride(x2, 4));  // stride 8
+  auto x4 = block4(MaxPoolStride(x3, 4));  // stride 32
+  auto wk = policy_head->weight.chunk(4, 1);
   auto s2 = torch::conv2d(conv2(x2).relu_(), wk[1]);
   auto s3 = torch::conv2d(conv3(x3).relu_(), wk[2]);
   auto s4 = torch::conv2d(conv4(x4).relu_(), wk[3]);

@@ -390,44 +390,54 @@ TEST(Detector, FastPathEqualsReferenceFormulation) {
   }
 }
 
-// shift_average (ours): the mean of one pass on the image and on its copies moved 1 px right,
-// down and both, each shifted back; the last row and column average the copies that saw them.
-TEST(Detector, ShiftAverageIsTheMeanOfTheFourOnePixelShiftsByHand) {
+// shift_average (ours): the full-resolution block and its logits once, plus the mean of the
+// pooled levels' logits computed from that block's output and from its copies moved 1 px
+// right, down and both (each shifted back); the last row and column average the phases that
+// saw them.
+TEST(Detector, ShiftAverageIsTheMeanOfTheFourOnePixelPhasesByHand) {
   Detector det = RandomDetector(13, 0.3);
   det->eval();
   const int64_t h = 64, w = 96;
   const auto img = torch::rand({1, 3, h, w});
   torch::NoGradGuard ng;
   const auto plain = det->forward(img);
+  const auto x1 = det->FullResolution(img);
+  const auto s1 = det->FullResolutionLogits(x1);
+  EXPECT_TRUE(torch::allclose(det->CoarseLogits(x1, s1), plain));  // forward_once's stages
   det->shift_average = true;
   const auto avg = det->forward(img);
   ASSERT_EQ(avg.sizes(), plain.sizes());
-  // Copy (dy, dx) by hand: row / column 0 repeated, the last dropped.
-  auto moved = [&](int dy, int dx) {
-    auto m = img.clone();
-    if (dx) m.slice(3, 1, w).copy_(img.slice(3, 0, w - 1));
+  // Phase (dy, dx) by hand: row / column 0 repeated, the last dropped.
+  const auto zero = torch::zeros_like(s1);
+  auto phase = [&](int dy, int dx) {
+    auto m = x1.contiguous().clone();
+    if (dx) m.slice(3, 1, w).copy_(m.clone().slice(3, 0, w - 1));
     if (dy) m.slice(2, 1, h).copy_(m.clone().slice(2, 0, h - 1));
-    return det->forward_once(m);
+    return det->CoarseLogits(m.contiguous(torch::MemoryFormat::ChannelsLast), zero);
   };
-  const auto l01 = moved(0, 1), l10 = moved(1, 0), l11 = moved(1, 1);
-  for (const auto& [y, x] : std::vector<std::pair<int, int>>{{5, 7}, {31, 50}, {62, 94}}) {
-    const double by_hand = (plain[0][0][y][x] + l01[0][0][y][x + 1] + l10[0][0][y + 1][x] +
-                            l11[0][0][y + 1][x + 1])
-                               .item<double>() / 4;
+  const auto c00 = phase(0, 0), c01 = phase(0, 1), c10 = phase(1, 0), c11 = phase(1, 1);
+  for (const auto& [y, x] : std::vector<std::pair<int, int>>{{0, 0}, {5, 7}, {31, 50}, {62, 94}}) {
+    const double by_hand = (s1[0][0][y][x] + (c00[0][0][y][x] + c01[0][0][y][x + 1] +
+                                              c10[0][0][y + 1][x] + c11[0][0][y + 1][x + 1]) /
+                                                 4)
+                               .item<double>();
     EXPECT_NEAR(avg[0][0][y][x].item<double>(), by_hand, 1e-5 * (1 + std::abs(by_hand)));
   }
-  // The last column: the copies moved right do not see it.
-  const double last_col = (plain[0][0][10][w - 1] + l10[0][0][11][w - 1]).item<double>() / 2;
+  // The last column: the phases moved right do not see it; the last pixel only phase (0, 0).
+  const double last_col =
+      (s1[0][0][10][w - 1] + (c00[0][0][10][w - 1] + c10[0][0][11][w - 1]) / 2).item<double>();
   EXPECT_NEAR(avg[0][0][10][w - 1].item<double>(), last_col, 1e-5 * (1 + std::abs(last_col)));
   const double corner = plain[0][0][h - 1][w - 1].item<double>();
   EXPECT_NEAR(avg[0][0][h - 1][w - 1].item<double>(), corner, 1e-5 * (1 + std::abs(corner)));
   EXPECT_GT((avg - plain).abs().max().item<double>(), 1e-3);  // it is not the plain pass
-  // Gradients reach the weights through all four passes (training with the averaged map).
+  // Gradients reach the weights through all four phases (training with the averaged map).
   torch::GradMode::set_enabled(true);
   det->train();
   det->zero_grad();
-  det->forward(torch::rand({2, 3, 64, 64})).sum().backward();
+  const auto batch = torch::rand({2, 3, 64, 64});
+  det->forward(batch).sum().backward();
   EXPECT_GT(det->block1->conv1->weight.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_GT(det->block2->conv1->weight.grad().abs().sum().item<double>(), 0.0);
   torch::GradMode::set_enabled(false);
 }
 

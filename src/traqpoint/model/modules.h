@@ -225,6 +225,12 @@ class DetectorImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& rgb01);
   // One pass of the network, whatever shift_average says.
   torch::Tensor forward_once(const torch::Tensor& rgb01);
+  // Its stages: the full-resolution block's features x1, their logits s1, and s1 plus the
+  // upsampled logits of the pooled levels computed from x1 (forward_once = CoarseLogits(x1,
+  // FullResolutionLogits(x1))).
+  torch::Tensor FullResolution(const torch::Tensor& rgb01);
+  torch::Tensor FullResolutionLogits(const torch::Tensor& x1);
+  torch::Tensor CoarseLogits(const torch::Tensor& x1, const torch::Tensor& s1);
   bool shift_average = false;
   ConvBlock block1{nullptr};
   ResBlock block2{nullptr}, block3{nullptr}, block4{nullptr};
