@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "traqpoint/model/modules.h"
 #include "traqpoint/util/check.h"
@@ -167,31 +168,40 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   if (!shift_average) return forward_once(rgb01);
   const int64_t h = rgb01.size(2), w = rgb01.size(3);
   // The full-resolution block and its head are shift-equivariant (stride-1 convolutions), so
-  // they run once; only the pooled levels see the four phases. Phase (dy, dx) moves the
-  // block's output dy px down and dx px right (its first row / column repeated, the last
-  // dropped), so its coarse logit at (y + dy, x + dx) belongs to pixel (y, x). Each pixel
-  // averages the phases that saw it: all four but in the last row and column.
+  // they run once; only the pooled levels see the four phases. Phase (dy, dx) is the block's
+  // output moved dy px down and dx px right (its first row / column repeated, the last
+  // dropped): its coarse logit at (y + dy, x + dx) belongs to pixel (y, x). Its 2x2 pooling
+  // reads every other row and column of the output padded by one row and column in front,
+  // starting at row 1 - dy and column 1 - dx. Each pixel averages the phases that saw
+  // it: all four but in the last row and column.
   const auto x1 = FullResolution(rgb01);
   const auto s1 = FullResolutionLogits(x1);
+  // A repeated row or column changes no 2x2 max, so -inf pads as well as repetition does
+  // (and filling a buffer is cheaper than torch's padding of a channels-last map).
+  auto padded = torch::empty({x1.size(0), x1.size(1), h + 1, w + 1},
+                             x1.options().memory_format(x1.suggest_memory_format()));
+  padded.slice(2, 0, 1).fill_(-std::numeric_limits<float>::infinity());
+  padded.slice(3, 0, 1).fill_(-std::numeric_limits<float>::infinity());
+  padded.slice(2, 1).slice(3, 1).copy_(x1);
+  const bool channels_last = x1.is_contiguous(torch::MemoryFormat::ChannelsLast);
   const auto zero = torch::zeros_like(s1);
   torch::Tensor sum, count;
   for (int64_t dy = 0; dy < 2; ++dy) {
     for (int64_t dx = 0; dx < 2; ++dx) {
-      if (dy == 0 && dx == 0) {
-        sum = CoarseLogits(x1, zero);
-        count = torch::ones({1, 1, h, w}, s1.options().requires_grad(false));
-        continue;
-      }
-      auto moved = F::pad(x1, F::PadFuncOptions({dx, 0, dy, 0}).mode(torch::kReplicate))
-                       .slice(2, 0, h)
-                       .slice(3, 0, w);
-      moved = moved.contiguous(x1.is_contiguous(torch::MemoryFormat::ChannelsLast)
-                                   ? torch::MemoryFormat::ChannelsLast
-                                   : torch::MemoryFormat::Contiguous);
-      const auto l = CoarseLogits(moved, zero).slice(2, dy, h).slice(3, dx, w);
-      sum = sum + F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
-      count = count + F::pad(torch::ones({1, 1, h - dy, w - dx}, count.options()),
-                             F::PadFuncOptions({0, dx, 0, dy}));
+      auto at = [&](int64_t r, int64_t c) {  // rows r, r+2, ... and columns c, c+2, ...
+        return padded.slice(2, r, r + h - 1, 2).slice(3, c, c + w - 1, 2);
+      };
+      const int64_t r = 1 - dy, c = 1 - dx;
+      auto pooled = torch::max(torch::max(at(r, c), at(r, c + 1)),
+                               torch::max(at(r + 1, c), at(r + 1, c + 1)));
+      pooled = pooled.contiguous(channels_last ? torch::MemoryFormat::ChannelsLast
+                                               : torch::MemoryFormat::Contiguous);
+      const auto l = PooledLogits(pooled, zero, h, w).slice(2, dy, h).slice(3, dx, w);
+      const auto back = F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
+      const auto seen = F::pad(torch::ones({1, 1, h - dy, w - dx}, s1.options().requires_grad(false)),
+                               F::PadFuncOptions({0, dx, 0, dy}));
+      sum = sum.defined() ? sum + back : back;
+      count = count.defined() ? count + seen : seen;
     }
   }
   return (s1 + sum / count).contiguous();
@@ -232,8 +242,12 @@ torch::Tensor DetectorImpl::FullResolutionLogits(const torch::Tensor& x1) {
 }
 
 torch::Tensor DetectorImpl::CoarseLogits(const torch::Tensor& x1, const torch::Tensor& s1) {
-  const int64_t h = x1.size(2), w = x1.size(3);
-  auto x2 = block2(MaxPoolStride(x1, 2));  // stride 2
+  return PooledLogits(MaxPoolStride(x1, 2), s1, x1.size(2), x1.size(3));
+}
+
+torch::Tensor DetectorImpl::PooledLogits(const torch::Tensor& pooled, const torch::Tensor& s1,
+                                         int64_t h, int64_t w) {
+  auto x2 = block2(pooled);  // stride 2
   auto x3 = block3(MaxPoolStride(x2, 4));  // stride 8
   auto x4 = block4(MaxPoolStride(x3, 4));  // stride 32
   auto wk = policy_head->weight.chunk(4, 1);

@@ -231,6 +231,9 @@ class DetectorImpl : public torch::nn::Module {
   torch::Tensor FullResolution(const torch::Tensor& rgb01);
   torch::Tensor FullResolutionLogits(const torch::Tensor& x1);
   torch::Tensor CoarseLogits(const torch::Tensor& x1, const torch::Tensor& s1);
+  // The same from the 2x2-pooled x1 [B,C,h/2,w/2], for an h x w output.
+  torch::Tensor PooledLogits(const torch::Tensor& pooled, const torch::Tensor& s1, int64_t h,
+                             int64_t w);
   bool shift_average = false;
   ConvBlock block1{nullptr};
   ResBlock block2{nullptr}, block3{nullptr}, block4{nullptr};
