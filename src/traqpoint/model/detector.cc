@@ -184,7 +184,11 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   padded.slice(3, 0, 1).fill_(-std::numeric_limits<float>::infinity());
   padded.slice(2, 1).slice(3, 1).copy_(x1);
   const bool channels_last = x1.is_contiguous(torch::MemoryFormat::ChannelsLast);
-  const auto zero = torch::zeros_like(s1);
+  // Without autograd on the CPU the shift-back, the upsampling and the mean are one pass.
+  const bool fused =
+      !torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat;
+  std::vector<std::vector<torch::Tensor>> levels;
+  const auto zero = fused ? torch::Tensor() : torch::zeros_like(s1);
   torch::Tensor sum, count;
   for (int64_t dy = 0; dy < 2; ++dy) {
     for (int64_t dx = 0; dx < 2; ++dx) {
@@ -196,6 +200,10 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
                                torch::max(at(r + 1, c), at(r + 1, c + 1)));
       pooled = pooled.contiguous(channels_last ? torch::MemoryFormat::ChannelsLast
                                                : torch::MemoryFormat::Contiguous);
+      if (fused) {
+        levels.push_back(PooledLevels(pooled));
+        continue;
+      }
       const auto l = PooledLogits(pooled, zero, h, w).slice(2, dy, h).slice(3, dx, w);
       const auto back = F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
       const auto seen = F::pad(torch::ones({1, 1, h - dy, w - dx}, s1.options().requires_grad(false)),
@@ -203,6 +211,11 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
       sum = sum.defined() ? sum + back : back;
       count = count.defined() ? count + seen : seen;
     }
+  }
+  if (fused) {
+    for (auto& phase : levels)
+      for (auto& l : phase) l = l.contiguous();  // 1 channel: NCHW whatever the layout
+    return ShiftAveragedFuseCpu(s1.contiguous(), levels);
   }
   return (s1 + sum / count).contiguous();
 }
@@ -245,20 +258,23 @@ torch::Tensor DetectorImpl::CoarseLogits(const torch::Tensor& x1, const torch::T
   return PooledLogits(MaxPoolStride(x1, 2), s1, x1.size(2), x1.size(3));
 }
 
-torch::Tensor DetectorImpl::PooledLogits(const torch::Tensor& pooled, const torch::Tensor& s1,
-                                         int64_t h, int64_t w) {
+std::vector<torch::Tensor> DetectorImpl::PooledLevels(const torch::Tensor& pooled) {
   auto x2 = block2(pooled);  // stride 2
   auto x3 = block3(MaxPoolStride(x2, 4));  // stride 8
   auto x4 = block4(MaxPoolStride(x3, 4));  // stride 32
   auto wk = policy_head->weight.chunk(4, 1);
-  auto s2 = torch::conv2d(conv2(x2).relu_(), wk[1]);
-  auto s3 = torch::conv2d(conv3(x3).relu_(), wk[2]);
-  auto s4 = torch::conv2d(conv4(x4).relu_(), wk[3]);
+  return {torch::conv2d(conv2(x2).relu_(), wk[1]), torch::conv2d(conv3(x3).relu_(), wk[2]),
+          torch::conv2d(conv4(x4).relu_(), wk[3])};
+}
+
+torch::Tensor DetectorImpl::PooledLogits(const torch::Tensor& pooled, const torch::Tensor& s1,
+                                         int64_t h, int64_t w) {
+  const auto l = PooledLevels(pooled);
   if (!torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat)
-    return FuseLevelsCpu({s1.permute({0, 2, 3, 1}), s2.permute({0, 2, 3, 1}),
-                          s3.permute({0, 2, 3, 1}), s4.permute({0, 2, 3, 1})},
+    return FuseLevelsCpu({s1.permute({0, 2, 3, 1}), l[0].permute({0, 2, 3, 1}),
+                          l[1].permute({0, 2, 3, 1}), l[2].permute({0, 2, 3, 1})},
                          h, w);  // 1 channel: pixel-major is the NCHW layout
-  return (s1 + Upsample(s2, h, w) + Upsample(s3, h, w) + Upsample(s4, h, w)).contiguous();
+  return (s1 + Upsample(l[0], h, w) + Upsample(l[1], h, w) + Upsample(l[2], h, w)).contiguous();
 }
 
 }  // namespace traqpoint

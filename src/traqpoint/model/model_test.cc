@@ -430,6 +430,14 @@ TEST(Detector, ShiftAverageIsTheMeanOfTheFourOnePixelPhasesByHand) {
   const double corner = plain[0][0][h - 1][w - 1].item<double>();
   EXPECT_NEAR(avg[0][0][h - 1][w - 1].item<double>(), corner, 1e-5 * (1 + std::abs(corner)));
   EXPECT_GT((avg - plain).abs().max().item<double>(), 1e-3);  // it is not the plain pass
+  // Without autograd the phases are fused in one CPU pass (ShiftAveragedFuseCpu); with it the
+  // ATen ops compute the same map.
+  {
+    torch::GradMode::set_enabled(true);
+    const auto aten = det->forward(img).detach();
+    torch::GradMode::set_enabled(false);
+    EXPECT_LT((aten - avg).abs().max().item<double>(), 1e-5 * (1 + avg.abs().max().item<double>()));
+  }
   // Gradients reach the weights through all four phases (training with the averaged map).
   torch::GradMode::set_enabled(true);
   det->train();

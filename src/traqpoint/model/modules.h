@@ -234,6 +234,8 @@ class DetectorImpl : public torch::nn::Module {
   // The same from the 2x2-pooled x1 [B,C,h/2,w/2], for an h x w output.
   torch::Tensor PooledLogits(const torch::Tensor& pooled, const torch::Tensor& s1, int64_t h,
                              int64_t w);
+  // The pooled levels' logits alone, {s2, s3, s4} at strides 2, 8 and 32.
+  std::vector<torch::Tensor> PooledLevels(const torch::Tensor& pooled);
   bool shift_average = false;
   ConvBlock block1{nullptr};
   ResBlock block2{nullptr}, block3{nullptr}, block4{nullptr};
@@ -269,6 +271,14 @@ struct LinearTaps {  // used by the CPU inference kernels of the detector and th
 // descriptor fusion (C = d_model, 4-6 ms of a 60 ms extraction at 640x480) and the
 // detector's per-scale score maps (C = 1, 6-7 ms).
 torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H, int64_t W);
+
+// The shift-averaged detector's fusion in one pass (DetectorConfig::shift_average): s1
+// [B,1,H,W] plus, at each pixel (y, x), the mean over the phases (dy, dx) in {0,1}^2 with
+// y + dy < H and x + dx < W of the sum of phase p's levels upsampled (align_corners=True) to
+// H x W and read at (y + dy, x + dx). phases[p] = that phase's coarse levels, [B,1,h_k,w_k]
+// each, p = 2 dy + dx. CPU float, no autograd.
+torch::Tensor ShiftAveragedFuseCpu(const torch::Tensor& s1,
+                                   const std::vector<std::vector<torch::Tensor>>& phases);
 
 // torch::max_pool2d(x, k, k); for a channels-last CPU float map without autograd, a direct
 // loop with the same values (NaN wins a window, as in ATen).

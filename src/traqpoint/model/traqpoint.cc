@@ -85,6 +85,59 @@ torch::Tensor FuseLevelsCpu(const std::vector<torch::Tensor>& levels, int64_t H,
   return out;
 }
 
+torch::Tensor ShiftAveragedFuseCpu(const torch::Tensor& s1,
+                                   const std::vector<std::vector<torch::Tensor>>& phases) {
+  THROW_CHECK(s1.dim() == 4 && s1.size(1) == 1, "ShiftAveragedFuseCpu: s1 must be [B,1,H,W]");
+  THROW_CHECK_EQ(phases.size(), size_t(4), "ShiftAveragedFuseCpu: four phases");
+  const int64_t B = s1.size(0), H = s1.size(2), W = s1.size(3);
+  const auto base = s1.contiguous();
+  struct Level {
+    torch::Tensor map;
+    int64_t h, w;
+    LinearTaps rows, cols;
+  };
+  std::vector<std::vector<Level>> lv(4);
+  for (size_t p = 0; p < 4; ++p) {
+    for (const auto& l : phases[p]) {
+      THROW_CHECK(l.dim() == 4 && l.size(0) == B && l.size(1) == 1,
+                  "ShiftAveragedFuseCpu: levels must be [B,1,h,w]");
+      lv[p].push_back({l.contiguous(), l.size(2), l.size(3), LinearTaps(l.size(2), H),
+                       LinearTaps(l.size(3), W)});
+    }
+  }
+  auto out = torch::empty({B, 1, H, W}, s1.options());
+  float* o = out.data_ptr<float>();
+  const float* s = base.data_ptr<float>();
+  at::parallel_for(0, B * H, 4, [&](int64_t begin, int64_t end) {
+    std::vector<float> sum(W);
+    for (int64_t by = begin; by < end; ++by) {
+      const int64_t b = by / H, y = by % H;
+      std::fill(sum.begin(), sum.end(), 0.0f);
+      for (int64_t p = 0; p < 4; ++p) {
+        const int64_t dy = p / 2, dx = p % 2, yy = y + dy;
+        if (yy >= H) continue;
+        for (const Level& l : lv[p]) {
+          const float* m = l.map.data_ptr<float>() + b * l.h * l.w;
+          const float wy1 = l.rows.w1[yy], wy0 = 1.0f - wy1;
+          const float* r0 = m + l.rows.i0[yy] * l.w;
+          const float* r1 = m + l.rows.i1[yy] * l.w;
+          for (int64_t x = 0; x + dx < W; ++x) {
+            const int64_t xx = x + dx;
+            const float wx1 = l.cols.w1[xx], wx0 = 1.0f - wx1;
+            const int64_t i0 = l.cols.i0[xx], i1 = l.cols.i1[xx];
+            sum[x] += (r0[i0] * wx0 + r0[i1] * wx1) * wy0 + (r1[i0] * wx0 + r1[i1] * wx1) * wy1;
+          }
+        }
+      }
+      const float rows_seen = y + 1 < H ? 2.0f : 1.0f;
+      const float* srow = s + (b * H + y) * W;
+      float* orow = o + (b * H + y) * W;
+      for (int64_t x = 0; x < W; ++x)
+        orow[x] = srow[x] + sum[x] / (rows_seen * (x + 1 < W ? 2.0f : 1.0f));
+    }
+  });
+  return out;
+}
 
 void CheckModelInput(const torch::Tensor& rgb01) {
   THROW_CHECK(rgb01.defined(), "model input is undefined");
