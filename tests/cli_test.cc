@@ -115,14 +115,19 @@ TEST(Cli, DeepenWritesADeeperModelThatExtractsAsTheOriginal) {
   EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
 }
 
-// `set-detector --shift-average on` writes the same weights with the averaged detector:
-// model-info shows the setting and the keypoints move; "off" gives the original back (same
-// keypoints and descriptors), and a bad value names the flag without writing anything.
+// `set-detector --shift-average off|on` writes the same weights with the plain or the
+// averaged detector (the shipped file has it on): model-info shows the setting only when on,
+// the keypoints move, "off" again gives the plain file back (same keypoints and
+// descriptors), and a bad value names the flag without writing anything.
 TEST(Cli, SetDetectorShiftAverageChangesTheKeypointsOnly) {
   const auto dir = FreshTempDir("set_detector");
   const std::string shipped = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
-  const auto avg = dir / "avg.tqp", back = dir / "back.tqp";
-  auto r = RunCli("set-detector " + shipped + " --shift-average on -o " + avg.string());
+  const auto plain = dir / "plain.tqp", avg = dir / "avg.tqp", back = dir / "back.tqp";
+  auto r = RunCli("set-detector " + shipped + " --shift-average off -o " + plain.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("model-info --model " + plain.string() + " --runs 0");
+  EXPECT_EQ(r.output.find("shift_average"), std::string::npos) << r.output;
+  r = RunCli("set-detector " + plain.string() + " --shift-average on -o " + avg.string());
   ASSERT_EQ(r.code, 0) << r.output;
   r = RunCli("model-info --model " + avg.string() + " --runs 0");
   ASSERT_EQ(r.code, 0) << r.output;
@@ -140,7 +145,7 @@ TEST(Cli, SetDetectorShiftAverageChangesTheKeypointsOnly) {
     EXPECT_EQ(e.code, 0) << e.output;
     return traqpoint::ReadFeatures(out, "img.png");
   };
-  const auto a = extract(shipped, "a"), b = extract(avg.string(), "b"),
+  const auto a = extract(plain.string(), "a"), b = extract(avg.string(), "b"),
              c = extract(back.string(), "c");
   ASSERT_EQ(a.keypoints.rows, 200);
   ASSERT_EQ(b.keypoints.rows, 200);
