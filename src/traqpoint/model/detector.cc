@@ -184,12 +184,7 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   padded.slice(3, 0, 1).fill_(-std::numeric_limits<float>::infinity());
   padded.slice(2, 1).slice(3, 1).copy_(x1);
   const bool channels_last = x1.is_contiguous(torch::MemoryFormat::ChannelsLast);
-  // Without autograd on the CPU the shift-back, the upsampling and the mean are one pass.
-  const bool fused =
-      !torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat;
-  std::vector<std::vector<torch::Tensor>> levels;
-  const auto zero = fused ? torch::Tensor() : torch::zeros_like(s1);
-  torch::Tensor sum, count;
+  std::vector<std::vector<torch::Tensor>> levels;  // phase p = 2 dy + dx: {s2, s3, s4}
   for (int64_t dy = 0; dy < 2; ++dy) {
     for (int64_t dx = 0; dx < 2; ++dx) {
       auto at = [&](int64_t r, int64_t c) {  // rows r, r+2, ... and columns c, c+2, ...
@@ -198,24 +193,27 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
       const int64_t r = 1 - dy, c = 1 - dx;
       auto pooled = torch::max(torch::max(at(r, c), at(r, c + 1)),
                                torch::max(at(r + 1, c), at(r + 1, c + 1)));
-      pooled = pooled.contiguous(channels_last ? torch::MemoryFormat::ChannelsLast
-                                               : torch::MemoryFormat::Contiguous);
-      if (fused) {
-        levels.push_back(PooledLevels(pooled));
-        continue;
-      }
-      const auto l = PooledLogits(pooled, zero, h, w).slice(2, dy, h).slice(3, dx, w);
-      const auto back = F::pad(l, F::PadFuncOptions({0, dx, 0, dy}));  // zeros where unseen
-      const auto seen = F::pad(torch::ones({1, 1, h - dy, w - dx}, s1.options().requires_grad(false)),
-                               F::PadFuncOptions({0, dx, 0, dy}));
-      sum = sum.defined() ? sum + back : back;
-      count = count.defined() ? count + seen : seen;
+      levels.push_back(PooledLevels(pooled.contiguous(
+          channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous)));
     }
   }
-  if (fused) {
+  // Without autograd on the CPU the shift-back, the upsampling and the mean are one pass.
+  if (!torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat) {
     for (auto& phase : levels)
       for (auto& l : phase) l = l.contiguous();  // 1 channel: NCHW whatever the layout
     return ShiftAveragedFuseCpu(s1.contiguous(), levels);
+  }
+  torch::Tensor sum, count;
+  for (int64_t p = 0; p < 4; ++p) {
+    const int64_t dy = p / 2, dx = p % 2;
+    const auto& l = levels[p];
+    const auto up = Upsample(l[0], h, w) + Upsample(l[1], h, w) + Upsample(l[2], h, w);
+    // Shifted back, zeros where the phase did not see the pixel.
+    const auto back = F::pad(up.slice(2, dy, h).slice(3, dx, w), F::PadFuncOptions({0, dx, 0, dy}));
+    const auto seen = F::pad(torch::ones({1, 1, h - dy, w - dx}, s1.options().requires_grad(false)),
+                             F::PadFuncOptions({0, dx, 0, dy}));
+    sum = p == 0 ? back : sum + back;
+    count = p == 0 ? seen : count + seen;
   }
   return (s1 + sum / count).contiguous();
 }

@@ -254,6 +254,18 @@ torch::Tensor RepeatableCorners(const torch::Tensor& corner_maps, const torch::T
   return out.to(corner_maps.device());
 }
 
+namespace {
+// [B,1,H,W] (whole cells) -> [B,cell^2+1,H/cell,W/cell]: each block's pixel logits and a "no
+// corner" logit at 0, the classes of CellWarmupLoss and CrossViewCellLoss.
+torch::Tensor CellScores(const torch::Tensor& logits, int cell) {
+  const auto l = torch::pixel_unshuffle(logits, cell);
+  return torch::cat({l, torch::zeros_like(l.slice(1, 0, 1))}, 1);
+}
+torch::Tensor CellLogSoftmax(const torch::Tensor& logits, int cell) {
+  return torch::log_softmax(CellScores(logits, cell), 1);
+}
+}  // namespace
+
 torch::Tensor CellWarmupLoss(const torch::Tensor& logits, const torch::Tensor& corners,
                              int cell) {
   THROW_CHECK(logits.dim() == 4 && logits.size(1) == 1, "logits must be [B,1,H,W]");
@@ -263,24 +275,13 @@ torch::Tensor CellWarmupLoss(const torch::Tensor& logits, const torch::Tensor& c
   const int64_t hc = logits.size(2) / cell * cell, wc = logits.size(3) / cell * cell;
   THROW_CHECK(hc > 0 && wc > 0, "a ", logits.size(2), "x", logits.size(3),
               " map holds no whole ", cell, "x", cell, " cell");
-  const auto l = torch::pixel_unshuffle(logits.slice(2, 0, hc).slice(3, 0, wc), cell);
   const auto c = torch::pixel_unshuffle(
       corners.detach().to(logits.device(), torch::kFloat).slice(2, 0, hc).slice(3, 0, wc), cell);
   const auto best = c.max(1);  // strongest corner of each cell and its pixel
   const auto label = torch::where(std::get<0>(best) > 0, std::get<1>(best),
                                   torch::full_like(std::get<1>(best), int64_t(cell) * cell));
-  const auto scores = torch::cat({l, torch::zeros_like(l.slice(1, 0, 1))}, 1);
-  return F::cross_entropy(scores, label);
+  return F::cross_entropy(CellScores(logits.slice(2, 0, hc).slice(3, 0, wc), cell), label);
 }
-
-namespace {
-// [B,1,H,W] -> [B,cell^2+1,H/cell,W/cell] log-softmax over each block's pixels and a "no
-// corner" logit at 0 (the classes of CellWarmupLoss).
-torch::Tensor CellLogSoftmax(const torch::Tensor& logits, int cell) {
-  const auto l = torch::pixel_unshuffle(logits, cell);
-  return torch::log_softmax(torch::cat({l, torch::zeros_like(l.slice(1, 0, 1))}, 1), 1);
-}
-}  // namespace
 
 torch::Tensor CrossViewCellLoss(const torch::Tensor& ref_logits,
                                 const torch::Tensor& target_logits, const torch::Tensor& depths,
