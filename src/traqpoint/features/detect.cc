@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
+#include <vector>
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/util/check.h"
@@ -143,6 +145,40 @@ torch::Tensor SampleBilinear(const torch::Tensor& map, const torch::Tensor& poin
   return s.squeeze(2).permute({0, 2, 1}).contiguous();  // [B,K,C]
 }
 
+namespace {
+// torch::topk(flat, k, 1) of an NMS map [B,N], which is zero but at its peaks. Where a row
+// has at least k entries above 0 (or NaN, which topk ranks first), its top k are among them,
+// so the CPU path ranks only those: a few thousand candidates instead of a 640x480 map
+// (topk was 1.6 ms of a 40 ms extraction). Equal scores may come out in another order than
+// the full topk's (whose order among ties is unspecified too). Other rows, devices and types
+// use the full topk.
+std::tuple<torch::Tensor, torch::Tensor> TopKOfPeaks(const torch::Tensor& flat, int64_t k) {
+  if (!flat.device().is_cpu() || flat.scalar_type() != torch::kFloat || flat.requires_grad())
+    return torch::topk(flat, k, /*dim=*/1);
+  const auto map = flat.contiguous();
+  const int64_t B = map.size(0), N = map.size(1);
+  std::vector<torch::Tensor> values, indices;
+  for (int64_t b = 0; b < B; ++b) {
+    const float* row = map.data_ptr<float>() + b * N;
+    std::vector<int64_t> cand;
+    for (int64_t i = 0; i < N; ++i)
+      if (row[i] > 0.0f || std::isnan(row[i])) cand.push_back(i);
+    if (int64_t(cand.size()) < k) {
+      const auto [v, i] = torch::topk(map.slice(0, b, b + 1), k, /*dim=*/1);
+      values.push_back(v);
+      indices.push_back(i);
+      continue;
+    }
+    const auto cand_index = torch::from_blob(cand.data(), {int64_t(cand.size())}, torch::kLong);
+    const auto cand_value = map[b].index_select(0, cand_index);
+    const auto [v, pos] = torch::topk(cand_value, k, /*dim=*/0);
+    values.push_back(v.unsqueeze(0));
+    indices.push_back(cand_index.index_select(0, pos).unsqueeze(0));
+  }
+  return {torch::cat(values), torch::cat(indices)};
+}
+}  // namespace
+
 Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& options) {
   options.Check();
   CheckMap(score_map, "SoftDetect: score_map");
@@ -154,7 +190,7 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
   torch::Tensor nms = SimpleNms(scores, options.nms_radius, options.nms_rounds);
   ZeroBorder(nms, options.border_top_left, options.border_bottom_right);
   const int64_t k = std::min<int64_t>(options.top_k, h * w);
-  const auto top = torch::topk(nms.view({b, h * w}), k, /*dim=*/1);
+  const auto top = TopKOfPeaks(nms.view({b, h * w}), k);
   const torch::Tensor peaks = std::get<1>(top);  // [B,K]
   const torch::Tensor px = (peaks % w), py = torch::div(peaks, w, "floor");
 

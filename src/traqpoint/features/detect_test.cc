@@ -118,6 +118,30 @@ TEST(SoftDetect, TopKOrderBorderAndThreshold) {
   EXPECT_FALSE(d.valid[0][2].item<bool>());  // 0.3 <= 0.31, applied after top-k
 }
 
+// The top-k ranks only the NMS map's positive entries when there are at least k of them
+// (TopKOfPeaks), and the whole map otherwise: both give torch::topk's peaks, in its order,
+// batch rows with many and with few peaks in the same call.
+TEST(SoftDetect, TopKOfThePeaksEqualsTheFullTopK) {
+  torch::manual_seed(3);
+  auto s = torch::rand({2, 1, 48, 64});
+  s[1].zero_();
+  s[1][0][20][30] = 0.7f;  // row 1: two peaks, fewer than k
+  s[1][0][30][10] = 0.4f;
+  DetectOptions o;
+  o.top_k = 40;
+  const Detections d = SoftDetect(s, o);
+  auto nms = SimpleNms(s, o.nms_radius, o.nms_rounds);
+  ZeroBorder(nms, o.border_top_left, o.border_bottom_right);
+  const auto flat = nms.view({2, -1});
+  ASSERT_GT((flat[0] > 0).sum().item<int64_t>(), 2 * o.top_k);  // row 0: the candidate path
+  const auto full = std::get<1>(torch::topk(flat, o.top_k, 1));
+  EXPECT_TRUE(torch::equal(d.peaks[0], full[0]));
+  EXPECT_EQ(d.peaks[1][0].item<int64_t>(), 20 * 64 + 30);
+  EXPECT_EQ(d.peaks[1][1].item<int64_t>(), 30 * 64 + 10);
+  EXPECT_TRUE(d.valid[1][1].item<bool>());
+  EXPECT_FALSE(d.valid[1][2].item<bool>());  // a zero of the map: not a peak
+}
+
 TEST(SoftDetect, SoftArgmaxResidualMatchesHandComputation) {
   torch::Tensor s = Map(12, 12);
   s[0][0][6][6] = 1.0f;

@@ -1,4 +1,7 @@
 // Backbones of the descriptor branch: DINOv3-style ConvNeXt and torchvision-style ResNet.
+#include <ATen/Parallel.h>
+
+#include <algorithm>
 #include <cmath>
 
 #include "traqpoint/model/modules.h"
@@ -21,7 +24,65 @@ struct GeluFunction : public torch::autograd::Function<GeluFunction> {
     return {torch::gelu_backward(grads[0].contiguous(), x.contiguous())};
   }
 };
+
+// Rows [begin, end) of a layer norm over C channels. Sums in 8 lanes when C is a multiple of
+// 8, so that they vectorise.
+__attribute__((target_clones("avx2", "default"))) void LayerNormRange(
+    const float* x, const float* w, const float* b, float* y, int64_t begin, int64_t end,
+    int64_t C, float eps) {
+  constexpr int kLanes = 8;
+  const bool lanes = C % kLanes == 0;
+  for (int64_t r = begin; r < end; ++r) {
+    const float* xr = x + r * C;
+    float* yr = y + r * C;
+    float acc[kLanes] = {0, 0, 0, 0, 0, 0, 0, 0};
+    float sum = 0.0f;
+    if (lanes) {
+      for (int64_t c = 0; c < C; c += kLanes)
+        for (int j = 0; j < kLanes; ++j) acc[j] += xr[c + j];
+      for (int j = 0; j < kLanes; ++j) sum += acc[j];
+    } else {
+      for (int64_t c = 0; c < C; ++c) sum += xr[c];
+    }
+    const float mean = sum / float(C);
+    float var = 0.0f;
+    if (lanes) {
+      for (int j = 0; j < kLanes; ++j) acc[j] = 0.0f;
+      for (int64_t c = 0; c < C; c += kLanes)
+        for (int j = 0; j < kLanes; ++j) {
+          const float d = xr[c + j] - mean;
+          acc[j] += d * d;
+        }
+      for (int j = 0; j < kLanes; ++j) var += acc[j];
+    } else {
+      for (int64_t c = 0; c < C; ++c) var += (xr[c] - mean) * (xr[c] - mean);
+    }
+    const float rstd = 1.0f / std::sqrt(var / float(C) + eps);
+    for (int64_t c = 0; c < C; ++c) yr[c] = (xr[c] - mean) * rstd * w[c] + b[c];
+  }
+}
 }  // namespace
+
+torch::Tensor LayerNormLast(const torch::Tensor& x, const torch::Tensor& weight,
+                            const torch::Tensor& bias, double eps) {
+  const int64_t C = x.size(-1);
+  const bool grad = torch::GradMode::is_enabled() &&
+                    (x.requires_grad() || weight.requires_grad() || bias.requires_grad());
+  if (grad || !x.device().is_cpu() || x.scalar_type() != torch::kFloat || !weight.defined() ||
+      !bias.defined() || x.stride(-1) != 1 || x.numel() == 0)
+    return torch::layer_norm(x, {C}, weight, bias, eps);
+  // Rows are dense C-vectors; a permuted channels-last map is contiguous in this view.
+  const auto in = x.contiguous();
+  const auto w = weight.contiguous(), b = bias.contiguous();
+  auto out = torch::empty_like(in);
+  const int64_t rows = in.numel() / C;
+  const float *xp = in.data_ptr<float>(), *wp = w.data_ptr<float>(), *bp = b.data_ptr<float>();
+  float* yp = out.data_ptr<float>();
+  at::parallel_for(0, rows, std::max<int64_t>(1, 16384 / C), [&](int64_t begin, int64_t end) {
+    LayerNormRange(xp, wp, bp, yp, begin, end, C, float(eps));
+  });
+  return out;
+}
 
 torch::Tensor GeluErf(const torch::Tensor& x) {
   if (!torch::GradMode::is_enabled() || !x.requires_grad()) return torch::gelu(x);
@@ -36,7 +97,7 @@ LayerNorm2dImpl::LayerNorm2dImpl(int channels, double eps) : eps_(eps) {
 torch::Tensor LayerNorm2dImpl::forward(const torch::Tensor& x) {
   // Normalising the channels of NHWC data is a plain layer_norm on the permuted view; with
   // channels-last input that view is contiguous.
-  auto y = torch::layer_norm(x.permute({0, 2, 3, 1}), {x.size(1)}, weight, bias, eps_);
+  auto y = LayerNormLast(x.permute({0, 2, 3, 1}), weight, bias, eps_);
   return y.permute({0, 3, 1, 2});
 }
 
@@ -51,7 +112,8 @@ ConvNeXtBlockImpl::ConvNeXtBlockImpl(int dim, float layer_scale_init) {
 
 torch::Tensor ConvNeXtBlockImpl::forward(const torch::Tensor& x) {
   auto y = dwconv(x).permute({0, 2, 3, 1});  // NHWC
-  y = LinearRows(pwconv2, GeluErf(LinearRows(pwconv1, norm(y))));
+  y = LinearRows(pwconv2, GeluErf(LinearRows(pwconv1, LayerNormLast(y, norm->weight, norm->bias,
+                                                                     norm->options.eps()))));
   y = y * gamma;
   return x + y.permute({0, 3, 1, 2});
 }
@@ -105,7 +167,9 @@ std::vector<torch::Tensor> ConvNeXtImpl::forward(const torch::Tensor& input) {
     x = downsample_layers[i]->as<nn::Sequential>()->forward(x);
     x = stages[i]->as<nn::Sequential>()->forward(x);
     if (i + 1 == n) {
-      out.push_back(norm(x.permute({0, 2, 3, 1})).permute({0, 3, 1, 2}));
+      out.push_back(LayerNormLast(x.permute({0, 2, 3, 1}), norm->weight, norm->bias,
+                                  norm->options.eps())
+                        .permute({0, 3, 1, 2}));
     } else {
       out.push_back(x);
     }

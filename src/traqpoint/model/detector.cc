@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "traqpoint/model/modules.h"
@@ -74,6 +75,8 @@ bool PointwiseHeadCpu(const torch::Tensor& x, const torch::Tensor& weight,
   if (C == 4 && K == 8) range = &PointwiseHeadRange<4, 8>;
   if (C == 8 && K == 8) range = &PointwiseHeadRange<8, 8>;
   if (C == 8 && K == 16) range = &PointwiseHeadRange<8, 16>;
+  if (C == 16 && K == 8) range = &PointwiseHeadRange<16, 8>;
+  if (C == 32 && K == 8) range = &PointwiseHeadRange<32, 8>;
   if (range == nullptr) return false;
   const torch::Tensor px = x.permute({0, 2, 3, 1}).contiguous();  // free: x is channels-last
   const torch::Tensor wc = weight.reshape({K, C}).contiguous();
@@ -86,6 +89,70 @@ bool PointwiseHeadCpu(const torch::Tensor& x, const torch::Tensor& weight,
   return true;
 }
 
+// out[i] = max(a[i], b[i]) for n floats, a NaN in either winning (as in ATen's max pooling).
+// Written without a branch so that it vectorises; out may be a.
+__attribute__((target_clones("avx2", "default"))) void MaxOf(float* out, const float* a,
+                                                            const float* b, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float x = a[i], y = b[i];
+    out[i] = ((y > x) | (y != y)) ? y : x;
+  }
+}
+
+// One level's logits conv2d(relu(conv(x)), head): the CPU kernel where it applies (no
+// autograd, channels-last float, a preset's channel counts), the ATen ops otherwise.
+torch::Tensor LevelLogits(const torch::Tensor& x, nn::Conv2d& conv, const torch::Tensor& head) {
+  torch::Tensor out;
+  if (!torch::GradMode::is_enabled() && x.device().is_cpu() && x.scalar_type() == torch::kFloat &&
+      !conv->bias.defined() && x.is_contiguous(torch::MemoryFormat::ChannelsLast) &&
+      PointwiseHeadCpu(x, conv->weight, head, &out))
+    return out;
+  return torch::conv2d(conv(x).relu_(), head);
+}
+
+// The shift-averaged detector's four 2x2 poolings of a channels-last CPU float map x
+// [B,C,H,W] (H, W even) without autograd, in one pass: phase p = 2 dy + dx is the pooling of
+// x moved dy px down and dx px right, i.e. out_p[i][j] = the max of x over rows 2i - dy,
+// 2i - dy + 1 and columns 2j - dx, 2j - dx + 1 that lie in the map (NaN wins, as in ATen).
+// The same values as the padded-buffer path of DetectorImpl::forward, without the buffer,
+// its -inf fill (a strided column) and three max ops per phase.
+std::vector<torch::Tensor> ShiftedPoolsCpu(const torch::Tensor& x) {
+  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  const int64_t Ho = H / 2, Wo = W / 2;
+  const auto opts = x.options().memory_format(torch::MemoryFormat::ChannelsLast);
+  std::vector<torch::Tensor> out;
+  for (int p = 0; p < 4; ++p) out.push_back(torch::empty({B, C, Ho, Wo}, opts));
+  const float* in = x.data_ptr<float>();
+  float* o[4];
+  for (int p = 0; p < 4; ++p) o[p] = out[p].data_ptr<float>();
+  at::parallel_for(0, B * Ho, 1, [&](int64_t begin, int64_t end) {
+    // Per output row and dy: vmax = the max of the phase's two input rows (one row for the
+    // first output row moved down), then hmax[k] = the max of vmax's columns k and k + 1.
+    std::vector<float> vbuf(size_t(W * C)), hmax(size_t((W - 1) * C));
+    for (int64_t row = begin; row < end; ++row) {
+      const int64_t b = row / Ho, i = row % Ho;
+      for (int64_t dy = 0; dy < 2; ++dy) {
+        const int64_t r0 = 2 * i - dy;
+        const float* vmax = in + b * H * W * C;  // row 0 alone when r0 = -1
+        if (r0 >= 0) {
+          const float* lo = in + (b * H + r0) * W * C;
+          MaxOf(vbuf.data(), lo, lo + W * C, W * C);
+          vmax = vbuf.data();
+        }
+        MaxOf(hmax.data(), vmax, vmax + C, (W - 1) * C);
+        for (int64_t dx = 0; dx < 2; ++dx) {
+          float* dst = o[2 * dy + dx] + (b * Ho + i) * Wo * C;
+          for (int64_t j = 0; j < Wo; ++j) {  // columns 2j - dx and 2j - dx + 1
+            const int64_t c0 = 2 * j - dx;
+            const float* src = c0 >= 0 ? hmax.data() + c0 * C : vmax;  // column 0 alone
+            std::memcpy(dst + j * C, src, sizeof(float) * size_t(C));
+          }
+        }
+      }
+    }
+  });
+  return out;
+}
 
 }  // namespace
 
@@ -103,20 +170,21 @@ torch::Tensor MaxPoolStride(const torch::Tensor& x, int64_t k) {
   const float* in = x.data_ptr<float>();
   float* o = out.data_ptr<float>();
   at::parallel_for(0, B * Ho, 1, [&](int64_t begin, int64_t end) {
+    // Per output row: the max over its k input rows, then over each k columns (a running max
+    // over columns c .. c + d, d = 1 .. k - 1, read at c = k xo).
+    std::vector<float> vmax(size_t(W * C)), hmax(size_t(W * C));
     for (int64_t row = begin; row < end; ++row) {
       const int64_t b = row / Ho, yo = row % Ho;
-      for (int64_t xo = 0; xo < Wo; ++xo) {
-        float* dst = o + ((b * Ho + yo) * Wo + xo) * C;
-        const float* first = in + ((b * H + yo * k) * W + xo * k) * C;
-        std::copy(first, first + C, dst);
-        for (int64_t dy = 0; dy < k; ++dy)
-          for (int64_t dx = 0; dx < k; ++dx) {
-            if (dy == 0 && dx == 0) continue;
-            const float* src = in + ((b * H + yo * k + dy) * W + xo * k + dx) * C;
-            for (int64_t c = 0; c < C; ++c)
-              if (src[c] > dst[c] || std::isnan(src[c])) dst[c] = src[c];
-          }
-      }
+      const float* first = in + (b * H + yo * k) * W * C;
+      std::copy(first, first + W * C, vmax.data());
+      for (int64_t dy = 1; dy < k; ++dy)
+        MaxOf(vmax.data(), vmax.data(), first + dy * W * C, W * C);
+      std::copy(vmax.begin(), vmax.end(), hmax.begin());
+      for (int64_t dx = 1; dx < k; ++dx)
+        MaxOf(hmax.data(), hmax.data(), vmax.data() + dx * C, (W - dx) * C);
+      float* dst = o + (b * Ho + yo) * Wo * C;
+      for (int64_t xo = 0; xo < Wo; ++xo)
+        std::memcpy(dst + xo * C, hmax.data() + xo * k * C, sizeof(float) * size_t(C));
     }
   });
   return out;
@@ -176,6 +244,19 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   // it: all four but in the last row and column.
   const auto x1 = FullResolution(rgb01);
   const auto s1 = FullResolutionLogits(x1);
+  const bool fused = !torch::GradMode::is_enabled() && s1.device().is_cpu() &&
+                     s1.scalar_type() == torch::kFloat;
+  if (fused && x1.scalar_type() == torch::kFloat &&
+      x1.is_contiguous(torch::MemoryFormat::ChannelsLast)) {
+    // Without autograd on the CPU: the four poolings in one pass, and the shift-back, the
+    // upsampling and the mean in another.
+    std::vector<std::vector<torch::Tensor>> levels;
+    for (const auto& pooled : ShiftedPoolsCpu(x1)) {
+      levels.push_back(PooledLevels(pooled));
+      for (auto& l : levels.back()) l = l.contiguous();  // 1 channel: NCHW whatever the layout
+    }
+    return ShiftAveragedFuseCpu(s1.contiguous(), levels);
+  }
   // A repeated row or column changes no 2x2 max, so -inf pads as well as repetition does
   // (and filling a buffer is cheaper than torch's padding of a channels-last map).
   auto padded = torch::empty({x1.size(0), x1.size(1), h + 1, w + 1},
@@ -197,8 +278,7 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
           channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous)));
     }
   }
-  // Without autograd on the CPU the shift-back, the upsampling and the mean are one pass.
-  if (!torch::GradMode::is_enabled() && s1.device().is_cpu() && s1.scalar_type() == torch::kFloat) {
+  if (fused) {
     for (auto& phase : levels)
       for (auto& l : phase) l = l.contiguous();  // 1 channel: NCHW whatever the layout
     return ShiftAveragedFuseCpu(s1.contiguous(), levels);
@@ -261,8 +341,8 @@ std::vector<torch::Tensor> DetectorImpl::PooledLevels(const torch::Tensor& poole
   auto x3 = block3(MaxPoolStride(x2, 4));  // stride 8
   auto x4 = block4(MaxPoolStride(x3, 4));  // stride 32
   auto wk = policy_head->weight.chunk(4, 1);
-  return {torch::conv2d(conv2(x2).relu_(), wk[1]), torch::conv2d(conv3(x3).relu_(), wk[2]),
-          torch::conv2d(conv4(x4).relu_(), wk[3])};
+  return {LevelLogits(x2, conv2, wk[1]), LevelLogits(x3, conv3, wk[2]),
+          LevelLogits(x4, conv4, wk[3])};
 }
 
 torch::Tensor DetectorImpl::PooledLogits(const torch::Tensor& pooled, const torch::Tensor& s1,

@@ -536,10 +536,13 @@ torch::Tensor EncoderLayerImpl::forward(const torch::Tensor& src, const torch::T
                                         const Shapes& shapes) {
   // Post-norm: attention on (src + pos) queries over src values, then a ReLU FFN.
   const bool tr = is_training();
-  auto x = norm1(src + Dropout(self_attn(src + pos, reference_points, src, shapes), dropout, tr));
+  auto x = LayerNormLast(
+      src + Dropout(self_attn(src + pos, reference_points, src, shapes), dropout, tr),
+      norm1->weight, norm1->bias, norm1->options.eps());
   // In place: the FFN activation is the largest tensor of the encoder (tokens x ffn_dim).
   auto y = LinearRows(linear2, Dropout(LinearRows(linear1, x).relu_(), dropout, tr));
-  return norm2(x + Dropout(y, dropout, tr));
+  return LayerNormLast(x + Dropout(y, dropout, tr), norm2->weight, norm2->bias,
+                       norm2->options.eps());
 }
 
 EncoderImpl::EncoderImpl(const EncoderConfig& cfg) {

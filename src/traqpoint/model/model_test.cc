@@ -157,6 +157,29 @@ TEST(MaxPoolStride, EqualsMaxPool2d) {
   }
 }
 
+// LayerNormLast's CPU kernel equals torch::layer_norm: channel counts with and without the
+// 8-lane sums, a permuted channels-last map (the backbone's case), and with autograd (ATen).
+TEST(LayerNormLast, EqualsLayerNorm) {
+  torch::manual_seed(4);
+  for (const int64_t c : {16, 64, 12, 3}) {
+    const auto w = torch::randn({c}), b = torch::randn({c});
+    const auto map = (torch::randn({2, c, 7, 9}) * 3 + 1).contiguous(torch::MemoryFormat::ChannelsLast);
+    const auto x = map.permute({0, 2, 3, 1});  // dense rows of c channels
+    const auto ref = torch::layer_norm(x, {c}, w, b, 1e-6);
+    torch::Tensor fast;
+    {
+      torch::NoGradGuard ng;
+      fast = LayerNormLast(x, w, b, 1e-6);
+    }
+    ASSERT_EQ(fast.sizes(), ref.sizes());
+    EXPECT_LT((fast - ref).abs().max().item<double>(), 1e-5) << "c " << c;
+    const auto wg = w.clone().requires_grad_(true);
+    const auto y = LayerNormLast(x, wg, b, 1e-6);
+    ASSERT_TRUE(y.requires_grad());
+    EXPECT_LT((y.detach() - ref).abs().max().item<double>(), 1e-5);
+  }
+}
+
 TEST(PositionEncoding, MatchesDeformableDetrSine) {
   auto pos = SinePositionEncoding(5, 7, 256, torch::kFloat32);
   ASSERT_EQ(pos.sizes(), (std::vector<int64_t>{1, 256, 5, 7}));
@@ -447,6 +470,39 @@ TEST(Detector, ShiftAverageIsTheMeanOfTheFourOnePixelPhasesByHand) {
   EXPECT_GT(det->block1->conv1->weight.grad().abs().sum().item<double>(), 0.0);
   EXPECT_GT(det->block2->conv1->weight.grad().abs().sum().item<double>(), 0.0);
   torch::GradMode::set_enabled(false);
+}
+
+// The CPU inference kernels (the per-level heads, the four shifted poolings in one pass, the
+// fusions) compute what the ATen ops compute, at the channel counts of the traqpoint-s preset
+// (also -t's), where every kernel applies, and at the default ones, where some do not.
+TEST(Detector, InferenceKernelsEqualAtenAtPresetSizes) {
+  for (const auto& preset : {"traqpoint-s", ""}) {
+    torch::manual_seed(21);
+    const DetectorConfig cfg =
+        *preset ? ModelConfig::Preset(preset).detector : DetectorConfig{};
+    Detector det(cfg);
+    {
+      torch::NoGradGuard ng;
+      for (auto& b : det->buffers())
+        if (b.scalar_type() == torch::kFloat32) b.uniform_(0.5, 1.5);
+      for (auto& p : det->parameters()) p.normal_(0.0, 0.3);
+    }
+    det->eval();
+    const auto img = torch::rand({2, 3, 64, 96});
+    for (const bool average : {false, true}) {
+      det->shift_average = average;
+      torch::Tensor fast;
+      {
+        torch::NoGradGuard ng;
+        fast = det->forward(img);
+      }
+      const auto aten = det->forward(img).detach();  // autograd on: the ATen ops throughout
+      ASSERT_EQ(fast.sizes(), aten.sizes());
+      EXPECT_LT((fast - aten).abs().max().item<double>(),
+                1e-5 * (1 + aten.abs().max().item<double>()))
+          << (*preset ? preset : "default") << " shift_average " << average;
+    }
+  }
 }
 
 TEST(ModelConfig, ShiftAverageIsWrittenOnlyWhenOn) {

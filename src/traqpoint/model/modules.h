@@ -32,6 +32,13 @@ torch::Tensor Dropout(const torch::Tensor& x, double p, bool training);
 
 torch::Tensor GeluErf(const torch::Tensor& x);
 
+// torch::layer_norm(x, {C}, weight, bias, eps) over the last dimension C of x. Without
+// autograd, for a CPU float x whose last dimension is dense, one pass per row in our own
+// kernel: ATen's is slow for the backbone's 16 channels (1.2 ms of a 40 ms extraction for
+// three of them at stride 4).
+torch::Tensor LayerNormLast(const torch::Tensor& x, const torch::Tensor& weight,
+                            const torch::Tensor& bias, double eps);
+
 // LayerNorm over the channel dimension of an NCHW tensor (ConvNeXt "channels_first").
 class LayerNorm2dImpl : public torch::nn::Module {
  public:
