@@ -57,7 +57,8 @@ TEST(SimpleNms, OpenCvPathEqualsTheTensorOps) {
 }
 
 // The one-pass image conversion equals converting with OpenCV and tensor ops (cvtColor to
-// RGB, float, / 255), bit for bit, for every byte value and 1, 3 and 4 channels.
+// RGB, float, / 255), bit for bit, for every byte value and 1, 3 and 4 channels, in both
+// layouts.
 TEST(ImageToTensor, EqualsCvtColorAndTensorOps) {
   for (const int channels : {1, 3, 4}) {
     cv::Mat img(16, 19, CV_8UC(channels));
@@ -78,6 +79,9 @@ TEST(ImageToTensor, EqualsCvtColorAndTensorOps) {
     ASSERT_EQ(t.sizes(), ref.sizes());
     EXPECT_TRUE(t.is_contiguous());
     EXPECT_TRUE(torch::equal(t, ref)) << channels << " channels";
+    const auto cl = ImageToTensor(img, torch::MemoryFormat::ChannelsLast);  // interleaved
+    EXPECT_TRUE(cl.is_contiguous(torch::MemoryFormat::ChannelsLast));
+    EXPECT_TRUE(torch::equal(cl, ref)) << channels << " channels, channels-last";
   }
   EXPECT_THROW(ImageToTensor(cv::Mat(4, 4, CV_8UC2)), Error);
   EXPECT_THROW(ImageToTensor(cv::Mat(4, 4, CV_32FC3)), Error);

@@ -14,31 +14,38 @@
 
 namespace traqpoint {
 
-torch::Tensor ImageToTensor(const cv::Mat& image) {
+torch::Tensor ImageToTensor(const cv::Mat& image, torch::MemoryFormat format) {
   if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
   if (image.depth() != CV_8U) THROW_USER_ERROR("extractor needs an 8-bit image");
   const int channels = image.channels();
   if (channels != 1 && channels != 3 && channels != 4)
     THROW_USER_ERROR("extractor: unsupported channel count ", channels);
-  // One pass from interleaved BGR(A)/gray bytes to planar RGB floats in [0,1]: the same
-  // value (byte as float, divided by 255) as converting, permuting and dividing as tensors.
+  THROW_CHECK(format == torch::MemoryFormat::Contiguous ||
+                  format == torch::MemoryFormat::ChannelsLast,
+              "ImageToTensor: NCHW or channels-last");
+  // One pass from interleaved BGR(A)/gray bytes to RGB floats in [0,1]: the same value (byte
+  // as float, divided by 255) as converting, permuting and dividing as tensors. Planar
+  // (NCHW) or interleaved (channels-last, the layout the network's convolutions run in).
   const int h = image.rows, w = image.cols;
-  auto t = torch::empty({1, 3, h, w}, torch::kFloat);
+  auto t = torch::empty({1, 3, h, w}, torch::TensorOptions(torch::kFloat).memory_format(format));
+  const bool planar = format == torch::MemoryFormat::Contiguous;
+  const int64_t plane = planar ? int64_t(h) * w : 1, step = planar ? 1 : 3;
   float* r = t.data_ptr<float>();
-  float* g = r + int64_t(h) * w;
-  float* b = g + int64_t(h) * w;
+  float* g = r + plane;
+  float* b = g + plane;
   at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
     for (int64_t y = y0; y < y1; ++y) {
       const uint8_t* src = image.ptr<uint8_t>(int(y));
-      const int64_t o = y * w;
+      const int64_t o = y * w * step;
       for (int64_t x = 0; x < w; ++x) {
         const uint8_t* px = src + x * channels;
+        const int64_t i = o + x * step;
         if (channels == 1) {
-          r[o + x] = g[o + x] = b[o + x] = float(px[0]) / 255.0f;
+          r[i] = g[i] = b[i] = float(px[0]) / 255.0f;
         } else {
-          r[o + x] = float(px[2]) / 255.0f;
-          g[o + x] = float(px[1]) / 255.0f;
-          b[o + x] = float(px[0]) / 255.0f;
+          r[i] = float(px[2]) / 255.0f;
+          g[i] = float(px[1]) / 255.0f;
+          b[i] = float(px[0]) / 255.0f;
         }
       }
     }
@@ -68,7 +75,11 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
   c10::InferenceMode inference;
   float sx = 1, sy = 1;  // --resize step (original -> resized)
   const cv::Mat resized = ResizeLongSide(image, options_.resize, &sx, &sy);
-  torch::Tensor x = ImageToTensor(resized).to(device_);
+  // Channels-last on the CPU: the detector and the backbone convert to it anyway (two
+  // copies of the image), and writing it directly costs the same as the planar layout.
+  torch::Tensor x = ImageToTensor(resized, device_.is_cpu() ? torch::MemoryFormat::ChannelsLast
+                                                            : torch::MemoryFormat::Contiguous)
+                        .to(device_);
   const int w = resized.cols, h = resized.rows;
   int nw = 0, nh = 0;
   RoundedSize(w, h, 32, &nw, &nh);

@@ -34,7 +34,9 @@ class TraqPointExtractor : public Extractor {
   DetectOptions detect_;
 };
 
-// cv::Mat (8-bit BGR/BGRA/gray) -> [1,3,H,W] float RGB in [0,1].
-torch::Tensor ImageToTensor(const cv::Mat& image);
+// cv::Mat (8-bit BGR/BGRA/gray) -> [1,3,H,W] float RGB in [0,1], NCHW-contiguous or
+// channels-last (format).
+torch::Tensor ImageToTensor(const cv::Mat& image,
+                            torch::MemoryFormat format = torch::MemoryFormat::Contiguous);
 
 }  // namespace traqpoint

@@ -483,6 +483,57 @@ MSDeformAttnImpl::MSDeformAttnImpl(int d_model, int n_levels, int n_heads, int n
   nn::init::zeros_(output_proj->bias);
 }
 
+namespace {
+// MSDeformAttn's sampling locations and attention weights without autograd on the CPU, in
+// one pass over the queries: loc[b,q,m,l,p] = ref[b,q,l] + offset[b,q,m,l,p] / (w_l, h_l),
+// and the softmax of the weight logits over each head's L x P samples. The ATen ops took
+// three passes and 2.3 ms of a 37 ms extraction (a 12-wide softmax, a division and a 6-d
+// broadcast add). offsets [B,Lq,M*L*P*2], logits [B,Lq,M*L*P], ref [1 or B,Lq,L,2].
+void SamplingLocationsCpu(const torch::Tensor& offsets, const torch::Tensor& logits,
+                          const torch::Tensor& reference_points, const Shapes& shapes, int64_t M,
+                          int64_t P, torch::Tensor* loc, torch::Tensor* weights) {
+  const int64_t B = offsets.size(0), Lq = offsets.size(1), L = int64_t(shapes.size());
+  const auto off = offsets.contiguous(), lg = logits.contiguous();
+  const auto ref = reference_points.contiguous().view({-1, Lq, L, 2});
+  THROW_CHECK(ref.size(0) == 1 || ref.size(0) == B, "MSDeformAttn: reference points for ",
+              ref.size(0), " images, queries for ", B);
+  THROW_CHECK(ref.scalar_type() == torch::kFloat, "MSDeformAttn: float reference points");
+  *loc = torch::empty({B, Lq, M, L, P, 2}, off.options());
+  *weights = torch::empty({B, Lq, M, L, P}, off.options());
+  std::vector<float> level_w(static_cast<size_t>(L)), level_h(static_cast<size_t>(L));
+  for (int64_t l = 0; l < L; ++l) {
+    level_w[size_t(l)] = float(shapes[size_t(l)].second);
+    level_h[size_t(l)] = float(shapes[size_t(l)].first);
+  }
+  const float *op = off.data_ptr<float>(), *gp = lg.data_ptr<float>(), *rp = ref.data_ptr<float>();
+  float *lp = loc->data_ptr<float>(), *wp = weights->data_ptr<float>();
+  const bool shared_ref = ref.size(0) == 1;
+  const int64_t S = L * P;
+  at::parallel_for(0, B * Lq, 256, [&](int64_t begin, int64_t end) {
+    for (int64_t bq = begin; bq < end; ++bq) {
+      const float* r = rp + (shared_ref ? bq % Lq : bq) * L * 2;
+      for (int64_t m = 0; m < M; ++m) {
+        const float* g = gp + (bq * M + m) * S;
+        float* w = wp + (bq * M + m) * S;
+        float mx = g[0];
+        for (int64_t k = 1; k < S; ++k) mx = std::max(mx, g[k]);
+        float sum = 0.0f;
+        for (int64_t k = 0; k < S; ++k) sum += (w[k] = std::exp(g[k] - mx));
+        for (int64_t k = 0; k < S; ++k) w[k] /= sum;
+        const float* o = op + (bq * M + m) * S * 2;
+        float* dst = lp + (bq * M + m) * S * 2;
+        for (int64_t l = 0; l < L; ++l)
+          for (int64_t p = 0; p < P; ++p) {
+            const int64_t k = (l * P + p) * 2;
+            dst[k] = r[l * 2] + o[k] / level_w[size_t(l)];
+            dst[k + 1] = r[l * 2 + 1] + o[k + 1] / level_h[size_t(l)];
+          }
+      }
+    }
+  });
+}
+}  // namespace
+
 torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
                                         const torch::Tensor& reference_points,
                                         const torch::Tensor& value_in, const Shapes& shapes) {
@@ -491,6 +542,15 @@ torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
   const int64_t M = n_heads_, L = n_levels_, P = n_points_, D = d_model_ / n_heads_;
   THROW_CHECK_EQ(int64_t(shapes.size()), L);
   auto value = LinearRows(value_proj, value_in).view({B, Lin, M, D});
+  if (!torch::GradMode::is_enabled() && query.device().is_cpu() &&
+      query.scalar_type() == torch::kFloat) {
+    torch::Tensor loc, weights;
+    SamplingLocationsCpu(LinearRows(sampling_offsets, query), LinearRows(attention_weights, query),
+                         reference_points, shapes, M, P, &loc, &weights);
+    const auto out = use_grid_sample_ ? MSDeformAttnCoreGridSample(value, shapes, loc, weights)
+                                      : MSDeformAttnCore(value, shapes, loc, weights);
+    return LinearRows(output_proj, out);
+  }
   auto offsets = LinearRows(sampling_offsets, query).view({B, Lq, M, L, P, 2});
   auto weights = torch::softmax(LinearRows(attention_weights, query).view({B, Lq, M, L * P}), -1)
                      .view({B, Lq, M, L, P});

@@ -334,6 +334,21 @@ TEST(DeformableAttention, FusedForwardIsBitExactForEveryHeadSize) {
 // upsample-and-sum (FuseLevelsCpu with 1 channel) run in one pass each; with autograd the ATen ops do.
 // Both paths give the same maps, for a preset with a bypassed level (traqpoint-s) and one
 // without (traqpoint-t).
+// A channels-last image (what the extractor passes on the CPU) is normalised in one pass of
+// our own; an NCHW one by the ATen ops. Both give the same dense output, bit for bit.
+TEST(TraqPoint, ChannelsLastInputGivesTheSameDescriptors) {
+  torch::manual_seed(5);
+  TraqPoint model(ModelConfig::Preset("traqpoint-s"));
+  model->eval();
+  torch::NoGradGuard ng;
+  const auto img = torch::rand({1, 3, 64, 96});
+  const auto planar = model->Describe(img, true);
+  const auto cl = model->Describe(img.contiguous(torch::MemoryFormat::ChannelsLast), true);
+  EXPECT_TRUE(torch::equal(planar.descriptors, cl.descriptors));
+  EXPECT_TRUE(torch::equal(model->DetectorLogits(img),
+                           model->DetectorLogits(img.contiguous(torch::MemoryFormat::ChannelsLast))));
+}
+
 TEST(TraqPoint, InferenceKernelsEqualTheAutogradPath) {
   for (const char* preset : {"traqpoint-s", "traqpoint-t"}) {
     torch::manual_seed(11);

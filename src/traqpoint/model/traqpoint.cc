@@ -105,27 +105,46 @@ torch::Tensor ShiftAveragedFuseCpu(const torch::Tensor& s1,
                        LinearTaps(l.size(3), W)});
     }
   }
+  for (size_t p = 1; p < 4; ++p) {
+    THROW_CHECK_EQ(lv[p].size(), lv[0].size(), "ShiftAveragedFuseCpu: phases of unequal depth");
+    for (size_t k = 0; k < lv[p].size(); ++k)
+      THROW_CHECK(lv[p][k].h == lv[0][k].h && lv[p][k].w == lv[0][k].w,
+                  "ShiftAveragedFuseCpu: level ", k, " differs in size between phases");
+  }
   auto out = torch::empty({B, 1, H, W}, s1.options());
   float* o = out.data_ptr<float>();
   const float* s = base.data_ptr<float>();
+  // Per output row y: for each dx and level, the rows y + dy of the two phases (dy, dx) are
+  // interpolated vertically and added at the level's own width first, so that the
+  // horizontal interpolation (the bulk of the work) runs once per dx and level, not once per
+  // phase and level.
+  size_t widest = 0;
+  for (const auto& phase : lv)
+    for (const Level& l : phase) widest = std::max(widest, size_t(l.w));
   at::parallel_for(0, B * H, 4, [&](int64_t begin, int64_t end) {
-    std::vector<float> sum(W);
+    std::vector<float> sum(W), comb(widest);
     for (int64_t by = begin; by < end; ++by) {
       const int64_t b = by / H, y = by % H;
       std::fill(sum.begin(), sum.end(), 0.0f);
-      for (int64_t p = 0; p < 4; ++p) {
-        const int64_t dy = p / 2, dx = p % 2, yy = y + dy;
-        if (yy >= H) continue;
-        for (const Level& l : lv[p]) {
-          const float* m = l.map.data_ptr<float>() + b * l.h * l.w;
-          const float wy1 = l.rows.w1[yy], wy0 = 1.0f - wy1;
-          const float* r0 = m + l.rows.i0[yy] * l.w;
-          const float* r1 = m + l.rows.i1[yy] * l.w;
+      for (int64_t dx = 0; dx < 2; ++dx) {
+        for (size_t k = 0; k < lv[dx].size(); ++k) {
+          const int64_t w = lv[dx][k].w;
+          std::fill(comb.begin(), comb.begin() + w, 0.0f);
+          for (int64_t dy = 0; dy < 2; ++dy) {
+            const int64_t yy = y + dy;
+            if (yy >= H) continue;
+            const Level& l = lv[2 * dy + dx][k];
+            const float* m = l.map.data_ptr<float>() + b * l.h * l.w;
+            const float wy1 = l.rows.w1[yy], wy0 = 1.0f - wy1;
+            const float* r0 = m + l.rows.i0[yy] * l.w;
+            const float* r1 = m + l.rows.i1[yy] * l.w;
+            for (int64_t i = 0; i < w; ++i) comb[i] += r0[i] * wy0 + r1[i] * wy1;
+          }
+          const LinearTaps& cols = lv[dx][k].cols;
           for (int64_t x = 0; x + dx < W; ++x) {
             const int64_t xx = x + dx;
-            const float wx1 = l.cols.w1[xx], wx0 = 1.0f - wx1;
-            const int64_t i0 = l.cols.i0[xx], i1 = l.cols.i1[xx];
-            sum[x] += (r0[i0] * wx0 + r0[i1] * wx1) * wy0 + (r1[i0] * wx0 + r1[i1] * wx1) * wy1;
+            const float wx1 = cols.w1[xx];
+            sum[x] += comb[cols.i0[xx]] * (1.0f - wx1) + comb[cols.i1[xx]] * wx1;
           }
         }
       }
@@ -184,6 +203,31 @@ DescriptorImpl::DescriptorImpl(const ModelConfig& cfg) : cfg_(cfg) {
   register_module("backbone", backbone);
 }
 
+namespace {
+// (x - mean) / std per channel, channels-last. Without autograd, for a CPU float image that
+// is already channels-last (the extractor's), one pass over the interleaved pixels with the
+// same two operations per value as the ATen ops, which took 1.2 ms of a 37 ms extraction
+// broadcasting over a 3-wide inner dimension.
+torch::Tensor NormaliseImageNet(const torch::Tensor& x) {
+  const auto cl = torch::MemoryFormat::ChannelsLast;
+  if (torch::GradMode::is_enabled() || !x.device().is_cpu() ||
+      x.scalar_type() != torch::kFloat || !x.is_contiguous(cl)) {
+    auto mean = torch::tensor({kMean[0], kMean[1], kMean[2]}, x.options()).view({1, 3, 1, 1});
+    auto stdv = torch::tensor({kStd[0], kStd[1], kStd[2]}, x.options()).view({1, 3, 1, 1});
+    return ((x - mean) / stdv).contiguous(cl);
+  }
+  auto out = torch::empty_like(x, x.options().memory_format(cl));
+  const float* in = x.data_ptr<float>();
+  float* o = out.data_ptr<float>();
+  const int64_t pixels = x.numel() / 3;
+  at::parallel_for(0, pixels, 16384, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i)
+      for (int c = 0; c < 3; ++c) o[i * 3 + c] = (in[i * 3 + c] - kMean[c]) / kStd[c];
+  });
+  return out;
+}
+}  // namespace
+
 DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01,
                                                     bool with_matchability) {
   CheckModelInput(rgb01);
@@ -196,10 +240,8 @@ DescribeIntermediates DescriptorImpl::forward_debug(const torch::Tensor& rgb01,
                               .mode(torch::kBicubic)
                               .align_corners(false));
   }
-  auto mean = torch::tensor({kMean[0], kMean[1], kMean[2]}, x.options()).view({1, 3, 1, 1});
-  auto stdv = torch::tensor({kStd[0], kStd[1], kStd[2]}, x.options()).view({1, 3, 1, 1});
   // Channels-last makes the ConvNeXt permutes free and speeds up CPU convolutions.
-  x = ((x - mean) / stdv).contiguous(torch::MemoryFormat::ChannelsLast);
+  x = NormaliseImageNet(x);
   out.backbone_levels = backbone0_->forward(x);
   const int n_bb = int(out.backbone_levels.size());
   for (int l = 0; l < int(input_proj->size()); ++l) {
