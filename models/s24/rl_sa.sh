@@ -6,7 +6,10 @@
 # starts both arms, which train with the averaged map:
 #   sa_ent4:  the `ent4` RL recipe of models/s21/rl_cells.sh's c_ent4 (set-loo x4, entropy
 #             x4, the cell-wise FAST weight ramping 10 -> 0 over the first 60 steps);
-#   sa_no_rl: the same 600 steps x 16 sequences of the cell-wise FAST warm-up alone (control).
+#   sa_no_rl: the same 600 steps x 16 sequences of the cell-wise FAST warm-up alone (control);
+#   sa_ent1:  sa_ent4 with the reference's entropy weight (--entropy-scale 1), added after
+#             sa_ent4's curves showed its visible fraction falling from 0.31 to 0.19 once the
+#             FAST weight reached 0 (ARMS=sa_ent1).
 # Both: 320x240, lr 1e-4 cosine to 1e-5, seed 0, frozen BN, one thread each.
 #   WORK=/work/s24/rl SCENES=/work/s21/cells/scenes/train_all DESC_CACHE=/work/s21/cells/desc_cache \
 #     INIT=<copy of models/traqpoint-s.tqp> nohup models/s24/rl_sa.sh > rl.log 2>&1 &
@@ -30,8 +33,14 @@ train() {  # arm flags...
     --seed 0 --threads 1 --workers 1 --quiet --bn frozen --warmup-cells \
     ${DESC_CACHE:+--desc-cache "$DESC_CACHE"} "$@" $resume > "$out.log" 2>&1
 }
-train sa_ent4 --credit set-loo --set-samples 4 --entropy-scale 4 &
-p1=$!
-train sa_no_rl --supervised-only &
-p2=$!
-wait $p1 $p2
+pids=()
+for arm in ${ARMS:-sa_ent4 sa_no_rl}; do
+  case "$arm" in
+    sa_ent4) train sa_ent4 --credit set-loo --set-samples 4 --entropy-scale 4 & ;;
+    sa_no_rl) train sa_no_rl --supervised-only & ;;
+    sa_ent1) train sa_ent1 --credit set-loo --set-samples 4 --entropy-scale 1 & ;;
+    *) echo "unknown arm $arm" >&2; exit 2 ;;
+  esac
+  pids+=($!)
+done
+wait "${pids[@]}"
