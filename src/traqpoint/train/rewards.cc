@@ -247,6 +247,11 @@ void Aggregate(const RewardOptions& o, TrackRewardResult* r) {
   r->mean_rank_part = r->rank_score.sum({1, 2}) / nvis;
   r->mean_dist_part = r->ratio_score.sum({1, 2}) / nvis;
   r->visible_fraction = vis.mean().item<double>();
+  // A point without reference depth has no real projection: never in view.
+  r->in_view_fraction = (r->in_bounds & r->depth_ok & r->ref_depth_valid.unsqueeze(1))
+                            .to(torch::kFloat)
+                            .mean()
+                            .item<double>();
 }
 
 TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions& o,

@@ -132,6 +132,11 @@ struct TrackRewardResult {
   torch::Tensor mean_rank_part;   // [B] mean rank score over visible (point, frame)
   torch::Tensor mean_dist_part;   // [B] mean distinctiveness score over visible (point, frame)
   double visible_fraction = 0;    // visible (point, frame) pairs / all pairs
+  // (point, frame) pairs whose projection lies in the image with consistent depth (and with
+  // reference depth) / all pairs: the camera's part of visibility, without the descriptor check. visible_fraction
+  // falling while this holds means the sampled points fail the descriptor check more often;
+  // both falling, that they leave the view (or are occluded) more often.
+  double in_view_fraction = 0;
 };
 
 // The track-aware reward of the sampled reference points over the F-1 target frames.

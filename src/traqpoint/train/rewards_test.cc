@@ -100,6 +100,15 @@ TEST(Rewards, VisibilityByHand) {
   EXPECT_FALSE(r.desc_ok[0][0][2].item<bool>());
   EXPECT_TRUE(r.desc_ok[0][1][2].item<bool>());
   EXPECT_NEAR(r.visible_fraction, 3.0 / 8.0, 1e-9);
+  // In view with consistent depth: the same 3 of 8 pairs (every in-view descriptor agrees).
+  EXPECT_NEAR(r.in_view_fraction, 3.0 / 8.0, 1e-9);
+  // A target-2 descriptor at (4,4) turned away fails the cosine check there: visible drops
+  // to 2 of 8, in view stays 3 of 8.
+  auto in = ToyInputs();
+  in.desc_maps[0][2].select(1, 4).select(1, 4).copy_(torch::tensor({0.f, 1.f}));
+  const auto turned = ComputeTrackReward(in, o);
+  EXPECT_NEAR(turned.visible_fraction, 2.0 / 8.0, 1e-9);
+  EXPECT_NEAR(turned.in_view_fraction, 3.0 / 8.0, 1e-9);
 }
 
 TEST(Rewards, TrackAggregationByHand) {

@@ -129,13 +129,14 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   const auto& sample = samples.front();
   const auto& reward = rewards.front();
   std::vector<torch::Tensor> set_rewards, logp_sums;
-  double rank_sum = 0, dist_sum = 0, visible_sum = 0;
+  double rank_sum = 0, dist_sum = 0, visible_sum = 0, in_view_sum = 0;
   for (int k = 0; k < sets; ++k) {
     set_rewards.push_back(rewards[k].total.view({-1}));
     logp_sums.push_back(samples[k].log_probs.sum(1));
     rank_sum += rewards[k].mean_rank_part.mean().item<double>();
     dist_sum += rewards[k].mean_dist_part.mean().item<double>();
     visible_sum += rewards[k].visible_fraction;
+    in_view_sum += rewards[k].in_view_fraction;
   }
   const auto all_rewards = torch::stack(set_rewards, 1);  // [B,K]
   res.seconds_reward = timer.Seconds();
@@ -163,6 +164,7 @@ Stage2StepResult Stage2Loss(const LogitsFn& logits_fn, const Stage2Batch& batch,
   res.rank_part = rank_sum / sets;
   res.dist_part = dist_sum / sets;
   res.visible_fraction = visible_sum / sets;
+  res.in_view_fraction = in_view_sum / sets;
   return res;
 }
 

@@ -76,6 +76,7 @@ struct Stage2StepResult {
   double rank_part = 0;       // mean rank reward over visible (point, frame)
   double dist_part = 0;       // mean distinctiveness reward over visible (point, frame)
   double visible_fraction = 0;
+  double in_view_fraction = 0;  // TrackRewardResult::in_view_fraction, mean over the sets
   Stage2Weights weights;
   double seconds_forward = 0, seconds_reward = 0;
 };

@@ -67,6 +67,8 @@ TEST(Stage2, LossCombinesTheTermsWithTheSchedule) {
   // the CPU's floating-point kernels, so the bound leaves room for that.
   EXPECT_GT(r.visible_fraction, 0.8);
   EXPECT_LE(r.visible_fraction, 1.0);
+  EXPECT_GE(r.in_view_fraction, r.visible_fraction);  // visible = in view + descriptor check
+  EXPECT_LE(r.in_view_fraction, 1.0);
   r.loss.backward();
   EXPECT_GT(det->c1->weight.grad().abs().sum().item<double>(), 0.0);
   // Supervised baseline: only the warm-up term.

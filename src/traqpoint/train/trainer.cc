@@ -897,6 +897,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
       m["rank_part"] += r.rank_part / c.batch;
       m["dist_part"] += r.dist_part / c.batch;
       m["visible_fraction"] += r.visible_fraction / c.batch;
+      m["in_view_fraction"] += r.in_view_fraction / c.batch;
       m["forward_s"] += r.seconds_forward / local;
       m["reward_s"] += r.seconds_reward / local;
       m["w_rl"] = r.weights.rl;
