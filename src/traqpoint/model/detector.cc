@@ -99,8 +99,9 @@ __attribute__((target_clones("avx2", "default"))) void MaxOf(float* out, const f
   }
 }
 
-// One level's logits conv2d(relu(conv(x)), head): the CPU kernel where it applies (no
-// autograd, channels-last float, a preset's channel counts), the ATen ops otherwise.
+// One level's logits conv2d(relu(conv(x)), head), the full-resolution level included: the
+// CPU kernel where it applies (no autograd, channels-last float, a preset's channel counts),
+// the ATen ops otherwise.
 torch::Tensor LevelLogits(const torch::Tensor& x, nn::Conv2d& conv, const torch::Tensor& head) {
   torch::Tensor out;
   if (!torch::GradMode::is_enabled() && x.device().is_cpu() && x.scalar_type() == torch::kFloat &&
@@ -246,43 +247,34 @@ torch::Tensor DetectorImpl::forward(const torch::Tensor& rgb01) {
   const auto s1 = FullResolutionLogits(x1);
   const bool fused = !torch::GradMode::is_enabled() && s1.device().is_cpu() &&
                      s1.scalar_type() == torch::kFloat;
-  if (fused && x1.scalar_type() == torch::kFloat &&
-      x1.is_contiguous(torch::MemoryFormat::ChannelsLast)) {
-    // Without autograd on the CPU: the four poolings in one pass, and the shift-back, the
-    // upsampling and the mean in another.
-    std::vector<std::vector<torch::Tensor>> levels;
-    for (const auto& pooled : ShiftedPoolsCpu(x1)) {
-      levels.push_back(PooledLevels(pooled));
-      for (auto& l : levels.back()) l = l.contiguous();  // 1 channel: NCHW whatever the layout
-    }
-    return ShiftAveragedFuseCpu(s1.contiguous(), levels);
-  }
-  // A repeated row or column changes no 2x2 max, so -inf pads as well as repetition does
-  // (and filling a buffer is cheaper than torch's padding of a channels-last map).
-  auto padded = torch::empty({x1.size(0), x1.size(1), h + 1, w + 1},
-                             x1.options().memory_format(x1.suggest_memory_format()));
-  padded.slice(2, 0, 1).fill_(-std::numeric_limits<float>::infinity());
-  padded.slice(3, 0, 1).fill_(-std::numeric_limits<float>::infinity());
-  padded.slice(2, 1).slice(3, 1).copy_(x1);
   const bool channels_last = x1.is_contiguous(torch::MemoryFormat::ChannelsLast);
   std::vector<std::vector<torch::Tensor>> levels;  // phase p = 2 dy + dx: {s2, s3, s4}
-  for (int64_t dy = 0; dy < 2; ++dy) {
-    for (int64_t dx = 0; dx < 2; ++dx) {
-      auto at = [&](int64_t r, int64_t c) {  // rows r, r+2, ... and columns c, c+2, ...
-        return padded.slice(2, r, r + h - 1, 2).slice(3, c, c + w - 1, 2);
-      };
-      const int64_t r = 1 - dy, c = 1 - dx;
-      auto pooled = torch::max(torch::max(at(r, c), at(r, c + 1)),
-                               torch::max(at(r + 1, c), at(r + 1, c + 1)));
-      levels.push_back(PooledLevels(pooled.contiguous(
-          channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous)));
+  if (fused && channels_last) {
+    // Without autograd on the CPU: the four poolings in one pass.
+    for (const auto& pooled : ShiftedPoolsCpu(x1)) levels.push_back(PooledLevels(pooled));
+  } else {
+    // A repeated row or column changes no 2x2 max, so -inf pads as well as repetition does
+    // (and filling a buffer is cheaper than torch's padding of a channels-last map).
+    auto padded = torch::empty({x1.size(0), x1.size(1), h + 1, w + 1},
+                               x1.options().memory_format(x1.suggest_memory_format()));
+    padded.slice(2, 0, 1).fill_(-std::numeric_limits<float>::infinity());
+    padded.slice(3, 0, 1).fill_(-std::numeric_limits<float>::infinity());
+    padded.slice(2, 1).slice(3, 1).copy_(x1);
+    for (int64_t dy = 0; dy < 2; ++dy) {
+      for (int64_t dx = 0; dx < 2; ++dx) {
+        auto at = [&](int64_t r, int64_t c) {  // rows r, r+2, ... and columns c, c+2, ...
+          return padded.slice(2, r, r + h - 1, 2).slice(3, c, c + w - 1, 2);
+        };
+        const int64_t r = 1 - dy, c = 1 - dx;
+        auto pooled = torch::max(torch::max(at(r, c), at(r, c + 1)),
+                                 torch::max(at(r + 1, c), at(r + 1, c + 1)));
+        levels.push_back(PooledLevels(pooled.contiguous(
+            channels_last ? torch::MemoryFormat::ChannelsLast : torch::MemoryFormat::Contiguous)));
+      }
     }
   }
-  if (fused) {
-    for (auto& phase : levels)
-      for (auto& l : phase) l = l.contiguous();  // 1 channel: NCHW whatever the layout
-    return ShiftAveragedFuseCpu(s1.contiguous(), levels);
-  }
+  // Without autograd on the CPU, the shift-back, the upsampling and the mean are one pass.
+  if (fused) return ShiftAveragedFuseCpu(s1, levels);  // it makes every map contiguous
   torch::Tensor sum, count;
   for (int64_t p = 0; p < 4; ++p) {
     const int64_t dy = p / 2, dx = p % 2;
@@ -321,15 +313,7 @@ torch::Tensor DetectorImpl::FullResolution(const torch::Tensor& rgb01) {
 // sum_k up(W_k * f_k), because bilinear upsampling is linear: applying each slice of the
 // head before upsampling moves 1 instead of head_dim channels at full resolution.
 torch::Tensor DetectorImpl::FullResolutionLogits(const torch::Tensor& x1) {
-  const auto w1 = policy_head->weight.chunk(4, 1)[0];
-  torch::Tensor s1;
-  if (!torch::GradMode::is_enabled() && x1.device().is_cpu() &&
-      x1.scalar_type() == torch::kFloat && !conv1->bias.defined() &&
-      x1.is_contiguous(torch::MemoryFormat::ChannelsLast) &&
-      PointwiseHeadCpu(x1, conv1->weight, w1, &s1)) {
-    return s1;  // computed by the kernel (traqpoint-s's 4 -> 8 channels)
-  }
-  return torch::conv2d(conv1(x1).relu_(), w1);
+  return LevelLogits(x1, conv1, policy_head->weight.chunk(4, 1)[0]);
 }
 
 torch::Tensor DetectorImpl::CoarseLogits(const torch::Tensor& x1, const torch::Tensor& s1) {

@@ -542,32 +542,29 @@ torch::Tensor MSDeformAttnImpl::forward(const torch::Tensor& query,
   const int64_t M = n_heads_, L = n_levels_, P = n_points_, D = d_model_ / n_heads_;
   THROW_CHECK_EQ(int64_t(shapes.size()), L);
   auto value = LinearRows(value_proj, value_in).view({B, Lin, M, D});
+  const auto offsets = LinearRows(sampling_offsets, query);
+  const auto logits = LinearRows(attention_weights, query);
+  torch::Tensor loc, weights;
   if (!torch::GradMode::is_enabled() && query.device().is_cpu() &&
       query.scalar_type() == torch::kFloat) {
-    torch::Tensor loc, weights;
-    SamplingLocationsCpu(LinearRows(sampling_offsets, query), LinearRows(attention_weights, query),
-                         reference_points, shapes, M, P, &loc, &weights);
-    const auto out = use_grid_sample_ ? MSDeformAttnCoreGridSample(value, shapes, loc, weights)
-                                      : MSDeformAttnCore(value, shapes, loc, weights);
-    return LinearRows(output_proj, out);
+    SamplingLocationsCpu(offsets, logits, reference_points, shapes, M, P, &loc, &weights);
+  } else {
+    weights = torch::softmax(logits.view({B, Lq, M, L * P}), -1).view({B, Lq, M, L, P});
+    std::vector<float> norm_v;
+    for (const auto& [h, w] : shapes) {
+      norm_v.push_back(float(w));
+      norm_v.push_back(float(h));
+    }
+    // offsets / (w_l, h_l) with the divisor laid out over the whole contiguous (level, point,
+    // xy) row: the same divisions as broadcasting a [1,1,1,L,1,2] divisor, but a 2-d
+    // broadcast that TensorIterator vectorises (the 6-d one took 2 ms per extraction).
+    auto normalizer = torch::tensor(norm_v, query.options())
+                          .view({L, 1, 2})
+                          .expand({L, P, 2})
+                          .reshape({1, L * P * 2});
+    auto scaled = (offsets.reshape({B * Lq * M, L * P * 2}) / normalizer).view({B, Lq, M, L, P, 2});
+    loc = reference_points.view({reference_points.size(0), Lq, 1, L, 1, 2}) + scaled;
   }
-  auto offsets = LinearRows(sampling_offsets, query).view({B, Lq, M, L, P, 2});
-  auto weights = torch::softmax(LinearRows(attention_weights, query).view({B, Lq, M, L * P}), -1)
-                     .view({B, Lq, M, L, P});
-  std::vector<float> norm_v;
-  for (const auto& [h, w] : shapes) {
-    norm_v.push_back(float(w));
-    norm_v.push_back(float(h));
-  }
-  // offsets / (w_l, h_l) with the divisor laid out over the whole contiguous (level, point,
-  // xy) row: the same divisions as broadcasting a [1,1,1,L,1,2] divisor, but a 2-d
-  // broadcast that TensorIterator vectorises (the 6-d one took 2 ms per extraction).
-  auto normalizer = torch::tensor(norm_v, query.options())
-                        .view({L, 1, 2})
-                        .expand({L, P, 2})
-                        .reshape({1, L * P * 2});
-  auto scaled = (offsets.reshape({B * Lq * M, L * P * 2}) / normalizer).view({B, Lq, M, L, P, 2});
-  auto loc = reference_points.view({reference_points.size(0), Lq, 1, L, 1, 2}) + scaled;
   const auto out = use_grid_sample_ ? MSDeformAttnCoreGridSample(value, shapes, loc, weights)
                                     : MSDeformAttnCore(value, shapes, loc, weights);
   return LinearRows(output_proj, out);
