@@ -158,6 +158,54 @@ TEST(Cli, SetDetectorShiftAverageChangesTheKeypointsOnly) {
   EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
 }
 
+// `set-detector --edge-ratio R --edge-step S` keeps the weights and the averaging: model-info
+// shows the settings, extraction drops keypoints (fewer of the top 200 survive on an image
+// with few corners, or they move), "--edge-ratio 0" gives the first file's keypoints back,
+// and a bad value names the flag without writing anything.
+TEST(Cli, SetDetectorEdgeRatioIsUsedByExtraction) {
+  const auto dir = FreshTempDir("set_detector_edge");
+  const std::string shipped = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
+  const auto edge = dir / "edge.tqp", off = dir / "off.tqp";
+  auto r = RunCli("set-detector " + shipped + " --edge-ratio 5 --edge-step 2 -o " + edge.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("model-info --model " + edge.string() + " --runs 0");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"edge_ratio\": 5"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"edge_step\": 2"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"shift_average\": true"), std::string::npos) << r.output;
+  r = RunCli("set-detector " + edge.string() + " --edge-ratio 0 -o " + off.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("model-info --model " + off.string() + " --runs 0");
+  EXPECT_EQ(r.output.find("edge_ratio"), std::string::npos) << r.output;
+  // Bars and blobs: the bars' long edges are where the test bites.
+  cv::Mat img(128, 160, CV_8UC3, cv::Scalar(40, 40, 40));
+  for (int i = 0; i < 6; ++i)
+    cv::line(img, {10, 12 + 18 * i}, {150, 20 + 18 * i}, cv::Scalar(220, 220, 220), 2);
+  for (int i = 0; i < 5; ++i) cv::circle(img, {20 + 28 * i, 118}, 4, cv::Scalar(255, 255, 255), -1);
+  cv::imwrite((dir / "img.png").string(), img);
+  auto extract = [&](const std::string& model, const std::string& name) {
+    const auto out = dir / (name + ".h5");
+    const auto e = RunCli("extract " + (dir / "img.png").string() + " --model " + model +
+                          " --max-keypoints 200 --quiet -o " + out.string());
+    EXPECT_EQ(e.code, 0) << e.output;
+    return traqpoint::ReadFeatures(out, "img.png");
+  };
+  const auto a = extract(shipped, "a"), b = extract(edge.string(), "b"),
+             c = extract(off.string(), "c");
+  ASSERT_GT(a.keypoints.rows, 0);
+  ASSERT_GT(b.keypoints.rows, 0);
+  EXPECT_TRUE(b.keypoints.rows < a.keypoints.rows ||
+              cv::norm(a.keypoints, b.keypoints, cv::NORM_INF) > 0.5);
+  ASSERT_EQ(a.keypoints.rows, c.keypoints.rows);
+  EXPECT_EQ(cv::norm(a.keypoints, c.keypoints, cv::NORM_INF), 0.0);
+  for (const std::string& bad : {"--edge-ratio 0.5", "--edge-step -1"}) {
+    r = RunCli("set-detector " + shipped + " " + bad + " -o " + (dir / "bad.tqp").string());
+    EXPECT_NE(r.code, 0) << bad;
+    EXPECT_NE(r.output.find(bad.substr(0, bad.find(' '))), std::string::npos) << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
+  }
+}
+
 TEST(Cli, ThreadsFlagIsApplied) {
   const auto r = RunCli("info --threads 1");
   EXPECT_EQ(r.code, 0);

@@ -1,4 +1,5 @@
 // `traqpoint convert`: a reference PyTorch checkpoint (.pth) -> a TraqPoint model file.
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -128,41 +129,62 @@ TRAQPOINT_COMMAND("deepen",
 });
 
 struct SetDetectorOptions {
-  std::string input;   // TraqPoint model file
-  std::string output;  // the model file with the new detector settings (atomically)
-  std::string shift_average;  // "on" | "off"
+  std::string input;          // TraqPoint model file
+  std::string output;         // the model file with the new detector settings (atomically)
+  std::string shift_average;  // "on" | "off" | "" (unchanged)
+  float edge_ratio = -1;      // DetectorConfig::edge_ratio; < 0 = unchanged
+  int edge_step = 0;          // DetectorConfig::edge_step; 0 = unchanged
 };
 
-// The same weights under another detector inference setting (DetectorConfig::shift_average).
+// The same weights under other detector inference settings (DetectorConfig::shift_average,
+// DetectorConfig::edge_ratio); a setting not given stays as the input file has it.
 int RunSetDetector(const SetDetectorOptions& o) {
   CheckFileExists(o.input, "set-detector: MODEL");
-  if (o.shift_average != "on" && o.shift_average != "off")
+  if (!o.shift_average.empty() && o.shift_average != "on" && o.shift_average != "off")
     THROW_USER_ERROR("set-detector: --shift-average must be on or off, got '", o.shift_average,
                      "'");
+  if (o.shift_average.empty() && o.edge_ratio < 0 && o.edge_step == 0)
+    THROW_USER_ERROR("set-detector: give --shift-average, --edge-ratio and/or --edge-step");
+  if (o.edge_step < 0) THROW_USER_ERROR("set-detector: --edge-step must be >= 1, got ", o.edge_step);
+  if (o.edge_ratio >= 0 && !(o.edge_ratio == 0 || (o.edge_ratio >= 1 && std::isfinite(o.edge_ratio))))
+    THROW_USER_ERROR("set-detector: --edge-ratio must be 0 (off) or a finite value >= 1, got ",
+                     o.edge_ratio);
   const ModelFileHeader header = ReadModelFileHeader(o.input);
   ModelConfig cfg = LoadModel(o.input)->config();
-  cfg.detector.shift_average = o.shift_average == "on";
+  if (!o.shift_average.empty()) cfg.detector.shift_average = o.shift_average == "on";
+  if (o.edge_ratio >= 0) cfg.detector.edge_ratio = o.edge_ratio;
+  if (o.edge_step > 0) cfg.detector.edge_step = o.edge_step;
   TraqPoint model(cfg);
   LoadWeights(model, o.input);
   Json meta = header.metadata.is_object() ? header.metadata : Json::object();
   meta["set_detector"] = {{"from", std::filesystem::absolute(o.input).string()},
-                          {"shift_average", cfg.detector.shift_average}};
+                          {"shift_average", cfg.detector.shift_average},
+                          {"edge_ratio", cfg.detector.edge_ratio},
+                          {"edge_step", cfg.detector.edge_step}};
   SaveModel(o.output, model, meta);
-  std::printf("set-detector: %s -> %s: shift_average %s\n", o.input.c_str(), o.output.c_str(),
-              o.shift_average.c_str());
+  std::printf("set-detector: %s -> %s: shift_average %s, edge_ratio %g, edge_step %d\n",
+              o.input.c_str(), o.output.c_str(), cfg.detector.shift_average ? "on" : "off",
+              double(cfg.detector.edge_ratio), cfg.detector.edge_step);
   return 0;
 }
 
 TRAQPOINT_COMMAND("set-detector",
-                  "Write a model file with the same weights and another detector setting",
+                  "Write a model file with the same weights and other detector settings",
                   [](CLI::App& app) {
   auto o = std::make_shared<SetDetectorOptions>();
   app.add_option("MODEL", o->input, "TraqPoint model file")->required();
   app.add_option("--shift-average", o->shift_average,
                  "on: the detector's logits are the mean over the image and its copies moved "
                  "1 px right, down and both (four passes; ours, removes the stride-2 pooling's "
-                 "dependence on pixel parity); off: one pass (the reference)")
-      ->required();
+                 "dependence on pixel parity); off: one pass (the reference). Unchanged if not "
+                 "given");
+  app.add_option("--edge-ratio", o->edge_ratio,
+                 "Extraction drops keypoints on edges of the score map (SIFT's test on the 3x3 "
+                 "Hessian of the logit: kept when tr^2/det < (r+1)^2/r; SIFT's r is 10; ours). "
+                 "0 = off (the reference). Unchanged if not given");
+  app.add_option("--edge-step", o->edge_step,
+                 "px between the taps of --edge-ratio's central differences (>= 1; the "
+                 "detector's map is smooth over a few px). Unchanged if not given");
   app.add_option("-o,--output", o->output, "Model file to write")->required();
   return [o]() { return RunSetDetector(*o); };
 });

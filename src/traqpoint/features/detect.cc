@@ -28,6 +28,10 @@ bool DetectOptions::Check() const {
     THROW_USER_ERROR("detect: refine_radius must be >= 0, got ", refine_radius);
   if (!(temperature > 0.0f))
     THROW_USER_ERROR("detect: temperature must be > 0, got ", temperature);
+  if (!(edge_ratio == 0.0f || (edge_ratio >= 1.0f && std::isfinite(edge_ratio))))
+    THROW_USER_ERROR("detect: edge_ratio must be 0 (off) or a finite value >= 1, got ",
+                     edge_ratio);
+  if (edge_step < 1) THROW_USER_ERROR("detect: edge_step must be >= 1, got ", edge_step);
   return true;
 }
 
@@ -121,6 +125,92 @@ torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds) {
   return SimpleNmsTensors(scores, radius, rounds);
 }
 
+namespace {
+
+// The logit of a score, clamped as the parabola refinement clamps it.
+inline float ScoreLogit(float s) {
+  s = std::min(std::max(s, 1e-6f), 1.0f - 1e-6f);
+  return std::log(s) - std::log1p(-s);
+}
+
+// SIFT's edge test on the Hessian entries of one peak.
+inline bool PassesEdgeTest(float dxx, float dyy, float dxy, float bound) {
+  const float tr = dxx + dyy, det = dxx * dyy - dxy * dxy;
+  return det > 0 && tr * tr < bound * det;
+}
+
+void CheckEdgeInputs(const torch::Tensor& scores, const torch::Tensor& nms, float edge_ratio,
+                     int step) {
+  CheckMap(scores, "RejectEdgePeaks: scores");
+  THROW_CHECK(scores.sizes() == nms.sizes(), "RejectEdgePeaks: scores ", scores.sizes(),
+              " and nms ", nms.sizes(), " differ");
+  if (!(edge_ratio >= 1.0f && std::isfinite(edge_ratio)))
+    THROW_USER_ERROR("RejectEdgePeaks: edge_ratio must be a finite value >= 1, got ", edge_ratio);
+  if (step < 1) THROW_USER_ERROR("RejectEdgePeaks: edge_step must be >= 1, got ", step);
+}
+
+}  // namespace
+
+void RejectEdgePeaksTensors(const torch::Tensor& scores, torch::Tensor& nms, float edge_ratio,
+                            int step) {
+  CheckEdgeInputs(scores, nms, edge_ratio, step);
+  const int d = step;
+  torch::NoGradGuard no_grad;
+  const torch::Tensor s = scores.to(torch::kFloat).clamp(1e-6, 1.0 - 1e-6);
+  const torch::Tensor logit = torch::log(s) - torch::log1p(-s);
+  const int64_t h = scores.size(2), w = scores.size(3);
+  // Replicate padding by d (one pass per pixel of it: ATen's replicate pad needs d < size).
+  torch::Tensor p = logit;
+  for (int i = 0; i < d; ++i)
+    p = F::pad(p, F::PadFuncOptions({1, 1, 1, 1}).mode(torch::kReplicate));
+  // The map moved by (dx, dy) steps: at pixel (x, y) it reads the logit at (x + d dx, y + d dy).
+  const auto at = [&](int64_t dx, int64_t dy) {
+    return p.slice(2, d + d * dy, d + d * dy + h).slice(3, d + d * dx, d + d * dx + w);
+  };
+  const torch::Tensor c = at(0, 0);
+  const torch::Tensor dxx = at(1, 0) - 2.0f * c + at(-1, 0);
+  const torch::Tensor dyy = at(0, 1) - 2.0f * c + at(0, -1);
+  const torch::Tensor dxy = (at(1, 1) - at(-1, 1) - at(1, -1) + at(-1, -1)) / 4.0f;
+  const float bound = (edge_ratio + 1) * (edge_ratio + 1) / edge_ratio;
+  const torch::Tensor tr = dxx + dyy, det = dxx * dyy - dxy * dxy;
+  const torch::Tensor keep = (det > 0) & (tr * tr < bound * det);
+  nms.copy_(torch::where(keep, nms, torch::zeros_like(nms)));
+}
+
+void RejectEdgePeaks(const torch::Tensor& scores, torch::Tensor& nms, float edge_ratio, int step) {
+  CheckEdgeInputs(scores, nms, edge_ratio, step);
+  const int64_t d = step;
+  if (!scores.device().is_cpu() || scores.scalar_type() != torch::kFloat ||
+      !nms.device().is_cpu() || nms.scalar_type() != torch::kFloat || !nms.is_contiguous() ||
+      nms.requires_grad()) {
+    RejectEdgePeaksTensors(scores, nms, edge_ratio, step);
+    return;
+  }
+  const torch::Tensor in = scores.contiguous();
+  const int64_t h = in.size(2), w = in.size(3), planes = in.size(0);
+  const float bound = (edge_ratio + 1) * (edge_ratio + 1) / edge_ratio;
+  for (int64_t b = 0; b < planes; ++b) {
+    const float* s = in.data_ptr<float>() + b * h * w;
+    float* o = nms.data_ptr<float>() + b * h * w;
+    const auto l = [&](int64_t x, int64_t y) {
+      x = std::min<int64_t>(std::max<int64_t>(x, 0), w - 1);
+      y = std::min<int64_t>(std::max<int64_t>(y, 0), h - 1);
+      return ScoreLogit(s[y * w + x]);
+    };
+    for (int64_t y = 0; y < h; ++y) {
+      for (int64_t x = 0; x < w; ++x) {
+        if (o[y * w + x] == 0.0f) continue;
+        const float c = l(x, y);
+        const float dxx = l(x + d, y) - 2.0f * c + l(x - d, y);
+        const float dyy = l(x, y + d) - 2.0f * c + l(x, y - d);
+        const float dxy =
+            (l(x + d, y + d) - l(x - d, y + d) - l(x + d, y - d) + l(x - d, y - d)) / 4.0f;
+        if (!PassesEdgeTest(dxx, dyy, dxy, bound)) o[y * w + x] = 0.0f;
+      }
+    }
+  }
+}
+
 void ZeroBorder(torch::Tensor& map, int top_left, int bottom_right) {
   CheckMap(map, "ZeroBorder: map");
   const int64_t h = map.size(2), w = map.size(3);
@@ -189,6 +279,7 @@ Detections SoftDetect(const torch::Tensor& score_map, const DetectOptions& optio
 
   torch::Tensor nms = SimpleNms(scores, options.nms_radius, options.nms_rounds);
   ZeroBorder(nms, options.border_top_left, options.border_bottom_right);
+  if (options.edge_ratio > 0) RejectEdgePeaks(scores, nms, options.edge_ratio, options.edge_step);
   const int64_t k = std::min<int64_t>(options.top_k, h * w);
   const auto top = TopKOfPeaks(nms.view({b, h * w}), k);
   const torch::Tensor peaks = std::get<1>(top);  // [B,K]

@@ -29,6 +29,15 @@ struct DetectOptions {
   // order) when the map has fewer than top_k maxima; their refined scores are tiny but > 0,
   // so they pass a 0 threshold. Off (default): only NMS maxima are detections.
   bool keep_suppressed = false;
+  // Ours (0 = off, the reference): drops NMS peaks that lie on an edge or ridge of the map
+  // before top-k, as SIFT's edge test does on its DoG. With the Hessian H of the map's logit
+  // at the peak (central differences with taps edge_step px apart), a peak is kept when
+  // det H > 0 and tr(H)^2 / det(H) < (r + 1)^2 / r, r = edge_ratio (SIFT: 10). A peak on a
+  // line (a cable, a horizon) has one small curvature along the line; its descriptor cannot
+  // tell positions along the line apart, so its matches slide. The detector's map is smooth
+  // over a few px (its pooled levels), so at a step of 1 px a line can look like blobs.
+  float edge_ratio = 0.0f;
+  int edge_step = 1;
   bool Check() const;           // throws naming the bad field
 };
 
@@ -39,6 +48,16 @@ struct DetectOptions {
 // equals SimpleNmsTensors, the tensor-op version (any device and dtype).
 torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds);
 torch::Tensor SimpleNmsTensors(const torch::Tensor& scores, int radius, int rounds);
+
+// Sets the peaks of `nms` [B,1,H,W] (entries != 0) that fail the edge test of
+// DetectOptions::edge_ratio / edge_step on `scores` [B,1,H,W] (the map the peaks came from)
+// to 0, in place.
+// Reads outside the map repeat its edge pixels. CPU float maps run one loop over the peaks;
+// other devices and types, tensor ops over the whole map (the same test).
+void RejectEdgePeaks(const torch::Tensor& scores, torch::Tensor& nms, float edge_ratio,
+                     int step = 1);
+void RejectEdgePeaksTensors(const torch::Tensor& scores, torch::Tensor& nms, float edge_ratio,
+                            int step = 1);
 
 // Zeroes `top_left` rows/cols at the top and left and `bottom_right` at the bottom and
 // right, in place. map: [B,1,H,W].

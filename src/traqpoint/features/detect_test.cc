@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <cstring>
 #include <opencv2/imgproc.hpp>
 #include <limits>
 
@@ -283,6 +284,120 @@ TEST(DetectOptions, RejectsBadValues) {
   o = DetectOptions();
   o.temperature = 0;
   EXPECT_THROW(o.Check(), std::exception);
+  for (float r : {-1.0f, 0.5f, std::numeric_limits<float>::quiet_NaN(),
+                  std::numeric_limits<float>::infinity()}) {
+    o = DetectOptions();
+    o.edge_ratio = r;
+    EXPECT_THROW(o.Check(), std::exception) << r;
+  }
+  o = DetectOptions();
+  o.edge_ratio = 10;
+  o.edge_step = 0;
+  EXPECT_THROW(o.Check(), std::exception);
+}
+
+// Scores whose logit is `logit` ([H,W]), as [1,1,H,W].
+torch::Tensor ScoresOfLogit(const torch::Tensor& logit) {
+  return torch::sigmoid(logit).view({1, 1, logit.size(0), logit.size(1)});
+}
+
+// A logit with an isotropic blob at (x 10, y 10) and a ridge along x at (x 34, y 22)
+// (sigma 8 px along, 1.5 px across), on a background falling towards the bottom right (so
+// that its only maximum is the top-left pixel, which the border removes).
+torch::Tensor BlobAndRidge() {
+  const auto y = torch::arange(32, torch::kFloat).view({32, 1});
+  const auto x = torch::arange(48, torch::kFloat).view({1, 48});
+  const auto blob = torch::exp(-((x - 10).pow(2) + (y - 10).pow(2)) / (2 * 2.0 * 2.0));
+  const auto ridge =
+      torch::exp(-(x - 34).pow(2) / (2 * 8.0 * 8.0) - (y - 22).pow(2) / (2 * 1.5 * 1.5));
+  return -4 - 0.02 * (x + y) + 6 * blob + 6 * ridge;
+}
+
+// SIFT's test by hand on a quadratic logit 2 - a dx^2 - b dy^2 around the peak: the Hessian is
+// diag(-2a, -2b), tr^2/det = (a + b)^2 / (a b), and r = 10 keeps it below 12.1: a/b = 9 gives
+// 11.1 (kept), a/b = 10.5 gives 12.6 (dropped). A saddle (det < 0) and a flat peak (det = 0)
+// are dropped; entries that are 0 stay 0.
+TEST(RejectEdgePeaks, SiftsTestByHand) {
+  const auto d = torch::arange(-4, 5, torch::kFloat);
+  const auto dy = d.view({9, 1}), dx = d.view({1, 9});
+  const auto test = [&](float a, float b) {
+    const auto scores = ScoresOfLogit(2 - a * dx.pow(2) - b * dy.pow(2) + 0 * dx * dy);
+    auto nms = torch::zeros_like(scores);
+    nms[0][0][4][4] = scores[0][0][4][4];
+    RejectEdgePeaks(scores, nms, 10.0f);
+    EXPECT_LE((nms != 0).sum().item<int64_t>(), 1);
+    return nms[0][0][4][4].item<float>() != 0;
+  };
+  EXPECT_TRUE(test(0.2f, 0.2f));
+  EXPECT_TRUE(test(0.09f * 9, 0.09f));
+  EXPECT_FALSE(test(0.09f * 10.5f, 0.09f));
+  EXPECT_TRUE(test(0.09f, 0.09f * 9));  // either axis
+  EXPECT_FALSE(test(0.09f, 0.09f * 10.5f));
+  EXPECT_FALSE(test(0.3f, -0.1f));   // saddle
+  EXPECT_FALSE(test(0.3f, 0.0f));    // flat along y
+  EXPECT_FALSE(test(0.0f, 0.0f));    // flat map
+  // A larger ratio keeps the 10.5:1 peak; a step of 2 px sees the same quadratic.
+  const auto scores = ScoresOfLogit(2 - 0.945f * dx.pow(2) - 0.09f * dy.pow(2));
+  auto nms = torch::zeros_like(scores);
+  nms[0][0][4][4] = 1.0f;
+  RejectEdgePeaks(scores, nms, 12.0f, 2);
+  EXPECT_EQ(nms[0][0][4][4].item<float>(), 1.0f);
+  RejectEdgePeaks(scores, nms, 10.0f, 2);
+  EXPECT_EQ(nms[0][0][4][4].item<float>(), 0.0f);
+}
+
+TEST(RejectEdgePeaks, SoftDetectKeepsTheBlobAndDropsTheRidge) {
+  const auto scores = ScoresOfLogit(BlobAndRidge());
+  DetectOptions o;
+  o.top_k = 10;
+  o.nms_rounds = 0;  // the re-admission rounds would add maxima on the sloped background
+  const Detections plain = SoftDetect(scores, o);
+  ASSERT_EQ(plain.valid.sum().item<int64_t>(), 2);
+  for (int step : {1, 2, 3}) {
+    o.edge_ratio = 10;
+    o.edge_step = step;
+    const Detections d = SoftDetect(scores, o);
+    ASSERT_EQ(d.valid.sum().item<int64_t>(), 1) << step;
+    EXPECT_NEAR(d.keypoints[0][0][0].item<float>(), 10.0f, 0.05);
+    EXPECT_NEAR(d.keypoints[0][0][1].item<float>(), 10.0f, 0.05);
+  }
+  // At r = 40 the ridge (tr^2/det ~ 30) passes.
+  o.edge_ratio = 40;
+  o.edge_step = 1;
+  EXPECT_EQ(SoftDetect(scores, o).valid.sum().item<int64_t>(), 2);
+}
+
+// The loop over the peaks (CPU floats) and the whole-map tensor ops drop the same peaks, on a
+// batch of blurred noise maps, for several steps, near the borders included.
+TEST(RejectEdgePeaks, PeakLoopEqualsTheTensorOps) {
+  torch::manual_seed(3);
+  auto noise = torch::randn({2, 1, 60, 80});
+  cv::Mat plane(60, 80, CV_32F);
+  for (int b = 0; b < 2; ++b) {
+    std::memcpy(plane.data, noise[b][0].contiguous().data_ptr<float>(), 60 * 80 * 4);
+    cv::GaussianBlur(plane, plane, cv::Size(0, 0), 2.0);
+    std::memcpy(noise[b][0].data_ptr<float>(), plane.data, 60 * 80 * 4);
+  }
+  const auto scores = torch::sigmoid(noise * 8);
+  for (int step : {1, 2, 4}) {
+    for (float r : {3.0f, 10.0f}) {
+      const auto nms = SimpleNms(scores, 2, 2);
+      auto loop = nms.clone(), tensors = nms.clone();
+      RejectEdgePeaks(scores, loop, r, step);
+      RejectEdgePeaksTensors(scores, tensors, r, step);
+      const int64_t peaks = (nms != 0).sum().item<int64_t>();
+      const int64_t kept = (loop != 0).sum().item<int64_t>();
+      EXPECT_GT(peaks, 40);
+      EXPECT_GT(kept, 0) << step << " " << r;
+      EXPECT_LT(kept, peaks) << step << " " << r;
+      EXPECT_TRUE(torch::equal(loop, tensors)) << step << " " << r;
+    }
+  }
+  auto bad = torch::zeros({1, 1, 60, 81});
+  EXPECT_THROW(RejectEdgePeaks(scores, bad, 10.0f), std::exception);
+  auto nms = SimpleNms(scores, 2, 2);
+  EXPECT_THROW(RejectEdgePeaks(scores, nms, 0.5f), std::exception);
+  EXPECT_THROW(RejectEdgePeaks(scores, nms, 10.0f, 0), std::exception);
 }
 
 TEST(SampleDescriptors, CornersHitMapNodesAndOutputIsNormalised) {

@@ -62,6 +62,11 @@ TraqPointExtractor::TraqPointExtractor(TraqPoint model, const ExtractorOptions& 
   detect_.nms_radius = options_.nms_radius;
   detect_.subpixel = options_.subpixel == "parabola" ? DetectOptions::Subpixel::kParabola
                                                       : DetectOptions::Subpixel::kSoftArgmax;
+  // The file's edge test unless the caller's DetectOptions ask for one.
+  if (detect_.edge_ratio == 0.0f) {
+    detect_.edge_ratio = model_->config().detector.edge_ratio;
+    detect_.edge_step = model_->config().detector.edge_step;
+  }
   detect_.Check();
   device_ = ParseDevice(options_.device.empty() ? DefaultDevice() : options_.device);
   model_->to(device_);

@@ -12,7 +12,8 @@ namespace traqpoint {
 // Runs `model` (eval mode) on an 8-bit BGR/gray image: RGB in [0,1], optional long-side
 // resize (options.resize), bilinear resize to a multiple of 32, sigmoid of the detector
 // logits -> SoftDetect, descriptors sampled from the dense map; keypoints mapped back to the
-// input image (geometrically, or with the reference quirk).
+// input image (geometrically, or with the reference quirk). The edge test of the detection
+// is the model file's (DetectorConfig::edge_ratio) unless `detect.edge_ratio` is set.
 class TraqPointExtractor : public Extractor {
  public:
   TraqPointExtractor(TraqPoint model, const ExtractorOptions& options,

@@ -1,6 +1,7 @@
 // Model presets, validation and JSON (de)serialisation.
 #include "traqpoint/model/config.h"
 
+#include <cmath>
 #include <map>
 #include <sstream>
 
@@ -123,6 +124,14 @@ void ModelConfig::Check() const {
     if (d <= 0) THROW_USER_ERROR("model config '", name, "': detector.block_dims must be > 0");
   if (detector.head_dim <= 0)
     THROW_USER_ERROR("model config '", name, "': detector.head_dim must be > 0");
+  if (!(detector.edge_ratio == 0.0f ||
+        (detector.edge_ratio >= 1.0f && std::isfinite(detector.edge_ratio))))
+    THROW_USER_ERROR("model config '", name,
+                     "': detector.edge_ratio must be 0 (off) or a finite value >= 1, got ",
+                     detector.edge_ratio);
+  if (detector.edge_step < 1)
+    THROW_USER_ERROR("model config '", name, "': detector.edge_step must be >= 1, got ",
+                     detector.edge_step);
 }
 
 Json ModelConfig::ToJson() const {
@@ -140,6 +149,10 @@ Json ModelConfig::ToJson() const {
   j["detector"] = {{"block_dims", detector.block_dims}, {"head_dim", detector.head_dim}};
   // Only when on, so the configs of earlier files and runs stay as they were.
   if (detector.shift_average) j["detector"]["shift_average"] = true;
+  if (detector.edge_ratio != 0.0f) {
+    j["detector"]["edge_ratio"] = detector.edge_ratio;
+    j["detector"]["edge_step"] = detector.edge_step;
+  }
   j["descriptor_dim"] = descriptor_dim;
   return j;
 }
@@ -173,6 +186,8 @@ ModelConfig ModelConfig::FromJson(const Json& j) {
     Get(j["detector"], "block_dims", &c.detector.block_dims);
     Get(j["detector"], "head_dim", &c.detector.head_dim);
     Get(j["detector"], "shift_average", &c.detector.shift_average);
+    Get(j["detector"], "edge_ratio", &c.detector.edge_ratio);
+    Get(j["detector"], "edge_step", &c.detector.edge_step);
   }
   Get(j, "descriptor_dim", &c.descriptor_dim);
   c.Check();

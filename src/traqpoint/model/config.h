@@ -39,6 +39,11 @@ struct DetectorConfig {
   // Averaging the four phases removes that dependence. The full-resolution block runs once
   // (it is shift-equivariant); the pooled levels run four times.
   bool shift_average = false;
+  // Ours, an inference setting carried by the file (0 = off, the reference): extraction
+  // drops NMS peaks on edges of the map before top-k, DetectOptions::edge_ratio and
+  // DetectOptions::edge_step.
+  float edge_ratio = 0.0f;
+  int edge_step = 1;
 };
 
 struct ModelConfig {

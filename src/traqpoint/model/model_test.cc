@@ -534,6 +534,33 @@ TEST(ModelConfig, ShiftAverageIsWrittenOnlyWhenOn) {
   EXPECT_TRUE(TraqPoint(c)->detector()->shift_average);
 }
 
+// The edge test of extraction (DetectorConfig::edge_ratio / edge_step) travels in the file's
+// config only when on, and a bad value names the field.
+TEST(ModelConfig, EdgeRatioIsWrittenOnlyWhenOnAndChecked) {
+  ModelConfig c = ModelConfig::Preset("traqpoint-s");
+  EXPECT_FALSE(c.ToJson()["detector"].contains("edge_ratio"));
+  EXPECT_FALSE(c.ToJson()["detector"].contains("edge_step"));
+  c.detector.edge_ratio = 10;
+  c.detector.edge_step = 3;
+  const Json j = c.ToJson();
+  const ModelConfig back = ModelConfig::FromJson(Json::parse(j.dump()));
+  EXPECT_EQ(back.detector.edge_ratio, 10.0f);
+  EXPECT_EQ(back.detector.edge_step, 3);
+  for (const Json& v : {Json(0.5), Json(-2), Json("x")}) {
+    Json bad = j;
+    bad["detector"]["edge_ratio"] = v;
+    try {
+      ModelConfig::FromJson(bad);
+      ADD_FAILURE() << v.dump();
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("edge_ratio"), std::string::npos) << e.what();
+    }
+  }
+  Json bad = j;
+  bad["detector"]["edge_step"] = 0;
+  EXPECT_THROW(ModelConfig::FromJson(bad), Error);
+}
+
 // Stage 2 with frozen BatchNorm trains the detector in train mode with its BatchNorm layers
 // in eval mode: that path must compute the map extraction computes, to the bit, and its
 // gradients must match the NCHW path's.
