@@ -127,10 +127,10 @@ torch::Tensor SimpleNms(const torch::Tensor& scores, int radius, int rounds) {
 
 namespace {
 
-// The logit of a score, clamped as the parabola refinement clamps it.
+// The logit of a score, clamped as the parabola refinement clamps it (one log).
 inline float ScoreLogit(float s) {
   s = std::min(std::max(s, 1e-6f), 1.0f - 1e-6f);
-  return std::log(s) - std::log1p(-s);
+  return std::log(s / (1.0f - s));
 }
 
 // SIFT's edge test on the Hessian entries of one peak.
@@ -157,7 +157,7 @@ void RejectEdgePeaksTensors(const torch::Tensor& scores, torch::Tensor& nms, flo
   const int d = step;
   torch::NoGradGuard no_grad;
   const torch::Tensor s = scores.to(torch::kFloat).clamp(1e-6, 1.0 - 1e-6);
-  const torch::Tensor logit = torch::log(s) - torch::log1p(-s);
+  const torch::Tensor logit = torch::log(s / (1.0f - s));  // as ScoreLogit
   const int64_t h = scores.size(2), w = scores.size(3);
   // Replicate padding by d (one pass per pixel of it: ATen's replicate pad needs d < size).
   torch::Tensor p = logit;
@@ -189,15 +189,17 @@ void RejectEdgePeaks(const torch::Tensor& scores, torch::Tensor& nms, float edge
   const torch::Tensor in = scores.contiguous();
   const int64_t h = in.size(2), w = in.size(3), planes = in.size(0);
   const float bound = (edge_ratio + 1) * (edge_ratio + 1) / edge_ratio;
-  for (int64_t b = 0; b < planes; ++b) {
-    const float* s = in.data_ptr<float>() + b * h * w;
-    float* o = nms.data_ptr<float>() + b * h * w;
-    const auto l = [&](int64_t x, int64_t y) {
-      x = std::min<int64_t>(std::max<int64_t>(x, 0), w - 1);
-      y = std::min<int64_t>(std::max<int64_t>(y, 0), h - 1);
-      return ScoreLogit(s[y * w + x]);
-    };
-    for (int64_t y = 0; y < h; ++y) {
+  // Rows in parallel: each reads the scores and writes only its own peaks.
+  at::parallel_for(0, planes * h, 16, [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int64_t b = row / h, y = row % h;
+      const float* s = in.data_ptr<float>() + b * h * w;
+      float* o = nms.data_ptr<float>() + b * h * w;
+      const auto l = [&](int64_t x, int64_t yy) {
+        x = std::min<int64_t>(std::max<int64_t>(x, 0), w - 1);
+        yy = std::min<int64_t>(std::max<int64_t>(yy, 0), h - 1);
+        return ScoreLogit(s[yy * w + x]);
+      };
       for (int64_t x = 0; x < w; ++x) {
         if (o[y * w + x] == 0.0f) continue;
         const float c = l(x, y);
@@ -208,7 +210,7 @@ void RejectEdgePeaks(const torch::Tensor& scores, torch::Tensor& nms, float edge
         if (!PassesEdgeTest(dxx, dyy, dxy, bound)) o[y * w + x] = 0.0f;
       }
     }
-  }
+  });
 }
 
 void ZeroBorder(torch::Tensor& map, int top_left, int bottom_right) {
