@@ -165,8 +165,11 @@ TEST(Cli, SetDetectorShiftAverageChangesTheKeypointsOnly) {
 TEST(Cli, SetDetectorEdgeRatioIsUsedByExtraction) {
   const auto dir = FreshTempDir("set_detector_edge");
   const std::string shipped = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
-  const auto edge = dir / "edge.tqp", off = dir / "off.tqp";
-  auto r = RunCli("set-detector " + shipped + " --edge-ratio 5 --edge-step 2 -o " + edge.string());
+  const auto none = dir / "none.tqp", edge = dir / "edge.tqp", off = dir / "off.tqp";
+  // The shipped file may have an edge test of its own: start from the same weights without.
+  auto r = RunCli("set-detector " + shipped + " --edge-ratio 0 -o " + none.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("set-detector " + none.string() + " --edge-ratio 5 --edge-step 2 -o " + edge.string());
   ASSERT_EQ(r.code, 0) << r.output;
   r = RunCli("model-info --model " + edge.string() + " --runs 0");
   ASSERT_EQ(r.code, 0) << r.output;
@@ -190,7 +193,7 @@ TEST(Cli, SetDetectorEdgeRatioIsUsedByExtraction) {
     EXPECT_EQ(e.code, 0) << e.output;
     return traqpoint::ReadFeatures(out, "img.png");
   };
-  const auto a = extract(shipped, "a"), b = extract(edge.string(), "b"),
+  const auto a = extract(none.string(), "a"), b = extract(edge.string(), "b"),
              c = extract(off.string(), "c");
   ASSERT_GT(a.keypoints.rows, 0);
   ASSERT_GT(b.keypoints.rows, 0);

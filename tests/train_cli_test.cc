@@ -606,6 +606,34 @@ TEST(TrainPolicy, RedetectRadiusReplacesTheRankTermAndIsRecorded) {
   }
 }
 
+// --rank-gate in-view lets in-view pairs that fail the descriptor check earn the rank term:
+// on the same seed and samples the visibility and the distinctiveness part are unchanged, the
+// rank part is another (averaged over the in-view pairs), and the config records the gate.
+TEST(TrainPolicy, InViewRankGateIsUsedAndRecorded) {
+  const auto dir = FreshTempDir("train_policy_rank_gate");
+  const std::string common = "--steps 2 --log-every 1 --batch 1 --seed 4";
+  ASSERT_EQ(RunCli(Policy(dir / "ref", common)).code, 0);
+  const auto r = RunCli(Policy(dir / "gate", common + " --rank-gate in-view"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto ref = Rows(dir / "ref"), gate = Rows(dir / "gate");
+  ASSERT_EQ(ref.size(), 2u);
+  ASSERT_EQ(gate.size(), 2u);
+  EXPECT_EQ(ref[0]["visible_fraction"].get<double>(), gate[0]["visible_fraction"].get<double>());
+  EXPECT_EQ(ref[0]["in_view_fraction"].get<double>(), gate[0]["in_view_fraction"].get<double>());
+  EXPECT_EQ(ref[0]["dist_part"].get<double>(), gate[0]["dist_part"].get<double>());
+  EXPECT_GT(gate[0]["in_view_fraction"].get<double>(), gate[0]["visible_fraction"].get<double>());
+  EXPECT_NE(ref[0]["rank_part"].get<double>(), gate[0]["rank_part"].get<double>());
+  EXPECT_EQ(ReadJsonFile(dir / "gate" / "config.json")["rank_gate"].get<std::string>(), "in-view");
+  EXPECT_FALSE(ReadJsonFile(dir / "ref" / "config.json").contains("rank_gate"));
+  for (const std::string bad_flags :
+       {" --rank-gate all", " --rank-gate in-view --reward match",
+        " --rank-gate in-view --no-rank-reward"}) {
+    const auto bad = RunCli(Policy(dir / "bad", common + bad_flags));
+    EXPECT_NE(bad.code, 0) << bad_flags;
+    EXPECT_NE(bad.output.find("--rank-gate"), std::string::npos) << bad.output;
+  }
+}
+
 TEST(TrainCli, MissingDataSaysHowToMakeScenes) {
   const auto r = RunCli("train-descriptor --init traqpoint-t --out /tmp/traqpoint_no_run");
   EXPECT_NE(r.code, 0);

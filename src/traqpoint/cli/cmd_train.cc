@@ -164,6 +164,12 @@ TRAQPOINT_COMMAND(
       app.add_option("--redetect-topk", o->redetect_topk,
                      "with --redetect-radius: maxima kept per target map (0 = --num-samples)")
           ->capture_default_str();
+      app.add_option("--rank-gate", o->rank_gate,
+                     "which (point, frame) pairs earn the rank term: visible (the reference: "
+                     "in view, consistent depth and the descriptor check) | in-view (ours: "
+                     "without the descriptor check, so the detector's term does not wait on "
+                     "the descriptor)")
+          ->capture_default_str();
       app.add_option("--reward-aggregation", o->reward_aggregation,
                      "reference (R_i over the frames where the point is in view, a failed "
                      "frame counting 0: the track term) | paper (R_i over the frames where it "

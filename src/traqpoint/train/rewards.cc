@@ -24,6 +24,9 @@ bool RewardOptions::Check() const {
   THROW_CHECK(use_rank || use_dist, "at least one of the rank and distinctiveness rewards");
   THROW_CHECK(aggregation == "reference" || aggregation == "paper",
               "--reward-aggregation must be reference or paper, not ", aggregation);
+  THROW_CHECK(rank_gate == "visible" || rank_gate == "in-view",
+              "--rank-gate must be visible or in-view, not ", rank_gate);
+  THROW_CHECK(!(parity && rank_gate != "visible"), "--rank-gate in-view has no parity mode");
   return true;
 }
 
@@ -244,14 +247,15 @@ void Aggregate(const RewardOptions& o, TrackRewardResult* r) {
   r->total = total * o.w_track;
   const auto vis = r->visible.to(torch::kFloat);
   const auto nvis = vis.sum({1, 2}).clamp_min(1);
-  r->mean_rank_part = r->rank_score.sum({1, 2}) / nvis;
+  // The mean over the pairs that can earn the rank term (its gate).
+  const auto in_view_pairs = r->in_bounds & r->depth_ok & r->ref_depth_valid.unsqueeze(1);
+  const auto nrank =
+      o.rank_gate == "in-view" ? in_view_pairs.to(torch::kFloat).sum({1, 2}).clamp_min(1) : nvis;
+  r->mean_rank_part = r->rank_score.sum({1, 2}) / nrank;
   r->mean_dist_part = r->ratio_score.sum({1, 2}) / nvis;
   r->visible_fraction = vis.mean().item<double>();
   // A point without reference depth has no real projection: never in view.
-  r->in_view_fraction = (r->in_bounds & r->depth_ok & r->ref_depth_valid.unsqueeze(1))
-                            .to(torch::kFloat)
-                            .mean()
-                            .item<double>();
+  r->in_view_fraction = in_view_pairs.to(torch::kFloat).mean().item<double>();
 }
 
 TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions& o,
@@ -284,12 +288,16 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
                                          ReferenceAggregation(o) ? torch::Tensor() : p.in_bounds,
                                          !o.parity);
     const auto visf = p.visible.to(torch::kFloat);
+    const auto rank_gate =
+        o.rank_gate == "in-view"
+            ? (p.in_bounds & p.depth_ok & r.ref_depth_valid).to(torch::kFloat)
+            : visf;
     torch::Tensor rank_score =
         (o.redetect_radius > 0
              ? RedetectScore(in.logits.select(1, t).to(torch::kFloat), p.uv, o.redetect_radius,
                              o.redetect_topk > 0 ? o.redetect_topk : s.n)
              : rk.score) *
-        visf;
+        rank_gate;
     torch::Tensor ratio_score = DistinctivenessScore(ra, o.ratio_max) * visf;
     torch::Tensor frame;
     if (match_reward) {

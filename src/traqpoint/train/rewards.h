@@ -41,6 +41,13 @@ struct RewardOptions {
   //   R(A) = mean over the points visible in at least one frame; only in-image projections
   //   are distractors. A point matched in 1 of 4 frames scores like one matched in all 4.
   std::string aggregation = "reference";
+  // Ours: which (point, frame) pairs earn the rank term. "visible" (the reference): in view,
+  // depth consistent and the descriptor check passed. "in-view": in view with consistent
+  // depth (and reference depth), whatever the descriptor says. The rank term is the
+  // detector's own: under "visible" it is 0 wherever the frozen descriptor fails (about 63%
+  // of the in-view pairs of the shipped model, session 24), however repeatable the point.
+  // The distinctiveness term keeps the visible gate. No parity mode.
+  std::string rank_gate = "visible";
   double w_track = 1.0;           // scales R(A)
   // Reference quirks (parity mode only): points without reference depth are kept (they
   // project from the camera centre); out-of-image points stay ratio-test distractors; depth is
@@ -129,7 +136,7 @@ struct TrackRewardResult {
   torch::Tensor per_point;        // [B,N] R_i (0 where count is 0)
   torch::Tensor counted;          // [B,N] bool: the point enters R(A) (count > 0)
   torch::Tensor total;            // [B] R(A) * w_track
-  torch::Tensor mean_rank_part;   // [B] mean rank score over visible (point, frame)
+  torch::Tensor mean_rank_part;   // [B] mean rank score over the (point, frame) pairs of its gate
   torch::Tensor mean_dist_part;   // [B] mean distinctiveness score over visible (point, frame)
   double visible_fraction = 0;    // visible (point, frame) pairs / all pairs
   // (point, frame) pairs whose projection lies in the image with consistent depth (and with

@@ -111,6 +111,39 @@ TEST(Rewards, VisibilityByHand) {
   EXPECT_NEAR(turned.in_view_fraction, 3.0 / 8.0, 1e-9);
 }
 
+// --rank-gate in-view (ours): a pair in view with consistent depth earns the rank term even
+// when the descriptor check fails; the distinctiveness term keeps the visible gate.
+TEST(Rewards, InViewRankGateIgnoresTheDescriptorCheck) {
+  RewardOptions o;
+  o.rank_patch = 2;
+  auto in = ToyInputs();
+  // Point 2's target-2 descriptor turned away: in view, but the cosine check fails there.
+  in.desc_maps[0][2].select(1, 4).select(1, 4).copy_(torch::tensor({0.f, 1.f}));
+  const auto visible = ComputeTrackReward(in, o);
+  EXPECT_FALSE(visible.visible[0][1][2].item<bool>());
+  EXPECT_EQ(visible.frame_reward[0][1][2].item<double>(), 0.0);
+  o.rank_gate = "in-view";
+  const auto in_view = ComputeTrackReward(in, o);
+  // Its rank (logit 4 in the clamped patch, rank 0.5) now counts; its ratio score does not.
+  EXPECT_NEAR(in_view.rank_score[0][1][2].item<double>(), 0.375, 1e-6);
+  EXPECT_EQ(in_view.ratio_score[0][1][2].item<double>(), 0.0);
+  EXPECT_NEAR(in_view.frame_reward[0][1][2].item<double>(), 0.375, 1e-6);
+  // Every other (point, frame) pair is the same; pairs out of view earn nothing either way.
+  auto diff = (in_view.frame_reward - visible.frame_reward).abs();
+  diff[0][1][2] = 0;
+  EXPECT_EQ(diff.max().item<double>(), 0.0);
+  EXPECT_EQ(in_view.rank_score[0][0][2].item<double>(), 0.0);  // outside the image
+  EXPECT_EQ(in_view.rank_score[0][0][1].item<double>(), 0.0);  // depth fails
+  // R_i of point 2 (in view in target 2 only) rises from 0 to 0.375.
+  EXPECT_NEAR(in_view.per_point[0][2].item<double>(), 0.375, 1e-6);
+  EXPECT_EQ(visible.per_point[0][2].item<double>(), 0.0);
+  o.rank_gate = "everywhere";
+  EXPECT_THROW(ComputeTrackReward(in, o), std::exception);
+  o.rank_gate = "in-view";
+  o.parity = true;
+  EXPECT_THROW(ComputeTrackReward(in, o), std::exception);
+}
+
 TEST(Rewards, TrackAggregationByHand) {
   RewardOptions o;
   o.rank_patch = 2;

@@ -95,6 +95,11 @@ bool TrainPolicyOptions::Check() const {
   if (redetect_radius > 0 && (reward == "match" || supervised_only))
     THROW_USER_ERROR("--redetect-radius changes the track reward's rank term; --reward match and "
                      "--supervised-only have none");
+  if (rank_gate != "visible" && rank_gate != "in-view")
+    THROW_USER_ERROR("--rank-gate must be visible or in-view, got '", rank_gate, "'");
+  if (rank_gate != "visible" && (no_rank_reward || reward == "match" || supervised_only))
+    THROW_USER_ERROR("--rank-gate changes the track reward's rank term; --no-rank-reward, "
+                     "--reward match and --supervised-only have none");
   if ((!detector_dims.empty() || detector_head != 0) && !reset_detector)
     THROW_USER_ERROR("--detector-dims / --detector-head need --reset-detector");
   if (!detector_dims.empty() && detector_dims.size() != 4)
@@ -684,6 +689,7 @@ Stage2Options MakeStage2Options(const TrainPolicyOptions& o, int h, int w) {
   s.reward.redetect_radius = o.redetect_radius;
   s.reward.redetect_topk = o.redetect_topk;
   s.reward.aggregation = o.reward_aggregation;
+  s.reward.rank_gate = o.rank_gate;
   s.schedule.pretrain_steps = o.pretrain_steps;
   s.reward_type = o.reward;
   s.supervised_only = o.supervised_only;
@@ -836,6 +842,7 @@ TrainSummary TrainPolicy(const TrainPolicyOptions& o) {
   if (o.warmup_repeat_radius > 0) config["warmup_repeat_radius"] = o.warmup_repeat_radius;
   if (o.consistency_weight > 0) config["consistency_weight"] = o.consistency_weight;
   if (o.warmup_cells_mix > 0) config["warmup_cells_mix"] = o.warmup_cells_mix;
+  if (o.rank_gate != "visible") config["rank_gate"] = o.rank_gate;
   if (o.redetect_radius > 0) {
     config["redetect_radius"] = o.redetect_radius;
     config["redetect_topk"] = o.redetect_topk > 0 ? o.redetect_topk : o.num_samples;

@@ -100,6 +100,8 @@ struct TrainPolicyOptions {
   // "reference" (R_i over the frames where the point is in view, failures 0) | "paper"
   // (R_i over the frames where it is visible); RewardOptions::aggregation.
   std::string reward_aggregation = "reference";
+  // Ours: which (point, frame) pairs earn the rank term, RewardOptions::rank_gate.
+  std::string rank_gate = "visible";
   // "sequence": train-mode BatchNorm over the 5 frames of each sequence for the whole run;
   // "frozen": train mode during the warm-up, then the running statistics (eval mode), so RL
   // optimises the map extraction computes.
