@@ -3,8 +3,11 @@
 # (models/s24/reward_diag.sh) found 46% of the sampled (point, frame) pairs in view and only
 # 17% visible: under the reference's gate the detector's own term (the rank) is 0 on the ~63%
 # of in-view pairs where the frozen descriptor fails, however repeatable the point.
-#   sa_gate4: session 24's sa_ent4 recipe (set-loo x4, entropy x4, the cell-wise FAST weight
-#             10 -> 0 over the first 60 steps) with --rank-gate in-view.
+#   sa_gate4:     session 24's sa_ent4 recipe (set-loo x4, entropy x4, the cell-wise FAST
+#                 weight 10 -> 0 over the first 60 steps) with --rank-gate in-view;
+#   sa_gate4_p10: the same with a 10 px rank patch (--rank-patch 10; the default is 30 px at
+#                 240 px), added after sa_gate4 gained 3-px repeatability but lost 1-px
+#                 placement (ARMS=sa_gate4_p10).
 # Its control and its visible-gate twin are session 24's sa_no_rl and sa_ent4 (same start,
 # steps, batch, seed, scenes and descriptor cache): models/s24/runs.
 #   WORK=/work/s25/rl SCENES=/work/s21/cells/scenes/train_all DESC_CACHE=/work/s21/cells/desc_cache \
@@ -19,12 +22,23 @@ scenes="${SCENES:?SCENES: training scenes}"
 init="${INIT:?INIT: the start model}"
 export GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=2147483647
 mkdir -p "$work/runs"
-out="$work/runs/sa_gate4"
-[ -f "$out/model.tqp" ] && exit 0
-resume=""
-[ -f "$out/checkpoint.pt" ] && resume="--resume"
-"$bin" train-policy --data "$scenes" --init "$init" --out "$out" --steps 600 --batch 16 \
-  --height 240 --width 320 --lr 1e-4 --lr-min 1e-5 --log-every 20 --ckpt-every 50 \
-  --seed 0 --threads 1 --workers 1 --quiet --bn frozen --warmup-cells \
-  ${DESC_CACHE:+--desc-cache "$DESC_CACHE"} \
-  --credit set-loo --set-samples 4 --entropy-scale 4 --rank-gate in-view $resume > "$out.log" 2>&1
+train() {  # arm flags...
+  local arm="$1"; shift
+  local out="$work/runs/$arm"
+  [ -f "$out/model.tqp" ] && return 0
+  local resume=""
+  [ -f "$out/checkpoint.pt" ] && resume="--resume"
+  "$bin" train-policy --data "$scenes" --init "$init" --out "$out" --steps 600 --batch 16 \
+    --height 240 --width 320 --lr 1e-4 --lr-min 1e-5 --log-every 20 --ckpt-every 50 \
+    --seed 0 --threads 1 --workers 1 --quiet --bn frozen --warmup-cells \
+    ${DESC_CACHE:+--desc-cache "$DESC_CACHE"} \
+    --credit set-loo --set-samples 4 --entropy-scale 4 --rank-gate in-view "$@" $resume \
+    > "$out.log" 2>&1
+}
+for arm in ${ARMS:-sa_gate4}; do
+  case "$arm" in
+    sa_gate4) train sa_gate4 ;;
+    sa_gate4_p10) train sa_gate4_p10 --rank-patch 10 ;;
+    *) echo "unknown arm $arm" >&2; exit 2 ;;
+  esac
+done
