@@ -115,6 +115,16 @@ TEST(Cli, DeepenWritesADeeperModelThatExtractsAsTheOriginal) {
   EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
 }
 
+// The top 200 keypoints of DIR/img.png with `model`, through `extract` into DIR/NAME.h5.
+traqpoint::Features ExtractTop200(const std::filesystem::path& dir, const std::string& model,
+                                  const std::string& name) {
+  const auto out = dir / (name + ".h5");
+  const auto e = RunCli("extract " + (dir / "img.png").string() + " --model " + model +
+                        " --max-keypoints 200 --quiet -o " + out.string());
+  EXPECT_EQ(e.code, 0) << e.output;
+  return traqpoint::ReadFeatures(out, "img.png");
+}
+
 // `set-detector --shift-average off|on` writes the same weights with the plain or the
 // averaged detector (the shipped file has it on): model-info shows the setting only when on,
 // the keypoints move, "off" again gives the plain file back (same keypoints and
@@ -138,12 +148,8 @@ TEST(Cli, SetDetectorShiftAverageChangesTheKeypointsOnly) {
   cv::randu(img, 0, 255);
   cv::GaussianBlur(img, img, cv::Size(5, 5), 1.5);
   cv::imwrite((dir / "img.png").string(), img);
-  auto extract = [&](const std::string& model, const std::string& name) {
-    const auto out = dir / (name + ".h5");
-    const auto e = RunCli("extract " + (dir / "img.png").string() + " --model " + model +
-                          " --max-keypoints 200 --quiet -o " + out.string());
-    EXPECT_EQ(e.code, 0) << e.output;
-    return traqpoint::ReadFeatures(out, "img.png");
+  const auto extract = [&](const std::string& model, const std::string& name) {
+    return ExtractTop200(dir, model, name);
   };
   const auto a = extract(plain.string(), "a"), b = extract(avg.string(), "b"),
              c = extract(back.string(), "c");
@@ -186,12 +192,8 @@ TEST(Cli, SetDetectorEdgeRatioIsUsedByExtraction) {
     cv::line(img, {10, 12 + 18 * i}, {150, 20 + 18 * i}, cv::Scalar(220, 220, 220), 2);
   for (int i = 0; i < 5; ++i) cv::circle(img, {20 + 28 * i, 118}, 4, cv::Scalar(255, 255, 255), -1);
   cv::imwrite((dir / "img.png").string(), img);
-  auto extract = [&](const std::string& model, const std::string& name) {
-    const auto out = dir / (name + ".h5");
-    const auto e = RunCli("extract " + (dir / "img.png").string() + " --model " + model +
-                          " --max-keypoints 200 --quiet -o " + out.string());
-    EXPECT_EQ(e.code, 0) << e.output;
-    return traqpoint::ReadFeatures(out, "img.png");
+  const auto extract = [&](const std::string& model, const std::string& name) {
+    return ExtractTop200(dir, model, name);
   };
   const auto a = extract(none.string(), "a"), b = extract(edge.string(), "b"),
              c = extract(off.string(), "c");
