@@ -7,7 +7,10 @@
 #                 weight 10 -> 0 over the first 60 steps) with --rank-gate in-view;
 #   sa_gate4_p10: the same with a 10 px rank patch (--rank-patch 10; the default is 30 px at
 #                 240 px), added after sa_gate4 gained 3-px repeatability but lost 1-px
-#                 placement (ARMS=sa_gate4_p10).
+#                 placement (ARMS=sa_gate4_p10);
+#   sa_gate4_p10_s1, _s2: the same with seeds 1 and 2 (started at the end of session 25,
+#                 to be validated by the next session; ARMS="sa_gate4_p10_s1 sa_gate4_p10_s2",
+#                 which run in parallel).
 # Its control and its visible-gate twin are session 24's sa_no_rl and sa_ent4 (same start,
 # steps, batch, seed, scenes and descriptor cache): models/s24/runs.
 #   WORK=/work/s25/rl SCENES=/work/s21/cells/scenes/train_all DESC_CACHE=/work/s21/cells/desc_cache \
@@ -22,23 +25,28 @@ scenes="${SCENES:?SCENES: training scenes}"
 init="${INIT:?INIT: the start model}"
 export GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=2147483647
 mkdir -p "$work/runs"
-train() {  # arm flags...
-  local arm="$1"; shift
+train() {  # arm seed flags...
+  local arm="$1" seed="$2"; shift 2
   local out="$work/runs/$arm"
   [ -f "$out/model.tqp" ] && return 0
   local resume=""
   [ -f "$out/checkpoint.pt" ] && resume="--resume"
   "$bin" train-policy --data "$scenes" --init "$init" --out "$out" --steps 600 --batch 16 \
     --height 240 --width 320 --lr 1e-4 --lr-min 1e-5 --log-every 20 --ckpt-every 50 \
-    --seed 0 --threads 1 --workers 1 --quiet --bn frozen --warmup-cells \
+    --seed "$seed" --threads 1 --workers 1 --quiet --bn frozen --warmup-cells \
     ${DESC_CACHE:+--desc-cache "$DESC_CACHE"} \
     --credit set-loo --set-samples 4 --entropy-scale 4 --rank-gate in-view "$@" $resume \
     > "$out.log" 2>&1
 }
+pids=()
 for arm in ${ARMS:-sa_gate4}; do
   case "$arm" in
-    sa_gate4) train sa_gate4 ;;
-    sa_gate4_p10) train sa_gate4_p10 --rank-patch 10 ;;
+    sa_gate4) train sa_gate4 0 & ;;
+    sa_gate4_p10) train sa_gate4_p10 0 --rank-patch 10 & ;;
+    sa_gate4_p10_s1) train sa_gate4_p10_s1 1 --rank-patch 10 & ;;
+    sa_gate4_p10_s2) train sa_gate4_p10_s2 2 --rank-patch 10 & ;;
     *) echo "unknown arm $arm" >&2; exit 2 ;;
   esac
+  pids+=($!)
 done
+wait "${pids[@]}"
