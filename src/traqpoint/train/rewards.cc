@@ -197,7 +197,7 @@ Shapes CheckInputs(const TrackRewardInputs& in) {
 
 // The per-target pieces shared by the track and match rewards.
 struct TargetPieces {
-  torch::Tensor uv, z, in_bounds, target_depth, depth_ok, similarity, desc_ok, visible;
+  torch::Tensor uv, z, in_bounds, target_depth, depth_ok, similarity, desc_ok, visible, in_view;
   torch::Tensor tgt_n;
 };
 
@@ -225,8 +225,8 @@ TargetPieces ComputeTarget(const TrackRewardInputs& in, const Shapes& s, int64_t
   if (!o.parity) p.tgt_n = p.tgt_n * ref_valid.unsqueeze(2).to(p.tgt_n.dtype());
   p.similarity = (ref_n * p.tgt_n).sum(2);
   p.desc_ok = p.similarity > o.desc_cos_thresh;
-  p.visible = p.in_bounds & p.depth_ok & p.desc_ok;
-  if (!o.parity) p.visible = p.visible & ref_valid;
+  p.in_view = p.in_bounds & p.depth_ok & ref_valid;
+  p.visible = o.parity ? p.in_bounds & p.depth_ok & p.desc_ok : p.in_view & p.desc_ok;
   return p;
 }
 
@@ -248,14 +248,13 @@ void Aggregate(const RewardOptions& o, TrackRewardResult* r) {
   const auto vis = r->visible.to(torch::kFloat);
   const auto nvis = vis.sum({1, 2}).clamp_min(1);
   // The mean over the pairs that can earn the rank term (its gate).
-  const auto in_view_pairs = r->in_bounds & r->depth_ok & r->ref_depth_valid.unsqueeze(1);
   const auto nrank =
-      o.rank_gate == "in-view" ? in_view_pairs.to(torch::kFloat).sum({1, 2}).clamp_min(1) : nvis;
+      o.rank_gate == "in-view" ? r->in_view.to(torch::kFloat).sum({1, 2}).clamp_min(1) : nvis;
   r->mean_rank_part = r->rank_score.sum({1, 2}) / nrank;
   r->mean_dist_part = r->ratio_score.sum({1, 2}) / nvis;
   r->visible_fraction = vis.mean().item<double>();
   // A point without reference depth has no real projection: never in view.
-  r->in_view_fraction = in_view_pairs.to(torch::kFloat).mean().item<double>();
+  r->in_view_fraction = r->in_view.to(torch::kFloat).mean().item<double>();
 }
 
 TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions& o,
@@ -273,7 +272,7 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
   const auto ref_n = F::normalize(r.ref_desc, F::NormalizeFuncOptions().dim(2));
   const int patch = o.RankPatch(s.h);
   const int64_t last = match_reward ? 2 : s.f;
-  std::vector<torch::Tensor> uv, z, inb, td, dok, sim, desc_ok, vis, pl, cell, cnt, rank, rs,
+  std::vector<torch::Tensor> uv, z, inb, td, dok, sim, desc_ok, vis, inv, pl, cell, cnt, rank, rs,
       ratio, ras, fr;
   TrackRewardInputs fin = in;
   fin.depths = depths;
@@ -288,10 +287,7 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
                                          ReferenceAggregation(o) ? torch::Tensor() : p.in_bounds,
                                          !o.parity);
     const auto visf = p.visible.to(torch::kFloat);
-    const auto rank_gate =
-        o.rank_gate == "in-view"
-            ? (p.in_bounds & p.depth_ok & r.ref_depth_valid).to(torch::kFloat)
-            : visf;
+    const auto rank_gate = o.rank_gate == "in-view" ? p.in_view.to(torch::kFloat) : visf;
     torch::Tensor rank_score =
         (o.redetect_radius > 0
              ? RedetectScore(in.logits.select(1, t).to(torch::kFloat), p.uv, o.redetect_radius,
@@ -310,7 +306,8 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
     }
     uv.push_back(p.uv), z.push_back(p.z), inb.push_back(p.in_bounds);
     td.push_back(p.target_depth), dok.push_back(p.depth_ok), sim.push_back(p.similarity);
-    desc_ok.push_back(p.desc_ok), vis.push_back(p.visible), pl.push_back(rk.proj_logit);
+    desc_ok.push_back(p.desc_ok), vis.push_back(p.visible), inv.push_back(p.in_view);
+    pl.push_back(rk.proj_logit);
     cell.push_back(rk.cell), cnt.push_back(rk.count), rank.push_back(rk.rank);
     rs.push_back(rank_score), ratio.push_back(ra), ras.push_back(ratio_score);
     fr.push_back(frame);
@@ -318,7 +315,8 @@ TrackRewardResult ComputeReward(const TrackRewardInputs& in, const RewardOptions
   r.uv = torch::stack(uv, 1), r.z = torch::stack(z, 1), r.in_bounds = torch::stack(inb, 1);
   r.target_depth = torch::stack(td, 1), r.depth_ok = torch::stack(dok, 1);
   r.similarity = torch::stack(sim, 1), r.desc_ok = torch::stack(desc_ok, 1);
-  r.visible = torch::stack(vis, 1), r.proj_logit = torch::stack(pl, 1);
+  r.visible = torch::stack(vis, 1), r.in_view = torch::stack(inv, 1);
+  r.proj_logit = torch::stack(pl, 1);
   r.cell = torch::stack(cell, 1), r.rank_count = torch::stack(cnt, 1);
   r.rank = torch::stack(rank, 1), r.rank_score = torch::stack(rs, 1);
   r.ratio = torch::stack(ratio, 1), r.ratio_score = torch::stack(ras, 1);

@@ -129,6 +129,9 @@ struct TrackRewardResult {
   torch::Tensor uv;               // [B,T,N,2]
   torch::Tensor z;                // [B,T,N] projected depth, clamped at 1e-6
   torch::Tensor in_bounds, target_depth, depth_ok, similarity, desc_ok, visible;
+  // in bounds & depth consistent & reference depth: the camera's part of visibility, without
+  // the descriptor check (in_view_fraction; the rank term's gate under rank_gate "in-view")
+  torch::Tensor in_view;
   torch::Tensor proj_logit, cell, rank_count, rank, rank_score, ratio, ratio_score;
   torch::Tensor frame_reward;     // [B,T,N]
   torch::Tensor count;            // [B,N] frames R_i divides by (reference: in view; paper: visible)
