@@ -155,30 +155,10 @@ done
 wait
 [ "${TRAIN_ONLY:-0}" = 1 ] && { echo "training done: $work/runs"; exit 0; }
 
-# 4. Held-out generated sequences (AKTL, ATE/MTE) and pairs (pose AUC), every run at once.
+# 4-5. Held-out generated sequences (AKTL, ATE/MTE) and pairs (pose AUC), every run at once;
+# KITTI 00 frames 100-119 and the ScanNet sample with SHARED_DATA_DIR.
 runs=()
 for n in "${names[@]}"; do runs+=("$work/runs/$n"); done
-"$bin" eval ablation --runs "${runs[@]}" --scenes "$work/scenes/heldout" \
-  --out "$work/eval/ablation" --quiet
-"$bin" eval seeds "$work/eval/ablation" \
-  --metrics aktl,ate,mte,auc@5,auc@10,auc@20,repeatability,localization_error_px,match_precision \
-  --out "$work/eval/seeds_heldout" --quiet
-
-# 5. Data nobody here made: KITTI 00 frames 100-119 and the ScanNet sample.
-if [ -n "$shared" ]; then
-  methods="sift,orb"
-  for n in "${names[@]}"; do methods="$methods,$n=$work/runs/$n/model.tqp"; done
-  kitti="$shared/kitti_00_100-119"
-  "$bin" eval vo --layout kitti --images "$kitti/images" --poses "$kitti/KITTI_00_gt.txt" \
-    --fx 718.856 --fy 718.856 --cx 607.1928 --cy 185.2157 --methods "$methods" \
-    --score-threshold 0 --out "$work/eval/kitti_vo" --quiet
-  "$bin" eval seeds "$work/eval/kitti_vo" --metrics aktl,ate,mte \
-    --out "$work/eval/seeds_kitti" --quiet
-  scannet="$shared/scannet_sample"
-  "$bin" eval pose --pairs "$scannet/scannet_sample_pairs_with_gt.txt" \
-    --images "$scannet/scannet_sample_images" --dataset scannet --methods "$methods" \
-    --out "$work/eval/scannet" --quiet
-  "$bin" eval seeds "$work/eval/scannet" --metrics auc@5,auc@10,auc@20 \
-    --out "$work/eval/seeds_scannet" --quiet
-fi
+TRAQPOINT_BIN="$bin" bash "$root/scripts/eval-table6.sh" "$work/eval" "$work/scenes/heldout" \
+  ${shared:+"$shared"} -- "${runs[@]}"
 echo "done: $work/eval"
