@@ -10,7 +10,11 @@
 # (e.g. ../shared/data) adds KITTI 00 frames 100-119 (`eval vo`) and the ScanNet sample
 # (`eval pose`). Tables: OUT/seeds_{heldout,kitti,scannet}/summary.md. Steps whose summary
 # exists are skipped, so a rerun after a kill continues.
-# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), BASELINES (default sift,orb).
+# Each seed table also compares groups (`eval seeds --compare`: difference of the means, pooled
+# std, ratio), by default `full` against every other variant, the form of the stage-2 targets.
+# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), BASELINES (default sift,orb),
+# COMPARE (group pairs A:B, space-separated; default full:<each other variant> when a full_s*
+# run is given).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 bin="${TRAQPOINT_BIN:-$root/build/bin/traqpoint}"
@@ -29,6 +33,15 @@ for r in "$@"; do
   runs+=("$r")
   methods="${methods:+$methods,}$(basename "$r")=$r/model.tqp"
 done
+groups="$(for r in "$@"; do basename "$r" | sed 's/_s[0-9][0-9]*$//'; done | awk '!seen[$0]++')"
+if [ -z "${COMPARE+x}" ]; then
+  COMPARE=""
+  if echo "$groups" | grep -qx full; then
+    for g in $groups; do [ "$g" = full ] || COMPARE="$COMPARE full:$g"; done
+  fi
+fi
+compare=()
+for pair in $COMPARE; do compare+=(--compare "$pair"); done
 [ -f "$heldout/manifest.json" ] || { echo "error: $heldout/manifest.json: not a make-scenes folder" >&2; exit 1; }
 mkdir -p "$out"
 step() {  # step NAME COMMAND...: runs COMMAND unless OUT/NAME/summary.json exists
@@ -40,19 +53,19 @@ step ablation "$bin" eval ablation --runs "${runs[@]}" --scenes "$heldout" --bas
   --out "$out/ablation" --quiet
 step seeds_heldout "$bin" eval seeds "$out/ablation" \
   --metrics aktl,ate,mte,auc@5,auc@10,auc@20,repeatability,localization_error_px,match_precision \
-  --out "$out/seeds_heldout" --quiet
+  ${compare[@]+"${compare[@]}"} --out "$out/seeds_heldout" --quiet
 if [ -n "$shared" ]; then
   kitti="$shared/kitti_00_100-119"
   step kitti_vo "$bin" eval vo --layout kitti --images "$kitti/images" --poses "$kitti/KITTI_00_gt.txt" \
     --fx 718.856 --fy 718.856 --cx 607.1928 --cy 185.2157 --methods "$methods" \
     --score-threshold 0 --out "$out/kitti_vo" --quiet
   step seeds_kitti "$bin" eval seeds "$out/kitti_vo" --metrics aktl,ate,mte \
-    --out "$out/seeds_kitti" --quiet
+    ${compare[@]+"${compare[@]}"} --out "$out/seeds_kitti" --quiet
   scannet="$shared/scannet_sample"
   step scannet "$bin" eval pose --pairs "$scannet/scannet_sample_pairs_with_gt.txt" \
     --images "$scannet/scannet_sample_images" --dataset scannet --methods "$methods" \
     --out "$out/scannet" --quiet
   step seeds_scannet "$bin" eval seeds "$out/scannet" --metrics auc@5,auc@10,auc@20 \
-    --out "$out/seeds_scannet" --quiet
+    ${compare[@]+"${compare[@]}"} --out "$out/seeds_scannet" --quiet
 fi
 echo "done: $out/seeds_*/summary.md"

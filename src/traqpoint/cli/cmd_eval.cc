@@ -20,7 +20,10 @@ namespace {
 // Prints the Markdown table the command just wrote.
 int PrintSummary(const std::filesystem::path& out) {
   std::printf("%s", ReadFile(out / "summary.md").c_str());
-  std::printf("\nwrote %s/{summary.json,summary.md,config.json}\n", out.string().c_str());
+  std::string files;  // the ones this command wrote (eval seeds writes no config.json)
+  for (const char* name : {"summary.json", "summary.md", "config.json", "comparisons.json"})
+    if (std::filesystem::exists(out / name)) files += (files.empty() ? "" : ",") + std::string(name);
+  std::printf("\nwrote %s/{%s}\n", out.string().c_str(), files.c_str());
   return 0;
 }
 
@@ -276,6 +279,9 @@ std::function<int()> SetupSeeds(CLI::App& app) {
                  "summary.json files (or their folders) of eval ablation / vo / pose / ...")
       ->required();
   app.add_option("--metrics", *metrics, "Comma-separated table columns (default: all)");
+  app.add_option("--compare", o->compare,
+                 "Group pairs A:B (e.g. full:no_rl full:pairwise): difference of the means, "
+                 "pooled std and ratio on every table metric both have");
   app.add_option("--out", o->out, "Output folder")->required();
   return [o, metrics]() {
     if (!metrics->empty()) o->metrics = SplitMethods(*metrics);

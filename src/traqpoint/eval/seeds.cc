@@ -112,9 +112,74 @@ double PooledStd(const Json& agg, const std::string& a, const std::string& b,
   return std::sqrt(((n1 - 1) * s1 * s1 + (n2 - 1) * s2 * s2) / (n1 + n2 - 2));
 }
 
+SeedComparison CompareSeeds(const Json& agg, const std::string& a, const std::string& b,
+                            const std::string& metric) {
+  SeedComparison c;
+  c.a = a;
+  c.b = b;
+  c.metric = metric;
+  c.pooled_std = PooledStd(agg, a, b, metric);  // checks that both groups have the metric
+  c.n_a = int(agg[a][metric]["values"].size());
+  c.n_b = int(agg[b][metric]["values"].size());
+  c.mean_a = agg[a][metric]["mean"].get<double>();
+  c.mean_b = agg[b][metric]["mean"].get<double>();
+  c.difference = c.mean_a - c.mean_b;
+  const double nan = std::nan("");
+  c.in_pooled_std = c.pooled_std > 0 ? c.difference / c.pooled_std : nan;
+  c.ratio = c.mean_b != 0 ? c.mean_a / c.mean_b : nan;
+  return c;
+}
+
+std::string ComparisonTable(const std::vector<SeedComparison>& cs) {
+  std::string s =
+      "| a − b | metric | a (seeds) | b (seeds) | a − b | pooled std | (a − b) / pooled std | a / b |\n"
+      "|---|---|---:|---:|---:|---:|---:|---:|\n";
+  const auto number = [](double x, int digits, const char* suffix = "") {
+    if (!std::isfinite(x)) return std::string("-");
+    char buf[64];
+    std::snprintf(buf, sizeof(buf), "%.*f%s", digits, x, suffix);
+    return std::string(buf);
+  };
+  for (const auto& c : cs) {
+    const int digits = c.metric.rfind("auc", 0) == 0 ? 1 : 2;
+    char diff[64];
+    std::snprintf(diff, sizeof(diff), "%+.*f", digits, c.difference);
+    s += "| " + c.a + " − " + c.b + " | " + c.metric + " | " + number(c.mean_a, digits) + " (" +
+         std::to_string(c.n_a) + ") | " + number(c.mean_b, digits) + " (" +
+         std::to_string(c.n_b) + ") | " + diff + " | " + number(c.pooled_std, digits) + " | " +
+         number(c.in_pooled_std, 2) + " | " + number(c.ratio, 3, "x") + " |\n";
+  }
+  return s;
+}
+
+Json ComparisonsJson(const std::vector<SeedComparison>& cs) {
+  Json out = Json::array();
+  const auto finite = [](double x) { return std::isfinite(x) ? Json(x) : Json(nullptr); };
+  for (const auto& c : cs) {
+    out.push_back({{"a", c.a}, {"b", c.b}, {"metric", c.metric}, {"n_a", c.n_a},
+                   {"n_b", c.n_b}, {"mean_a", c.mean_a}, {"mean_b", c.mean_b},
+                   {"difference", c.difference}, {"pooled_std", c.pooled_std},
+                   {"difference_in_pooled_std", finite(c.in_pooled_std)},
+                   {"ratio", finite(c.ratio)}});
+  }
+  return out;
+}
+
+namespace {
+// "A:B" -> {A, B}, both non-empty.
+std::pair<std::string, std::string> SplitPair(const std::string& spec) {
+  const size_t colon = spec.find(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 == spec.size() ||
+      spec.find(':', colon + 1) != std::string::npos)
+    THROW_USER_ERROR("--compare '", spec, "': expected two group names as A:B (e.g. full:no_rl)");
+  return {spec.substr(0, colon), spec.substr(colon + 1)};
+}
+}  // namespace
+
 bool SeedsOptions::Check() const {
   if (summaries.empty()) THROW_USER_ERROR("give at least one summary.json");
   if (out.empty()) THROW_USER_ERROR("--out is required");
+  for (const auto& spec : compare) SplitPair(spec);
   return true;
 }
 
@@ -137,10 +202,30 @@ Json RunSeeds(const SeedsOptions& o) {
         if (m.value().is_object()) all.insert(m.key());
     metrics.assign(all.begin(), all.end());
   }
+  std::vector<SeedComparison> comparisons;
+  for (const auto& spec : o.compare) {
+    const auto [a, b] = SplitPair(spec);
+    for (const auto& g : {a, b}) {
+      if (!agg.contains(g))
+        THROW_USER_ERROR("--compare '", spec, "': no group '", g, "' in the summaries (groups: ",
+                         [&] {
+                           std::string names;
+                           for (auto it = agg.begin(); it != agg.end(); ++it)
+                             names += (names.empty() ? "" : ", ") + it.key();
+                           return names;
+                         }(),
+                         ")");
+    }
+    for (const auto& m : metrics)
+      if (agg[a].contains(m) && agg[b].contains(m)) comparisons.push_back(CompareSeeds(agg, a, b, m));
+  }
+  std::string md = "## Mean ± standard deviation over seeds\n\n" + SeedTable(agg, metrics);
+  if (!o.compare.empty())
+    md += "\n## Comparisons\n\n" + ComparisonTable(comparisons);
   fs::create_directories(o.out);
   WriteJsonFile(o.out / "summary.json", agg);
-  WriteTextAtomically(o.out / "summary.md", "## Mean ± standard deviation over seeds\n\n" +
-                                                SeedTable(agg, metrics) + "\nFrom:\n" + sources);
+  if (!o.compare.empty()) WriteJsonFile(o.out / "comparisons.json", ComparisonsJson(comparisons));
+  WriteTextAtomically(o.out / "summary.md", md + "\nFrom:\n" + sources);
   return agg;
 }
 

@@ -28,13 +28,31 @@ std::string SeedTable(const Json& aggregated, const std::vector<std::string>& me
 double PooledStd(const Json& aggregated, const std::string& a, const std::string& b,
                  const std::string& metric);
 
+// Two groups compared on one metric, the form of the stage-2 targets ("AKTL(full) >= 1.2 x
+// AKTL(no_rl)", "AKTL(full) - AKTL(pairwise) > 2 pooled std"): the means, their difference
+// a - b, the pooled standard deviation, the difference in pooled std (NaN when that is 0) and
+// the ratio a / b (NaN when b's mean is 0).
+struct SeedComparison {
+  std::string a, b, metric;
+  int n_a = 0, n_b = 0;
+  double mean_a = 0, mean_b = 0, difference = 0, pooled_std = 0, in_pooled_std = 0, ratio = 0;
+};
+SeedComparison CompareSeeds(const Json& aggregated, const std::string& a, const std::string& b,
+                            const std::string& metric);
+// Markdown table of comparisons; Json list of them.
+std::string ComparisonTable(const std::vector<SeedComparison>& comparisons);
+Json ComparisonsJson(const std::vector<SeedComparison>& comparisons);
+
 struct SeedsOptions {
   std::vector<std::filesystem::path> summaries;  // summary.json files (or their folders)
   std::vector<std::string> metrics;              // table columns (empty: all, sorted)
+  // Group pairs "A:B" to compare on every table metric both groups have (--compare).
+  std::vector<std::string> compare;
   std::filesystem::path out;
   bool Check() const;
 };
-// Writes out/summary.json and out/summary.md; returns the aggregate.
+// Writes out/summary.json and out/summary.md (and out/comparisons.json with --compare);
+// returns the aggregate.
 Json RunSeeds(const SeedsOptions& options);
 
 }  // namespace traqpoint
