@@ -12,7 +12,8 @@
 # exists are skipped, so a rerun after a kill continues.
 # Each seed table also compares groups (`eval seeds --compare`: difference of the means, pooled
 # std, ratio), by default `full` against every other variant, the form of the stage-2 targets.
-# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), BASELINES (default sift,orb),
+# Environment: TRAQPOINT_BIN (default build/bin/traqpoint), BASELINES (default sift,orb; empty
+# for none, e.g. in a second batch of runs), THREADS (default: all cores),
 # COMPARE (group pairs A:B, space-separated; default full:<each other variant> when a full_s*
 # run is given).
 set -euo pipefail
@@ -47,7 +48,7 @@ mkdir -p "$out"
 step() {  # step NAME COMMAND...: runs COMMAND unless OUT/NAME/summary.json exists
   local name="$1"; shift
   [ -f "$out/$name/summary.json" ] && return 0
-  "$@"
+  "$@" ${THREADS:+--threads "$THREADS"}
 }
 step ablation "$bin" eval ablation --runs "${runs[@]}" --scenes "$heldout" --baselines "$base" \
   --out "$out/ablation" --quiet
