@@ -7,6 +7,9 @@
 #   pairwise: full with 2-frame sequences (--seq-len 2);
 #   match:    full with the match reward (--reward match; it has no rank term, so no rank gate
 #             or rank patch).
+# Table 6's other rows, one seed each (session 27: VARIANTS="no_rank no_dist seq3 seq7 n128
+# n512" SEEDS=0): full without the rank term (so no gate or patch), without the distinctiveness
+# term, with 3- or 7-frame sequences, with 128 or 512 sampled points.
 # 600 steps x 16 sequences at 320x240, lr 1e-4 cosine to 1e-5, frozen BN, seeds 0 1 2, one
 # thread each, PARALLEL (2) at once. INIT: the session-24 shipped file (a7f4991), the start
 # of models/s24 and models/s25's runs. REUSE="name=run_folder ..." links finished runs of the
@@ -37,6 +40,11 @@ flags_of() {
     no_rl) echo "--supervised-only" ;;
     pairwise) echo "$rl --rank-gate in-view --rank-patch 10 --seq-len 2" ;;
     match) echo "$rl --reward match" ;;
+    # Table 6's other rows (issue 16 item 5, one seed each; session 27): full with one change.
+    no_rank) echo "$rl --no-rank-reward" ;;
+    no_dist) echo "$rl --rank-gate in-view --rank-patch 10 --no-dist-reward" ;;
+    seq3 | seq7) echo "$rl --rank-gate in-view --rank-patch 10 --seq-len ${1#seq}" ;;
+    n128 | n512) echo "$rl --rank-gate in-view --rank-patch 10 --num-samples ${1#n}" ;;
     *) echo "unknown variant $1" >&2; return 1 ;;
   esac
 }
