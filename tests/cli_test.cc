@@ -211,6 +211,73 @@ TEST(Cli, SetDetectorEdgeRatioIsUsedByExtraction) {
   }
 }
 
+// `set-detector --corner-window W` moves each extracted keypoint to the image's corner point
+// near it: on rectangles with known corners, the keypoints near a corner get closer to it,
+// none moves by more than the window, the scores stay, the descriptors are sampled where
+// the points moved, "--corner-window 0" gives the plain keypoints back, and a bad value
+// names the flag without writing anything.
+TEST(Cli, SetDetectorCornerWindowMovesKeypointsOntoCorners) {
+  const auto dir = FreshTempDir("set_detector_corner");
+  const std::string shipped = std::string(TRAQPOINT_SOURCE_DIR) + "/models/traqpoint-s.tqp";
+  const auto none = dir / "none.tqp", corner = dir / "corner.tqp", off = dir / "off.tqp";
+  auto r = RunCli("set-detector " + shipped + " --corner-window 0 -o " + none.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("set-detector " + none.string() + " --corner-window 3 -o " + corner.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunCli("model-info --model " + corner.string() + " --runs 0");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"corner_window\": 3"), std::string::npos) << r.output;
+  r = RunCli("set-detector " + corner.string() + " --corner-window 0 -o " + off.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  // Filled rectangles: the rectangle over pixels x0..x1 has its step edges at x0 - 0.5 and
+  // x1 + 0.5, so its corners lie between pixel centres.
+  cv::Mat img(128, 160, CV_8UC3, cv::Scalar(30, 30, 30));
+  std::vector<cv::Point2f> corners;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 3; ++j) {
+      const int x0 = 10 + 38 * i, y0 = 10 + 40 * j, x1 = x0 + 19, y1 = y0 + 21;
+      cv::rectangle(img, {x0, y0}, {x1, y1}, cv::Scalar(200, 210, 190), cv::FILLED);
+      for (float x : {x0 - 0.5f, x1 + 0.5f})
+        for (float y : {y0 - 0.5f, y1 + 0.5f}) corners.emplace_back(x, y);
+    }
+  cv::imwrite((dir / "img.png").string(), img);
+  const auto a = ExtractTop200(dir, none.string(), "a");
+  const auto b = ExtractTop200(dir, corner.string(), "b");
+  const auto c = ExtractTop200(dir, off.string(), "c");
+  ASSERT_GT(a.keypoints.rows, 0);
+  ASSERT_EQ(a.keypoints.rows, b.keypoints.rows);
+  ASSERT_EQ(a.keypoints.rows, c.keypoints.rows);
+  EXPECT_EQ(cv::norm(a.scores, b.scores, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.keypoints, c.keypoints, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.descriptors, c.descriptors, cv::NORM_INF), 0.0);
+  double before = 0, after = 0;
+  int near = 0, moved = 0;
+  for (int k = 0; k < a.keypoints.rows; ++k) {
+    const cv::Point2f pa(a.keypoints.at<float>(k, 0), a.keypoints.at<float>(k, 1));
+    const cv::Point2f pb(b.keypoints.at<float>(k, 0), b.keypoints.at<float>(k, 1));
+    EXPECT_LE(std::max(std::abs(pb.x - pa.x), std::abs(pb.y - pa.y)), 3.0f + 1e-4f) << k;
+    if (cv::norm(pb - pa) > 1e-3) {
+      ++moved;
+      EXPECT_GT(cv::norm(a.descriptors.row(k), b.descriptors.row(k), cv::NORM_INF), 0.0) << k;
+    }
+    for (const auto& t : corners)
+      if (cv::norm(pa - t) < 2.5) {
+        ++near;
+        before += cv::norm(pa - t);
+        after += cv::norm(pb - t);
+      }
+  }
+  ASSERT_GT(near, 8);
+  EXPECT_GT(moved, 0);
+  EXPECT_LT(after / near, 0.5 * before / near) << near << " keypoints near a corner";
+  for (const std::string& bad : {"--corner-window 9", "--corner-window -2"}) {
+    r = RunCli("set-detector " + shipped + " " + bad + " -o " + (dir / "bad.tqp").string());
+    EXPECT_NE(r.code, 0) << bad;
+    EXPECT_NE(r.output.find("--corner-window"), std::string::npos) << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir / "bad.tqp"));
+  }
+}
+
 TEST(Cli, ThreadsFlagIsApplied) {
   const auto r = RunCli("info --threads 1");
   EXPECT_EQ(r.code, 0);

@@ -2,11 +2,13 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <vector>
 
 #include "traqpoint/cli/command.h"
+#include "traqpoint/features/refine.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/model/name_map.h"
 #include "traqpoint/model/pytorch_checkpoint.h"
@@ -134,6 +136,8 @@ struct SetDetectorOptions {
   std::string shift_average;  // "on" | "off" | "" (unchanged)
   float edge_ratio = -1;      // DetectorConfig::edge_ratio; < 0 = unchanged
   int edge_step = 0;          // DetectorConfig::edge_step; 0 = unchanged
+  static constexpr int kUnchanged = std::numeric_limits<int>::min();
+  int corner_window = kUnchanged;  // DetectorConfig::corner_window
 };
 
 // The same weights under other detector inference settings (DetectorConfig::shift_average,
@@ -143,8 +147,14 @@ int RunSetDetector(const SetDetectorOptions& o) {
   if (!o.shift_average.empty() && o.shift_average != "on" && o.shift_average != "off")
     THROW_USER_ERROR("set-detector: --shift-average must be on or off, got '", o.shift_average,
                      "'");
-  if (o.shift_average.empty() && o.edge_ratio < 0 && o.edge_step == 0)
-    THROW_USER_ERROR("set-detector: give --shift-average, --edge-ratio and/or --edge-step");
+  if (o.shift_average.empty() && o.edge_ratio < 0 && o.edge_step == 0 &&
+      o.corner_window == SetDetectorOptions::kUnchanged)
+    THROW_USER_ERROR("set-detector: give --shift-average, --edge-ratio, --edge-step and/or "
+                     "--corner-window");
+  const bool corner_given = o.corner_window != SetDetectorOptions::kUnchanged;
+  if (corner_given && (o.corner_window < 0 || o.corner_window > kMaxCornerWindow))
+    THROW_USER_ERROR("set-detector: --corner-window must be in [0, ", kMaxCornerWindow,
+                     "] px, got ", o.corner_window);
   if (o.edge_step < 0) THROW_USER_ERROR("set-detector: --edge-step must be >= 1, got ", o.edge_step);
   if (o.edge_ratio >= 0 && !(o.edge_ratio == 0 || (o.edge_ratio >= 1 && std::isfinite(o.edge_ratio))))
     THROW_USER_ERROR("set-detector: --edge-ratio must be 0 (off) or a finite value >= 1, got ",
@@ -154,17 +164,20 @@ int RunSetDetector(const SetDetectorOptions& o) {
   if (!o.shift_average.empty()) cfg.detector.shift_average = o.shift_average == "on";
   if (o.edge_ratio >= 0) cfg.detector.edge_ratio = o.edge_ratio;
   if (o.edge_step > 0) cfg.detector.edge_step = o.edge_step;
+  if (corner_given) cfg.detector.corner_window = o.corner_window;
   TraqPoint model(cfg);
   LoadWeights(model, o.input);
   Json meta = header.metadata.is_object() ? header.metadata : Json::object();
   meta["set_detector"] = {{"from", std::filesystem::absolute(o.input).string()},
                           {"shift_average", cfg.detector.shift_average},
                           {"edge_ratio", cfg.detector.edge_ratio},
-                          {"edge_step", cfg.detector.edge_step}};
+                          {"edge_step", cfg.detector.edge_step},
+                          {"corner_window", cfg.detector.corner_window}};
   SaveModel(o.output, model, meta);
-  std::printf("set-detector: %s -> %s: shift_average %s, edge_ratio %g, edge_step %d\n",
-              o.input.c_str(), o.output.c_str(), cfg.detector.shift_average ? "on" : "off",
-              double(cfg.detector.edge_ratio), cfg.detector.edge_step);
+  std::printf(
+      "set-detector: %s -> %s: shift_average %s, edge_ratio %g, edge_step %d, corner_window %d\n",
+      o.input.c_str(), o.output.c_str(), cfg.detector.shift_average ? "on" : "off",
+      double(cfg.detector.edge_ratio), cfg.detector.edge_step, cfg.detector.corner_window);
   return 0;
 }
 
@@ -185,6 +198,10 @@ TRAQPOINT_COMMAND("set-detector",
   app.add_option("--edge-step", o->edge_step,
                  "px between the taps of --edge-ratio's central differences (>= 1; the "
                  "detector's map is smooth over a few px). Unchanged if not given");
+  app.add_option("--corner-window", o->corner_window,
+                 "Extraction moves each keypoint to the corner point of the image gradients "
+                 "in the (2w+1)^2 px window around it (cv::cornerSubPix) and samples its "
+                 "descriptor there (ours). 0 = off (the reference). Unchanged if not given");
   app.add_option("-o,--output", o->output, "Model file to write")->required();
   return [o]() { return RunSetDetector(*o); };
 });

@@ -3,6 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
 
 #include "traqpoint/features/extractor.h"
 #include "traqpoint/util/check.h"
@@ -27,6 +30,43 @@ bool RefineOptions::Check() const {
 void RefineOptions::CopyDetectionOptionsTo(ExtractorOptions* extractor) const {
   extractor->subpixel = subpixel;
   extractor->nms_radius = nms_radius;
+}
+
+cv::Mat RefineKeypointsAtCorners(const cv::Mat& image, const cv::Mat& keypoints, int window) {
+  if (window < 0 || window > kMaxCornerWindow)
+    THROW_USER_ERROR("corner window must be in [0, ", kMaxCornerWindow, "] px, got ", window);
+  if (keypoints.empty() || window == 0) return keypoints.clone();
+  if (keypoints.type() != CV_32F || keypoints.cols != 2)
+    THROW_USER_ERROR("keypoints must be [N,2] float32, got ", keypoints.rows, "x",
+                     keypoints.cols, " of type ", keypoints.type());
+  if (image.empty()) THROW_USER_ERROR("corner refinement: empty image");
+  cv::Mat grey;
+  if (image.channels() == 3) {
+    cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  } else if (image.channels() == 1) {
+    grey = image;
+  } else {
+    THROW_USER_ERROR("corner refinement: expected a grey or BGR image, got ", image.channels(),
+                     " channels");
+  }
+  if (grey.depth() != CV_8U) grey.convertTo(grey, CV_32F);
+  if (grey.cols < 2 * window + 5 || grey.rows < 2 * window + 5) return keypoints.clone();
+  std::vector<cv::Point2f> points(size_t(keypoints.rows));
+  for (int i = 0; i < keypoints.rows; ++i)
+    points[size_t(i)] = {keypoints.at<float>(i, 0), keypoints.at<float>(i, 1)};
+  // cornerSubPix keeps a point whose solution moves further than the window, and one whose
+  // 2x2 gradient matrix is singular (flat patch) where it is.
+  cv::cornerSubPix(grey, points, cv::Size(window, window), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 20, 0.01));
+  cv::Mat out(keypoints.rows, 2, CV_32F);
+  const float max_x = float(grey.cols - 1), max_y = float(grey.rows - 1);
+  for (int i = 0; i < keypoints.rows; ++i) {
+    const cv::Point2f& p = points[size_t(i)];
+    const bool ok = std::isfinite(p.x) && std::isfinite(p.y);
+    out.at<float>(i, 0) = ok ? std::clamp(p.x, 0.0f, max_x) : keypoints.at<float>(i, 0);
+    out.at<float>(i, 1) = ok ? std::clamp(p.y, 0.0f, max_y) : keypoints.at<float>(i, 1);
+  }
+  return out;
 }
 
 namespace {

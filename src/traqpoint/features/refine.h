@@ -37,6 +37,15 @@ using DescribeFn = std::function<cv::Mat(const cv::Mat& points)>;
 cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Matches& matches,
                                const DescribeFn& describe, const RefineOptions& options);
 
+// Ours, at detection (DetectorConfig::corner_window): each keypoint [N,2] CV_32F (pixels of
+// `image`, 8-bit BGR or grey) moves to the corner point of the image's gradients in the
+// (2w+1)^2 window around it (cv::cornerSubPix: the point q that minimises, over the window,
+// the squared projections of each gradient onto the offset from q). A keypoint stays where it
+// is when the gradients do not fix a point (a flat patch or a straight edge) or when the
+// solution leaves the window. window = 0 returns the keypoints unchanged.
+cv::Mat RefineKeypointsAtCorners(const cv::Mat& image, const cv::Mat& keypoints, int window);
+inline constexpr int kMaxCornerWindow = 8;  // the largest window half-size accepted (px)
+
 class Extractor;
 // The same with `extractor`'s dense map of image1 (Extractor::DescribeAt): what every command
 // and the Python module call. With the refinement on, an extractor without a dense map (the

@@ -1,10 +1,15 @@
-// Match refinement against descriptor fields whose most similar point is known.
+// Match refinement against descriptor fields whose most similar point is known, and the
+// corner refinement of keypoints against images whose corner is known.
 #include "traqpoint/features/refine.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+
+#include <opencv2/imgproc.hpp>
 
 namespace traqpoint {
 namespace {
@@ -122,6 +127,67 @@ TEST(RefineMatchedKeypoints, OffWhenTheRadiusIsZeroAndErrorsNameTheProblem) {
   EXPECT_THROW(RefineMatchedKeypoints(binary, f1, m,
                                       [&](const cv::Mat& p) { return field(p); }, on),
                std::runtime_error);
+}
+
+// A bright quadrant x > c.x, y > c.y on a dark ground, area-sampled (pixel p covers
+// [p - 0.5, p + 0.5]): its corner lies at c, between pixel centres.
+cv::Mat QuadrantImage(cv::Size size, cv::Point2f c) {
+  cv::Mat img(size, CV_8U);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      const float cover_x = std::clamp(x + 0.5f - c.x, 0.0f, 1.0f);
+      const float cover_y = std::clamp(y + 0.5f - c.y, 0.0f, 1.0f);
+      img.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(40 + 180 * cover_x * cover_y);
+    }
+  return img;
+}
+
+TEST(RefineKeypointsAtCorners, MovesToTheCornerAndLeavesFlatAndStraightPatches) {
+  const cv::Point2f corner(30.3f, 33.7f);
+  const cv::Mat img = QuadrantImage({64, 64}, corner);
+  const cv::Mat kpts = (cv::Mat_<float>(3, 2) << 31.2f, 32.9f,  // 0.9 / 0.8 px off the corner
+                        8.0f, 9.0f,                           // flat: no gradient
+                        30.0f, 55.0f);                        // on the vertical edge only
+  const cv::Mat out = RefineKeypointsAtCorners(img, kpts, 3);
+  ASSERT_EQ(out.rows, 3);
+  ASSERT_EQ(out.type(), CV_32F);
+  // 1.2 px off before; cornerSubPix's central differences leave about 0.2 px of bias on
+  // this area-sampled corner (measured: 0.20 in x, 0.02 in y).
+  EXPECT_NEAR(out.at<float>(0, 0), corner.x, 0.25f);
+  EXPECT_NEAR(out.at<float>(0, 1), corner.y, 0.25f);
+  EXPECT_EQ(out.at<float>(1, 0), 8.0f);
+  EXPECT_EQ(out.at<float>(1, 1), 9.0f);
+  // A straight edge fixes the point across it but not along it: cornerSubPix's system is
+  // singular there, and the point stays.
+  EXPECT_EQ(out.at<float>(2, 1), 55.0f);
+  EXPECT_NEAR(out.at<float>(2, 0), 30.0f, 1e-4f);
+  // The input is not modified, and a BGR image gives the same points as its grey version.
+  EXPECT_EQ(kpts.at<float>(0, 0), 31.2f);
+  cv::Mat bgr;
+  cv::cvtColor(img, bgr, cv::COLOR_GRAY2BGR);
+  const cv::Mat out_bgr = RefineKeypointsAtCorners(bgr, kpts, 3);
+  EXPECT_EQ(cv::norm(out, out_bgr, cv::NORM_INF), 0.0);
+}
+
+TEST(RefineKeypointsAtCorners, OffAtWindowZeroAndErrorsNameTheProblem) {
+  const cv::Mat img = QuadrantImage({64, 64}, {30.3f, 33.7f});
+  const cv::Mat kpts = (cv::Mat_<float>(1, 2) << 31.2f, 32.9f);
+  const cv::Mat same = RefineKeypointsAtCorners(img, kpts, 0);
+  EXPECT_EQ(cv::norm(same, kpts, cv::NORM_INF), 0.0);
+  EXPECT_TRUE(RefineKeypointsAtCorners(img, cv::Mat(0, 2, CV_32F), 3).empty());
+  // An image smaller than the window leaves the points as they are.
+  const cv::Mat tiny = QuadrantImage({8, 8}, {4.2f, 4.6f});
+  const cv::Mat k_tiny = (cv::Mat_<float>(1, 2) << 4.0f, 4.0f);
+  EXPECT_EQ(cv::norm(RefineKeypointsAtCorners(tiny, k_tiny, 3), k_tiny, cv::NORM_INF), 0.0);
+  try {
+    RefineKeypointsAtCorners(img, kpts, kMaxCornerWindow + 1);
+    ADD_FAILURE() << "no throw";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("corner window"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(RefineKeypointsAtCorners(img, cv::Mat(2, 3, CV_32F, 0.0f), 3),
+               std::runtime_error);
+  EXPECT_THROW(RefineKeypointsAtCorners(cv::Mat(), kpts, 3), std::runtime_error);
 }
 
 }  // namespace

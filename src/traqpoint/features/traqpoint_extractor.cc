@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/features/baselines.h"
+#include "traqpoint/features/refine.h"
 #include "traqpoint/model/model_io.h"
 #include "traqpoint/util/check.h"
 #include "traqpoint/util/runtime.h"
@@ -68,6 +69,11 @@ TraqPointExtractor::TraqPointExtractor(TraqPoint model, const ExtractorOptions& 
     detect_.edge_step = model_->config().detector.edge_step;
   }
   detect_.Check();
+  if (model_->config().detector.corner_window > 0 && options_.reference_coordinate_quirk)
+    THROW_USER_ERROR("model '", options_.model, "' refines keypoints at image corners "
+                     "(detector.corner_window), which the reference's coordinate quirk does "
+                     "not define: use a file without it (traqpoint set-detector "
+                     "--corner-window 0)");
   device_ = ParseDevice(options_.device.empty() ? DefaultDevice() : options_.device);
   model_->to(device_);
   model_->eval();
@@ -99,6 +105,12 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
   const torch::Tensor valid = det.valid[0];
   const torch::Tensor kpts = det.keypoints[0].index({valid});  // [N,2] in net pixels
   const torch::Tensor kscores = det.scores[0].index({valid});
+  torch::Tensor out_kpts =
+      MapToOriginal(kpts, nw, nh, w, h, options_.reference_coordinate_quirk);
+  if (sx != 1.0f || sy != 1.0f) {
+    out_kpts = (out_kpts + 0.5f) * torch::tensor({sx, sy}, on_device) - 0.5f;
+  }
+  out_kpts = out_kpts.to(torch::kCPU).contiguous();
   // The reference samples descriptors at its (quirky) pixel coordinates; default mode
   // samples at the refined point itself.
   torch::Tensor sample_at = kpts;
@@ -106,14 +118,24 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
     sample_at =
         kpts * torch::tensor({float(nw) / float(nw - 1), float(nh) / float(nh - 1)}, on_device);
   }
+  const int corner_window = model_->config().detector.corner_window;
+  if (corner_window > 0 && out_kpts.size(0) > 0) {
+    // Ours (DetectorConfig::corner_window): the keypoints move on the image itself, and the
+    // descriptors are sampled where they moved to (Extract's mapping, inverted).
+    const cv::Mat moved = RefineKeypointsAtCorners(
+        image, cv::Mat(int(out_kpts.size(0)), 2, CV_32F, out_kpts.data_ptr<float>()),
+        corner_window);
+    out_kpts = torch::from_blob(const_cast<float*>(moved.ptr<float>()), {moved.rows, 2},
+                                torch::kFloat)
+                   .clone();
+    torch::Tensor p = out_kpts;
+    if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
+    sample_at =
+        ((p + 0.5f) * torch::tensor({float(nw) / float(w), float(nh) / float(h)}) - 0.5f)
+            .to(device_);
+  }
   const torch::Tensor desc =
       SampleDescriptors(dense.descriptors, sample_at.unsqueeze(0), nw, nh)[0];  // [N,D]
-  torch::Tensor out_kpts =
-      MapToOriginal(kpts, nw, nh, w, h, options_.reference_coordinate_quirk);
-  if (sx != 1.0f || sy != 1.0f) {
-    out_kpts = (out_kpts + 0.5f) * torch::tensor({sx, sy}, on_device) - 0.5f;
-  }
-  out_kpts = out_kpts.to(torch::kCPU).contiguous();
   const torch::Tensor d = desc.to(torch::kCPU).contiguous();
   const torch::Tensor s = kscores.to(torch::kCPU).contiguous();
   const int n = int(out_kpts.size(0)), dim = int(d.size(1));

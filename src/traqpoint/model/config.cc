@@ -132,6 +132,9 @@ void ModelConfig::Check() const {
   if (detector.edge_step < 1)
     THROW_USER_ERROR("model config '", name, "': detector.edge_step must be >= 1, got ",
                      detector.edge_step);
+  if (detector.corner_window < 0 || detector.corner_window > 8)
+    THROW_USER_ERROR("model config '", name, "': detector.corner_window must be in [0, 8], got ",
+                     detector.corner_window);
 }
 
 Json ModelConfig::ToJson() const {
@@ -153,6 +156,7 @@ Json ModelConfig::ToJson() const {
     j["detector"]["edge_ratio"] = detector.edge_ratio;
     j["detector"]["edge_step"] = detector.edge_step;
   }
+  if (detector.corner_window != 0) j["detector"]["corner_window"] = detector.corner_window;
   j["descriptor_dim"] = descriptor_dim;
   return j;
 }
@@ -188,6 +192,7 @@ ModelConfig ModelConfig::FromJson(const Json& j) {
     Get(j["detector"], "shift_average", &c.detector.shift_average);
     Get(j["detector"], "edge_ratio", &c.detector.edge_ratio);
     Get(j["detector"], "edge_step", &c.detector.edge_step);
+    Get(j["detector"], "corner_window", &c.detector.corner_window);
   }
   Get(j, "descriptor_dim", &c.descriptor_dim);
   c.Check();

@@ -44,6 +44,10 @@ struct DetectorConfig {
   // DetectOptions::edge_step.
   float edge_ratio = 0.0f;
   int edge_step = 1;
+  // Ours, an inference setting carried by the file (0 = off, the reference): extraction moves
+  // each keypoint to the corner point of the image's gradients in the (2w+1)^2 px window
+  // around it, then samples its descriptor there (features/refine.h RefineKeypointsAtCorners).
+  int corner_window = 0;
 };
 
 struct ModelConfig {

@@ -561,6 +561,24 @@ TEST(ModelConfig, EdgeRatioIsWrittenOnlyWhenOnAndChecked) {
   EXPECT_THROW(ModelConfig::FromJson(bad), Error);
 }
 
+TEST(ModelConfig, CornerWindowIsWrittenOnlyWhenOnAndChecked) {
+  ModelConfig c = ModelConfig::Preset("traqpoint-s");
+  EXPECT_FALSE(c.ToJson()["detector"].contains("corner_window"));
+  c.detector.corner_window = 3;
+  const Json j = c.ToJson();
+  EXPECT_EQ(ModelConfig::FromJson(Json::parse(j.dump())).detector.corner_window, 3);
+  for (const Json& v : {Json(-1), Json(9), Json("x")}) {
+    Json bad = j;
+    bad["detector"]["corner_window"] = v;
+    try {
+      ModelConfig::FromJson(bad);
+      ADD_FAILURE() << v.dump();
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("corner_window"), std::string::npos) << e.what();
+    }
+  }
+}
+
 // Stage 2 with frozen BatchNorm trains the detector in train mode with its BatchNorm layers
 // in eval mode: that path must compute the map extraction computes, to the bit, and its
 // gradients must match the NCHW path's.
