@@ -224,7 +224,12 @@ Json RunSeeds(const SeedsOptions& o) {
     md += "\n## Comparisons\n\n" + ComparisonTable(comparisons);
   fs::create_directories(o.out);
   WriteJsonFile(o.out / "summary.json", agg);
-  if (!o.compare.empty()) WriteJsonFile(o.out / "comparisons.json", ComparisonsJson(comparisons));
+  if (!o.compare.empty()) {
+    WriteJsonFile(o.out / "comparisons.json", ComparisonsJson(comparisons));
+  } else {
+    // An earlier run's comparisons would no longer match this summary.
+    std::filesystem::remove(o.out / "comparisons.json");
+  }
   WriteTextAtomically(o.out / "summary.md", md + "\nFrom:\n" + sources);
   return agg;
 }

@@ -126,6 +126,11 @@ TEST(Seeds, RunSeedsWritesTheComparisonsAndRefusesBadPairs) {
     EXPECT_NE(std::string(e.what()).find("no group 'orb'"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("full, no_rl, sift"), std::string::npos) << e.what();
   }
+  // A later run without --compare into the same folder leaves no stale comparisons behind.
+  o.compare.clear();
+  RunSeeds(o);
+  EXPECT_TRUE(fs::exists(dir / "out" / "summary.json"));
+  EXPECT_FALSE(fs::exists(dir / "out" / "comparisons.json"));
   fs::remove_all(dir);
 }
 
