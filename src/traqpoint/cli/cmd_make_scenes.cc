@@ -59,6 +59,11 @@ std::function<int()> SetupMakeScenes(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--trajectories", a->trajectories,
                  "Camera path kinds to draw from: orbit forward pan scatter (default: all)");
+  app.add_flag("--smooth-paths", o.smooth_paths,
+               "The camera's per-frame jitter (a few degrees of aim and roll) varies smoothly "
+               "along the path, as in a video, instead of independently per frame (ours; for "
+               "tracking benchmarks: the default moves points beyond a 30 px tracker gate in "
+               "about half the frame steps)");
   app.add_option("--photos", a->photo_dirs,
                  "Extra folders of your own photos (in addition to the Debian packages)");
   app.add_option("--photo-packages", o.photos.packages,

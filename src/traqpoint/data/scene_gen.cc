@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <exception>
@@ -115,6 +116,7 @@ Json OptionsToJson(const SceneGenOptions& o) {
   Json kinds = Json::array();
   for (auto k : o.trajectories) kinds.push_back(TrajectoryName(k));
   j["trajectories"] = kinds;
+  if (o.smooth_paths) j["smooth_paths"] = true;  // only when on: earlier manifests unchanged
   const auto& p = o.photometric;
   j["photometric"] = {{"exposure", {p.exposure_min, p.exposure_max}},
                       {"gamma", {p.gamma_min, p.gamma_max}},
@@ -163,22 +165,63 @@ struct Pose {
 
 Vector3d Horizontal(double angle) { return Vector3d(std::cos(angle), std::sin(angle), 0.0); }
 
-std::vector<Pose> MakeTrajectory(TrajectoryKind kind, int n, SceneRng& rng) {
+// The per-frame camera noise of a path: by default an independent normal draw per frame.
+// With smooth paths (SceneGenOptions::smooth_paths) the draw is still made, so that the
+// scene's random stream and everything drawn after the path stay as they are, but the value
+// used is a smooth random function of the path parameter s in [0, 1] with the same unit
+// spread: a sum of three sines of 0.5-2 cycles per path with random phases (each sine has
+// variance 1/2). Consecutive frames then differ by a fraction of the spread, as in a video.
+class PathNoise {
+ public:
+  PathNoise(SceneRng* smooth_rng) : smooth_(smooth_rng != nullptr) {
+    if (!smooth_) return;
+    for (auto& w : waves_) {
+      w.cycles = smooth_rng->Uniform(0.5, 2.0);
+      w.phase = smooth_rng->Uniform(0, 2 * M_PI);
+    }
+  }
+  // `draw`: the independent normal drawn for this frame.
+  double operator()(double draw, double s) const {
+    if (!smooth_) return draw;
+    double v = 0;
+    for (const auto& w : waves_) v += std::sin(2 * M_PI * w.cycles * s + w.phase);
+    return v * std::sqrt(2.0 / double(waves_.size()));
+  }
+
+ private:
+  struct Wave {
+    double cycles = 1, phase = 0;
+  };
+  bool smooth_;
+  std::array<Wave, 3> waves_;
+};
+
+// `smooth_rng` (may be null: independent noise) draws the smooth noise's waves.
+std::vector<Pose> MakeTrajectory(TrajectoryKind kind, int n, SceneRng& rng,
+                                 SceneRng* smooth_rng) {
   std::vector<Pose> poses(n);
   auto frac = [n](int i) { return n > 1 ? double(i) / (n - 1) : 0.0; };
+  // Unordered viewpoints have no path to be smooth along.
+  if (kind == TrajectoryKind::kScatter) smooth_rng = nullptr;
+  auto noise = [smooth_rng]() { return PathNoise(smooth_rng); };
   switch (kind) {
     case TrajectoryKind::kOrbit: {
       const Vector3d centre(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(0.3, 1.2));
       const double radius = rng.Uniform(7.0, 11.0), height = rng.Uniform(1.2, 3.5);
       const double a0 = rng.Uniform(0, 2 * M_PI);
       const double arc = rng.Uniform(70, 140) * kDeg * (rng.Bernoulli(0.5) ? 1 : -1);
+      const PathNoise na = noise(), nr = noise(), nz = noise(), tx = noise(), ty = noise(),
+                      tz = noise(), nroll = noise();
       for (int i = 0; i < n; ++i) {
-        const double a = a0 + arc * frac(i) + 0.02 * rng.Normal();
-        const double r = radius * (1.0 + 0.04 * rng.Normal());
+        const double s = frac(i);
+        const double a = a0 + arc * s + 0.02 * na(rng.Normal(), s);
+        const double r = radius * (1.0 + 0.04 * nr(rng.Normal(), s));
         poses[i].eye = Vector3d(centre.x(), centre.y(), 0) + r * Horizontal(a);
-        poses[i].eye.z() = height + 0.2 * rng.Normal();
-        poses[i].target = centre + 0.4 * Vector3d(rng.Normal(), rng.Normal(), rng.Normal());
-        poses[i].roll = 3 * kDeg * rng.Normal();
+        poses[i].eye.z() = height + 0.2 * nz(rng.Normal(), s);
+        const Vector3d jitter(rng.Normal(), rng.Normal(), rng.Normal());
+        poses[i].target =
+            centre + 0.4 * Vector3d(tx(jitter.x(), s), ty(jitter.y(), s), tz(jitter.z(), s));
+        poses[i].roll = 3 * kDeg * nroll(rng.Normal(), s);
       }
       break;
     }
@@ -189,15 +232,16 @@ std::vector<Pose> MakeTrajectory(TrajectoryKind kind, int n, SceneRng& rng) {
       const double length = rng.Uniform(7.0, 11.0), height = rng.Uniform(1.2, 2.0);
       const double sway = rng.Uniform(8, 20) * kDeg, phase = rng.Uniform(0, 2 * M_PI);
       const double pitch = -rng.Uniform(3, 12) * kDeg;
+      const PathNoise nyaw = noise(), npitch = noise(), nroll = noise();
       for (int i = 0; i < n; ++i) {
         const double s = frac(i);
         poses[i].eye = start + length * s * dir + 0.4 * std::sin(3 * s + phase) * side;
         poses[i].eye.z() = height + 0.05 * std::sin(20 * s);
-        const double yaw = b + sway * std::sin(4 * s + phase) + 0.02 * rng.Normal();
+        const double yaw = b + sway * std::sin(4 * s + phase) + 0.02 * nyaw(rng.Normal(), s);
         Vector3d look = Horizontal(yaw);
-        look.z() = std::tan(pitch + 0.02 * rng.Normal());
+        look.z() = std::tan(pitch + 0.02 * npitch(rng.Normal(), s));
         poses[i].target = poses[i].eye + look;
-        poses[i].roll = 2 * kDeg * rng.Normal();
+        poses[i].roll = 2 * kDeg * nroll(rng.Normal(), s);
       }
       break;
     }
@@ -209,13 +253,14 @@ std::vector<Pose> MakeTrajectory(TrajectoryKind kind, int n, SceneRng& rng) {
       const double sweep = rng.Uniform(80, 160) * kDeg * (rng.Bernoulli(0.5) ? 1 : -1);
       const Vector3d drift = rng.Uniform(0.3, 1.0) * Horizontal(rng.Uniform(0, 2 * M_PI));
       const double pitch = -rng.Uniform(0, 15) * kDeg;
+      const PathNoise nyaw = noise(), npitch = noise(), nroll = noise();
       for (int i = 0; i < n; ++i) {
         const double s = frac(i);
         poses[i].eye = eye0 + s * drift;
-        Vector3d look = Horizontal(yaw0 + sweep * (s - 0.5) + 0.02 * rng.Normal());
-        look.z() = std::tan(pitch + 0.05 * rng.Normal());
+        Vector3d look = Horizontal(yaw0 + sweep * (s - 0.5) + 0.02 * nyaw(rng.Normal(), s));
+        look.z() = std::tan(pitch + 0.05 * npitch(rng.Normal(), s));
         poses[i].target = poses[i].eye + look;
-        poses[i].roll = 4 * kDeg * rng.Normal();
+        poses[i].roll = 4 * kDeg * nroll(rng.Normal(), s);
       }
       break;
     }
@@ -342,7 +387,11 @@ GeneratedScene BuildScene(const SceneGenOptions& options, const std::vector<Phot
              TrajectoryKind::kScatter};
   }
   out.trajectory = kinds[rng.Next() % kinds.size()];
-  const std::vector<Pose> poses = MakeTrajectory(out.trajectory, options.frames, rng);
+  // Smooth paths draw their noise's waves from a stream of their own, so every draw below
+  // (field of view, objects) comes from the same stream with or without them.
+  SceneRng smooth_rng(MixSeed(options.seed, uint64_t(index), 2));
+  const std::vector<Pose> poses = MakeTrajectory(out.trajectory, options.frames, rng,
+                                                 options.smooth_paths ? &smooth_rng : nullptr);
   const double fov = rng.Uniform(options.fov_min_deg, options.fov_max_deg) * kDeg;
   Matrix3d K = Matrix3d::Identity();
   K(0, 0) = K(1, 1) = 0.5 * options.width / std::tan(0.5 * fov);

@@ -50,6 +50,11 @@ struct SceneGenOptions {
   int texture_max_side = 1024;          // photos are downscaled to this long side
   // Trajectory kinds to draw from (uniformly); empty = all.
   std::vector<TrajectoryKind> trajectories;
+  // The camera's per-frame noise (position, aim and roll jitter of a few degrees) varies
+  // smoothly along the path instead of independently per frame, as in a video. The same
+  // path, field of view and photos as without (the objects, placed clear of the cameras, can
+  // then differ); `scatter` paths are unordered and stay independent.
+  bool smooth_paths = false;
   PhotometricOptions photometric;
   RenderOptions render;
   PhotoLibraryOptions photos;

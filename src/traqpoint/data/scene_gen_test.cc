@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <set>
 #include <opencv2/imgcodecs.hpp>
@@ -235,6 +237,46 @@ TEST(SceneGen, OverlapsSpanTheTrainingRange) {
       }
     }
     EXPECT_GE(references, 4) << TrajectoryName(kind);
+  }
+}
+
+// The angle (degrees) between consecutive cameras, averaged over the path.
+double MeanTurnDeg(const std::vector<RenderCamera>& cams) {
+  double sum = 0;
+  for (size_t i = 1; i < cams.size(); ++i) {
+    const Matrix3d d = cams[i - 1].R.transpose() * cams[i].R;
+    sum += std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+  }
+  return sum / double(cams.size() - 1);
+}
+
+// --smooth-paths keeps the path and the field of view (drawn from the same stream), and makes
+// the per-frame jitter smooth along the path: consecutive frames turn by much less. Scatter
+// viewpoints are unordered and stay as they are.
+TEST(SceneGen, SmoothPathsKeepThePathAndTurnLessPerFrame) {
+  for (auto kind : {TrajectoryKind::kOrbit, TrajectoryKind::kForward, TrajectoryKind::kPan,
+                    TrajectoryKind::kScatter}) {
+    SceneGenOptions o = TinyOptions(40);
+    o.trajectories = {kind};
+    std::vector<RenderCamera> plain, smooth;
+    BuildScene(o, Photos(), 0, &plain);
+    o.smooth_paths = true;
+    BuildScene(o, Photos(), 0, &smooth);
+    ASSERT_EQ(plain.size(), 40u);
+    ASSERT_EQ(smooth.size(), 40u);
+    EXPECT_EQ(plain[0].K, smooth[0].K) << TrajectoryName(kind);
+    double max_shift = 0;
+    for (size_t i = 0; i < plain.size(); ++i)
+      max_shift = std::max(max_shift, (plain[i].Centre() - smooth[i].Centre()).norm());
+    const double turn_plain = MeanTurnDeg(plain), turn_smooth = MeanTurnDeg(smooth);
+    if (kind == TrajectoryKind::kScatter) {
+      EXPECT_EQ(max_shift, 0.0);
+      EXPECT_EQ(turn_plain, turn_smooth);
+      continue;
+    }
+    EXPECT_LT(max_shift, 1.5) << TrajectoryName(kind);  // the jitter's spread, not a new path
+    EXPECT_LT(turn_smooth, 0.5 * turn_plain)
+        << TrajectoryName(kind) << ": " << turn_smooth << " against " << turn_plain << " deg";
   }
 }
 
