@@ -1,20 +1,24 @@
 #!/bin/bash
 # Session 27: AKTL on validation scenes whose frames move within the tracker's gate.
 # val640 (make-scenes seed 500, 4 scenes x 20 frames) moves the true point more than the
-# tracker's 30 px in 48% of the steps (track_ends.py). val640_slow renders the same 4 scenes and
-# camera paths with 80 frames each (4x denser), then runs `eval vo` per scene (AKTL, mean of the
-# 4 scenes) and track_ends.py on both. Validation data only.
-#   OUT=/work/s27/slow RUNS=/work/s26/t6/runs models/s27/slow_scenes.sh
+# tracker's 30 px in 48% of the steps (track_ends.py), because the generator jitters every
+# frame's aim and roll independently by a few degrees. FRAMES=80 renders the same paths 4x
+# denser (that jitter stays: it did not help); SMOOTH=1 renders them with --smooth-paths.
+# Then `eval vo` per scene (AKTL, mean of the 4 scenes) and track_ends.py. Validation only.
+#   OUT=/work/s27/slow RUNS=/work/s26/t6/runs models/s27/slow_scenes.sh          # 80 frames
+#   OUT=/work/s27/smooth NAME=smooth FRAMES=20 SMOOTH=1 RUNS=... models/s27/slow_scenes.sh
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 bin="${BIN:-$root/build/bin/traqpoint}"
 out="${OUT:?OUT: output folder}" runs="${RUNS:?RUNS: the Table 6 runs folder}"
 threads="${THREADS:-2}"
 mkdir -p "$out"
-slow="$out/scenes/val640_slow"
+slow="$out/scenes/val640_${NAME:-slow}"
+smooth=()
+[ "${SMOOTH:-0}" = 1 ] && smooth=(--smooth-paths)
 [ -f "$slow/manifest.json" ] ||
-  "$bin" make-scenes --out "$slow" --scenes 4 --frames 80 --seed 500 --width 640 --height 480 \
-    --trajectories orbit forward pan --quiet --threads "$threads"
+  "$bin" make-scenes --out "$slow" --scenes 4 --frames "${FRAMES:-80}" --seed 500 --width 640 \
+    --height 480 --trajectories orbit forward pan "${smooth[@]}" --quiet --threads "$threads"
 shipped="$root/models/traqpoint-s.tqp"
 methods="shipped=$shipped,no_rl_s0=$runs/no_rl_s0/model.tqp,full_s0=$runs/full_s0/model.tqp,sift,orb"
 for scene in "$slow"/scene_*; do
@@ -23,7 +27,7 @@ for scene in "$slow"/scene_*; do
     "$bin" eval vo --layout frames --frames "$scene" --methods "$methods" --out "$dir" \
       --threads "$threads" --quiet > /dev/null
 done
-/usr/bin/python3 - "$out" <<'PY' | tee "$out/aktl_slow.md"
+/usr/bin/python3 - "$out" <<'PY' | tee "$out/aktl_${NAME:-slow}.md"
 import glob, json, sys
 acc = {}
 for f in sorted(glob.glob(f"{sys.argv[1]}/vo_scene_*/summary.json")):
@@ -38,5 +42,5 @@ for m, v in acc.items():
 PY
 PYTHONPATH="$root/build/python" /usr/bin/python3 "$root/models/s27/track_ends.py" "$slow" \
   "shipped=$shipped" "no_rl_s0=$runs/no_rl_s0/model.tqp" "full_s0=$runs/full_s0/model.tqp" \
-  sift orb > "$out/track_ends_slow.md"
-cat "$out/track_ends_slow.md"
+  sift orb > "$out/track_ends_${NAME:-slow}.md"
+cat "$out/track_ends_${NAME:-slow}.md"
