@@ -1,11 +1,12 @@
 #!/bin/bash
-# Session 27: Table 6's AKTL where the tracker can follow the camera. The held-out scenes of
-# models/s26/table6.sh (seed 1000, 6 x 20 frames) move the true point beyond the tracker's
-# 30 px gate in about half the steps (models/s27/slow_scenes.sh shows it on validation), so
-# this renders the same 6 scenes and paths with 80 frames each, runs `eval vo` per scene for
-# every Table 6 run with SIFT and ORB, averages each method over the scenes and gives the
-# means to `eval seeds --compare`.
-#   OUT=/work/s27/heldout_slow RUNS=/work/s26/t6/runs models/s27/heldout_slow.sh
+# Session 27 (not run yet): Table 6's AKTL where the tracker can follow the camera. The
+# held-out scenes of models/s26/table6.sh (seed 1000, 6 x 20 frames) move the true point beyond
+# the tracker's 30 px gate in about half the steps (models/s27/slow_scenes.sh shows it on
+# validation), so this renders the same 6 scenes and paths with 80 frames and
+# --smooth-paths, runs `eval vo` per scene for every Table 6 run with SIFT and ORB (about
+# 20 min at 2 threads), averages each method over the scenes and gives the means to
+# `eval seeds --compare`.
+#   OUT=/work/s27/heldout_smooth RUNS=/work/s26/t6/runs THREADS=2 models/s27/heldout_smooth.sh
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 bin="${BIN:-$root/build/bin/traqpoint}"
@@ -13,10 +14,10 @@ out="${OUT:?OUT: output folder}" runs="${RUNS:?RUNS: the Table 6 runs folder}"
 threads="${THREADS:-1}"
 variants="${VARIANTS:-full no_rl pairwise match}"
 mkdir -p "$out"
-scenes="$out/scenes/heldout640_slow"
+scenes="$out/scenes/heldout640_smooth"
 [ -f "$scenes/manifest.json" ] ||
   "$bin" make-scenes --out "$scenes" --scenes 6 --frames 80 --seed 1000 --width 640 \
-    --height 480 --trajectories orbit forward pan --quiet --threads "$threads"
+    --height 480 --trajectories orbit forward pan --smooth-paths --quiet --threads "$threads"
 methods="sift,orb"
 for v in $variants; do
   for r in "$runs/${v}"_s[0-9]; do
