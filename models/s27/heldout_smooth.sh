@@ -1,5 +1,5 @@
 #!/bin/bash
-# Session 27 (not run yet): Table 6's AKTL where the tracker can follow the camera. The
+# Session 27: Table 6's AKTL where the tracker can follow the camera. The
 # held-out scenes of models/s26/table6.sh (seed 1000, 6 x 20 frames) move the true point beyond
 # the tracker's 30 px gate in about half the steps (models/s27/slow_scenes.sh shows it on
 # validation), so this renders the same 6 scenes and paths with 80 frames and
