@@ -15,6 +15,19 @@
 
 namespace traqpoint {
 
+namespace {
+
+// Pixels of the original image [N,2] (CPU) -> pixels of the network input: the inverse of
+// Extract's mapping (network -> resized by RoundedSize -> original by --resize's sx, sy),
+// without the reference's coordinate quirk.
+torch::Tensor OriginalToNetPixels(torch::Tensor p, float sx, float sy, int w, int h, int nw,
+                                  int nh) {
+  if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
+  return (p + 0.5f) * torch::tensor({float(nw) / float(w), float(nh) / float(h)}) - 0.5f;
+}
+
+}  // namespace
+
 torch::Tensor ImageToTensor(const cv::Mat& image, torch::MemoryFormat format) {
   if (image.empty()) THROW_USER_ERROR("empty image given to the extractor");
   if (image.depth() != CV_8U) THROW_USER_ERROR("extractor needs an 8-bit image");
@@ -128,11 +141,7 @@ Features TraqPointExtractor::Extract(const cv::Mat& image) {
     out_kpts = torch::from_blob(const_cast<float*>(moved.ptr<float>()), {moved.rows, 2},
                                 torch::kFloat)
                    .clone();
-    torch::Tensor p = out_kpts;
-    if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
-    sample_at =
-        ((p + 0.5f) * torch::tensor({float(nw) / float(w), float(nh) / float(h)}) - 0.5f)
-            .to(device_);
+    sample_at = OriginalToNetPixels(out_kpts, sx, sy, w, h, nw, nh).to(device_);
   }
   const torch::Tensor desc =
       SampleDescriptors(dense.descriptors, sample_at.unsqueeze(0), nw, nh)[0];  // [N,D]
@@ -167,14 +176,14 @@ cv::Mat TraqPointExtractor::DescribeAt(const cv::Mat& image, const cv::Mat& keyp
       torch::from_blob(const_cast<float*>(keypoints.ptr<float>()), {keypoints.rows, 2},
                        torch::kFloat)
           .clone();  // on the CPU: the mapping below runs there, sampling on device_
-  if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
   torch::Tensor sample_at;
   if (options_.reference_coordinate_quirk) {
+    if (sx != 1.0f || sy != 1.0f) p = (p + 0.5f) / torch::tensor({sx, sy}) - 0.5f;
     const auto net = p / torch::tensor({float(nw) / float(nw - 1) * (float(w) / float(nw)),
                                         float(nh) / float(nh - 1) * (float(h) / float(nh))});
     sample_at = net * torch::tensor({float(nw) / float(nw - 1), float(nh) / float(nh - 1)});
   } else {
-    sample_at = (p + 0.5f) * torch::tensor({float(nw) / float(w), float(nh) / float(h)}) - 0.5f;
+    sample_at = OriginalToNetPixels(p, sx, sy, w, h, nw, nh);
   }
   const torch::Tensor d =
       SampleDescriptors(dense.descriptors, sample_at.to(device_).unsqueeze(0), nw, nh)[0]
