@@ -14,7 +14,7 @@ and pose of frame t-1 carry its point into frame t):
   not associated  a keypoint is there, but the tracker did not take it (descriptor/gate)
 Validation data only (never KITTI, ScanNet or graf).
   PYTHONPATH=build/python /usr/bin/python3 models/s27/track_ends.py SCENES_DIR \
-      shipped=models/traqpoint-s.tqp sift [--max-keypoints 4096] > table.md
+      shipped=models/traqpoint-s.tqp sift [--max-keypoints 4096] [--nms-radius 2] > table.md
 """
 import argparse
 import glob
@@ -133,6 +133,7 @@ def main():
     ap.add_argument("scenes")
     ap.add_argument("methods", nargs="+", help="NAME=MODEL or a baseline name")
     ap.add_argument("--max-keypoints", type=int, default=4096)
+    ap.add_argument("--nms-radius", type=int, default=2, help="TraqPoint models' NMS radius")
     ap.add_argument("--radius", type=float, default=30.0)
     ap.add_argument("--cosine", type=float, default=0.5)
     ap.add_argument("--tol", type=float, default=3.0)
@@ -145,7 +146,9 @@ def main():
     print("|---|---:|" + "---:|" * (len(OUTCOMES) + 1))
     for spec in a.methods:
         name, model = (spec.split("=", 1) + [spec])[:2]
-        ex = traqpoint.Extractor(model=model, max_keypoints=a.max_keypoints)
+        ex = (traqpoint.Extractor(model=model, max_keypoints=a.max_keypoints,
+                                  nms_radius=a.nms_radius) if "=" in spec else
+              traqpoint.Extractor(model=model, max_keypoints=a.max_keypoints))
         total = dict.fromkeys(OUTCOMES, 0)
         for s in scenes:
             for k, v in run(load_scene(s), ex, a.radius, a.cosine, a.tol).items():
