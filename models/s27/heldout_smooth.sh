@@ -7,6 +7,8 @@
 # 20 min at 2 threads), averages each method over the scenes and gives the means to
 # `eval seeds --compare`.
 #   OUT=/work/s27/heldout_smooth RUNS=/work/s26/t6/runs THREADS=2 models/s27/heldout_smooth.sh
+# EVAL_FLAGS adds `eval vo` flags (session 28: EVAL_FLAGS="--nms-radius 14"); VARIANTS picks
+# the rows (default: full no_rl pairwise match).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 bin="${BIN:-$root/build/bin/traqpoint}"
@@ -28,7 +30,7 @@ for scene in "$scenes"/scene_*; do
   dir="$out/vo_$(basename "$scene")"
   [ -f "$dir/summary.json" ] ||
     "$bin" eval vo --layout frames --frames "$scene" --methods "$methods" --out "$dir" \
-      --threads "$threads" --quiet > /dev/null
+      --threads "$threads" ${EVAL_FLAGS:-} --quiet > /dev/null
 done
 /usr/bin/python3 - "$out" <<'PY'
 import glob, json, sys
