@@ -2,13 +2,15 @@
 # The EVALUATION sets (issue 15: report, never tune), run once after a choice made on
 # validation data: KITTI 00 frames 100-119 (`eval vo`, `eval sfm` through COLMAP), graf1 ->
 # graf3 (`eval homography`, without and with --refine-radius 2), the ScanNet sample (`eval
-# pose`) and the demo, for the given models with SIFT and ORB in the same commands.
+# pose`) and the demo, for the given models with SIFT and ORB in the same commands. KITTI's
+# `eval vo` runs twice: at the default NMS radius and at the tracking radius of session 28
+# (`--nms-radius 14`, chosen on validation scenes; it changes TraqPoint's keypoints only).
 #
 #   scripts/eval-sets.sh OUT SHARED_DATA NAME=MODEL [NAME=MODEL ...]
 #   e.g. scripts/eval-sets.sh /work/s18/eval_sets ../shared/data shipped=models/traqpoint-s.tqp \
 #          s16=/work/s18/s16_shipped.tqp
 #
-# OUT receives kitti/, graf/, graf_r2/, scannet/, demo_NAME/ and sfm_kitti/ (SIFT only as the
+# OUT receives kitti/, kitti_r14/, graf/, graf_r2/, scannet/, demo_NAME/ and sfm_kitti/ (SIFT only as the
 # SfM baseline); a step whose summary.json exists is not run again. Environment:
 # TRAQPOINT_BIN, THREADS (2). Since session 20, `eval sfm` runs COLMAP on one thread
 # (--colmap-threads 1, its default), so the SfM figures are the same every run (about 3 min a
@@ -29,6 +31,9 @@ done_() { [ -f "$1/summary.json" ]; }
 done_ "$out/kitti" || "$bin" eval vo --layout kitti --images "$k/images" --poses "$k/KITTI_00_gt.txt" \
   --fx 718.856 --fy 718.856 --cx 607.1928 --cy 185.2157 --methods "$m" --out "$out/kitti" \
   --threads "$t" --quiet > /dev/null
+done_ "$out/kitti_r14" || "$bin" eval vo --layout kitti --images "$k/images" --poses "$k/KITTI_00_gt.txt" \
+  --fx 718.856 --fy 718.856 --cx 607.1928 --cy 185.2157 --methods "$m" --nms-radius 14 \
+  --out "$out/kitti_r14" --threads "$t" --quiet > /dev/null
 done_ "$out/graf" || "$bin" eval homography --image0 "$s/graf1.png" --image1 "$s/graf3.png" \
   --homography "$s/H1to3p.xml" --methods "$m" --out "$out/graf" --threads "$t" --quiet
 done_ "$out/graf_r2" || "$bin" eval homography --image0 "$s/graf1.png" --image1 "$s/graf3.png" \
@@ -43,5 +48,5 @@ for spec in "$@"; do
 done
 done_ "$out/sfm_kitti" || "$bin" eval sfm --images "$k/images" --methods "$models,sift" \
   --max-keypoints 4096 --score-threshold 0 --threads "$t" --out "$out/sfm_kitti" --quiet
-for f in kitti graf graf_r2 scannet sfm_kitti; do echo "== $f"; grep -v '^|--' "$out/$f/summary.md"; done
+for f in kitti kitti_r14 graf graf_r2 scannet sfm_kitti; do echo "== $f"; grep -v '^|--' "$out/$f/summary.md"; done
 for spec in "$@"; do echo "== demo ${spec%%=*}"; cat "$out/demo_${spec%%=*}/summary.txt"; done

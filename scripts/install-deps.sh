@@ -17,7 +17,10 @@ PKGS=(
 # `install-deps.sh --photos` also installs every package of real photographs the scene
 # generator knows (KnownPhotoSources, docs/texture-sources.md): 372 photos instead of 27,
 # about 220 MB to download. The shipped model's stage 1 (session 7 on) was trained with them.
+# It also installs python3-opencv, which scripts/rig-pose-pairs.py (scripts/validate-stage1.sh)
+# and the diagnostics in models/*/*.py use.
 PHOTO_PKGS=(
+  python3-opencv
   lomiri-wallpapers-20.04 plasma-workspace-wallpapers lxqt-themes tuxpaint-data tuxtype-data
   palapeli-data scribus-template sddm-theme-maldives endless-sky-data
 )
