@@ -45,7 +45,9 @@ mean = {m: {k: sum(v) / len(v) for k, v in d.items()} for m, d in acc.items()}
 json.dump(mean, open(f"{out}/scene_means.json", "w"), indent=1)
 PY
 compare=()
-for v in $variants; do [ "$v" != full ] && compare+=(--compare "full:$v"); done
+if compgen -G "$runs/full_s[0-9]" > /dev/null; then  # full:<each other variant>, when full ran
+  for v in $variants; do [ "$v" != full ] && compare+=(--compare "full:$v"); done
+fi
 "$bin" eval seeds "$out/scene_means.json" --metrics aktl,ate,mte,mean_track_len "${compare[@]}" \
   --out "$out/seeds" --quiet
 cat "$out/seeds/summary.md"
