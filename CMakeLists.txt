@@ -36,7 +36,7 @@ if(TRAQPOINT_SANITIZE)
 endif()
 
 find_package(Torch REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann videoio)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann video videoio)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)

@@ -55,8 +55,9 @@ TRAQPOINT_COMMAND(
         a->refine.CopyDetectionOptionsTo(&a->extractor);
         if (!a->pairs.empty()) {
           if (!a->images.empty()) THROW_USER_ERROR("give either two images or --pairs, not both");
-          if (a->refine.radius > 0)
-            THROW_USER_ERROR("--refine-radius needs the images (two-image mode), not --pairs");
+          if (a->refine.radius > 0 || a->refine.flow_window > 0)
+            THROW_USER_ERROR("--refine-radius and --flow-window need the images (two-image "
+                             "mode), not --pairs");
           if (a->refine.subpixel != "softargmax")
             THROW_USER_ERROR("--subpixel acts at extraction: give it to `traqpoint extract`, "
                              "not to match --pairs");
@@ -92,8 +93,11 @@ TRAQPOINT_COMMAND(
         const Features f0 = extractor->Extract(img0);
         Features f1 = extractor->Extract(img1);
         const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, a->options);
-        if (a->refine.radius > 0)
-          f1.keypoints = RefineMatchedKeypoints(*extractor, img1, f0, f1, m, a->refine);
+        if (a->refine.radius > 0 && !extractor->dense())
+          THROW_USER_ERROR("--refine-radius needs a TraqPoint model; ", extractor->name(),
+                           " has no dense descriptor map (--flow-window works for any method)");
+        if (a->refine.radius > 0 || a->refine.flow_window > 0)
+          f1.keypoints = RefineMatches(*extractor, img0, img1, f0, f1, m, a->refine);
         const std::string out = a->output.empty() ? "matches.png" : a->output;
         WriteImageAtomically(out, DrawMatches(img0, f0, img1, f1, m));
         std::printf("%s: %d and %d keypoints, %d matches (%s) -> %s\n",

@@ -40,6 +40,18 @@ void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
       ->capture_default_str();
   app.add_option("--refine-step", refine->step, "Grid step of --refine-radius, px")
       ->capture_default_str();
+  app.add_option("--flow-window", refine->flow_window,
+                 "Photometric match refinement (any method, after --refine-radius): move each "
+                 "matched keypoint of the second image to where pyramidal Lucas-Kanade tracks "
+                 "its match, in a window this many px wide (odd; 0 = off)")
+      ->capture_default_str();
+  app.add_option("--flow-levels", refine->flow_levels,
+                 "Pyramid levels of --flow-window above the full image")
+      ->capture_default_str();
+  app.add_option("--flow-max-shift", refine->flow_max_shift,
+                 "--flow-window: a keypoint that Lucas-Kanade moves further than this (px) "
+                 "keeps its place")
+      ->capture_default_str();
   AddSubpixelOption(app, &refine->subpixel);
   AddNmsRadiusOption(app, &refine->nms_radius);
 }

@@ -172,11 +172,11 @@ MatchedPoints GatherMatches(const Features& f0, const Features& f1, const Matche
   return mp;
 }
 
-Matches MatchAndRefine(Method& method, const Features& f0, Features& f1,
+Matches MatchAndRefine(Method& method, const Features& f0, Features& f1, const cv::Mat& image0,
                        const cv::Mat& image1, const RefineOptions& refine) {
   const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, method.matcher);
-  if (refine.radius > 0 && method.extractor->dense())
-    f1.keypoints = RefineMatchedKeypoints(*method.extractor, image1, f0, f1, m, refine);
+  if ((refine.radius > 0 && method.extractor->dense()) || refine.flow_window > 0)
+    f1.keypoints = RefineMatches(*method.extractor, image0, image1, f0, f1, m, refine);
   return m;
 }
 
@@ -184,6 +184,11 @@ void AddRefineConfig(const RefineOptions& refine, Json* config) {
   refine.Check();
   if (refine.subpixel != "softargmax") (*config)["subpixel"] = refine.subpixel;
   if (refine.nms_radius != RefineOptions().nms_radius) (*config)["nms_radius"] = refine.nms_radius;
+  if (refine.flow_window > 0) {
+    (*config)["flow_window"] = refine.flow_window;
+    (*config)["flow_levels"] = refine.flow_levels;
+    (*config)["flow_max_shift"] = refine.flow_max_shift;
+  }
   if (refine.radius <= 0) return;
   (*config)["refine_radius"] = refine.radius;
   (*config)["refine_step"] = refine.step;

@@ -71,8 +71,9 @@ MatchedPoints GatherMatches(const Features& f0, const Features& f1, const Matche
 // Matches f0 -> f1 with the method's matcher. With refine.radius > 0 and a dense method
 // (TraqPoint models), the matched keypoints of f1 then move to the most similar descriptor of
 // image1 within the radius (features/refine.h); every later use of f1 sees the moved points.
-// Baselines are matched only.
-Matches MatchAndRefine(Method& method, const Features& f0, Features& f1,
+// Baselines skip that step. With refine.flow_window > 0 the matched keypoints of f1 (every
+// method's) then move to where Lucas-Kanade tracks their matches from image0.
+Matches MatchAndRefine(Method& method, const Features& f0, Features& f1, const cv::Mat& image0,
                        const cv::Mat& image1, const RefineOptions& refine);
 // Adds the refinement keys to a benchmark config when it is on, and the keypoints' subpixel
 // mode when it is not the reference's (configs without them keep their old keys, so earlier

@@ -162,7 +162,7 @@ Json RunHomographyBenchmark(const HomographyBenchmarkOptions& options) {
         const cv::Matx33d H = S[1] * p.H * S[0].inv();
         const Features f0 = method.extractor->Extract(im[0]);
         Features f1 = method.extractor->Extract(im[1]);
-        const Matches m = MatchAndRefine(method, f0, f1, im[1], options.refine);
+        const Matches m = MatchAndRefine(method, f0, f1, im[0], im[1], options.refine);
         const MatchedPoints mp = GatherMatches(f0, f1, m);
         const HomographyEstimate est =
             EstimateHomography(mp.pts0, mp.pts1, options.homography_options);

@@ -207,7 +207,7 @@ Json RunPoseBenchmark(const PoseBenchmarkOptions& options) {
         const cv::Mat im1 = LoadResized(p.image1, rule, p.K1, &K1);
         const Features f0 = method.extractor->Extract(im0);
         Features f1 = method.extractor->Extract(im1);
-        const Matches m = MatchAndRefine(method, f0, f1, im1, options.refine);
+        const Matches m = MatchAndRefine(method, f0, f1, im0, im1, options.refine);
         const MatchedPoints mp = GatherMatches(f0, f1, m);
         const RelativePoseEstimate est =
             EstimateRelativePose(mp.pts0, mp.pts1, K0, K1, options.pose);

@@ -190,7 +190,7 @@ Json RunStereoBenchmark(const StereoBenchmarkOptions& options) {
     Method method = CreateMethod(spec, eo, options.matcher);
     const Features f0 = method.extractor->Extract(left);
     Features f1 = method.extractor->Extract(right);
-    const Matches m = MatchAndRefine(method, f0, f1, right, options.refine);
+    const Matches m = MatchAndRefine(method, f0, f1, left, right, options.refine);
     const MatchedPoints mp = GatherMatches(f0, f1, m);
     const std::vector<double> errors = StereoMatchErrors(mp, disparity);
     // After refinement: f1 holds the moved points, the positions the errors are taken at.

@@ -255,7 +255,7 @@ Json RunVoBenchmark(const VoBenchmarkOptions& options) {
         Features f = method.extractor->Extract(img);
         kpts += f.size();
         if (i > 0) {
-          const Matches m = MatchAndRefine(method, prev, f, img, options.refine);
+          const Matches m = MatchAndRefine(method, prev, f, last_image, img, options.refine);
           MatchedPoints mp = GatherMatches(prev, f, m);
           nmatch += mp.pts0.size();
           matches.emplace_back(std::move(mp.pts0), std::move(mp.pts1));

@@ -189,8 +189,8 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
       DemoResult r;
       r.extract_ms = t.Millis() / 2;
       const Matches m = MatchDescriptors(f0.descriptors, f1.descriptors, mo);
-      if (extractor->dense() && options.refine.radius > 0)
-        f1.keypoints = RefineMatchedKeypoints(*extractor, p.image1, f0, f1, m, options.refine);
+      if ((extractor->dense() && options.refine.radius > 0) || options.refine.flow_window > 0)
+        f1.keypoints = RefineMatches(*extractor, p.image0, p.image1, f0, f1, m, options.refine);
       r.pair = p.name;
       r.method = label;
       r.keypoints0 = f0.size();

@@ -3,9 +3,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include "traqpoint/features/extractor.h"
 #include "traqpoint/util/check.h"
@@ -21,6 +23,13 @@ bool RefineOptions::Check() const {
     THROW_USER_ERROR("--subpixel must be softargmax or parabola, got '", subpixel, "'");
   if (nms_radius < 1 || nms_radius > kMaxNmsRadius)
     THROW_USER_ERROR("--nms-radius must be in [1, ", kMaxNmsRadius, "] px, got ", nms_radius);
+  if (flow_window != 0 && (flow_window < 3 || flow_window > kMaxFlowWindow || flow_window % 2 == 0))
+    THROW_USER_ERROR("--flow-window must be 0 (off) or odd in [3, ", kMaxFlowWindow, "] px, got ",
+                     flow_window);
+  if (flow_levels < 0 || flow_levels > 6)
+    THROW_USER_ERROR("--flow-levels must be in [0, 6], got ", flow_levels);
+  if (!(flow_max_shift > 0) || !std::isfinite(flow_max_shift))
+    THROW_USER_ERROR("--flow-max-shift must be > 0 px, got ", flow_max_shift);
   if (radius > 0 && radius / step > 32)
     THROW_USER_ERROR("--refine-radius / --refine-step must be <= 32 (", radius / step,
                      " asks for too many candidates per match)");
@@ -70,6 +79,20 @@ cv::Mat RefineKeypointsAtCorners(const cv::Mat& image, const cv::Mat& keypoints,
 }
 
 namespace {
+
+// 8-bit grey copy (or view) of a grey or BGR image; `what` names it in errors.
+cv::Mat GreyU8(const cv::Mat& image, const char* what) {
+  if (image.empty()) THROW_USER_ERROR("flow refinement: ", what, " is empty");
+  if (image.depth() != CV_8U)
+    THROW_USER_ERROR("flow refinement: ", what, " must be 8-bit, got depth ", image.depth());
+  if (image.channels() == 1) return image;
+  if (image.channels() != 3)
+    THROW_USER_ERROR("flow refinement: ", what, " must be grey or BGR, got ", image.channels(),
+                     " channels");
+  cv::Mat grey;
+  cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  return grey;
+}
 
 // Offset in (-0.5, 0.5) steps of the vertex of the parabola through (-1, a), (0, b), (1, c),
 // b the maximum; 0 where the three are flat or b is not a strict maximum.
@@ -144,6 +167,68 @@ cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Mat
         std::clamp(candidates.at<float>(row, 1) + oy * options.step, 0.0f, max_y);
   }
   return out;
+}
+
+cv::Mat RefineMatchesByFlow(const cv::Mat& image0, const cv::Mat& image1, const Features& f0,
+                            const Features& f1, const Matches& matches,
+                            const RefineOptions& options) {
+  options.Check();
+  cv::Mat out = f1.keypoints.clone();
+  if (options.flow_window == 0) return out;
+  if (int(matches.matches0.size()) != f0.size())
+    THROW_USER_ERROR("flow refinement: ", matches.matches0.size(), " matches for ", f0.size(),
+                     " keypoints of image 0");
+  const cv::Mat g0 = GreyU8(image0, "image 0"), g1 = GreyU8(image1, "image 1");
+  for (const auto& [f, g, what] : {std::tuple{&f0, &g0, "image 0"}, {&f1, &g1, "image 1"}})
+    if (f->image_size.width > 0 && f->image_size != g->size())
+      THROW_USER_ERROR("flow refinement: ", what, " is ", g->cols, "x", g->rows,
+                       " but its features were extracted at ", f->image_size.width, "x",
+                       f->image_size.height);
+  std::vector<cv::Point2f> p0, p1;
+  std::vector<int> to;
+  for (int i = 0; i < f0.size(); ++i) {
+    const int j = matches.matches0[size_t(i)];
+    if (j < 0) continue;
+    if (j >= f1.size())
+      THROW_USER_ERROR("flow refinement: match ", i, " -> ", j, " but image 1 has ", f1.size(),
+                       " keypoints");
+    p0.emplace_back(f0.keypoints.at<float>(i, 0), f0.keypoints.at<float>(i, 1));
+    p1.emplace_back(f1.keypoints.at<float>(j, 0), f1.keypoints.at<float>(j, 1));
+    to.push_back(j);
+  }
+  if (p0.empty()) return out;
+  const int side = options.flow_window;
+  if (g0.cols < side || g0.rows < side || g1.cols < side || g1.rows < side) return out;
+  const std::vector<cv::Point2f> start = p1;
+  std::vector<uchar> status;
+  std::vector<float> error;
+  cv::calcOpticalFlowPyrLK(
+      g0, g1, p0, p1, status, error, cv::Size(side, side), options.flow_levels,
+      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01),
+      cv::OPTFLOW_USE_INITIAL_FLOW);
+  const float max_x = float(g1.cols - 1), max_y = float(g1.rows - 1);
+  const float max_shift2 = options.flow_max_shift * options.flow_max_shift;
+  for (size_t m = 0; m < p0.size(); ++m) {
+    const cv::Point2f& q = p1[m];
+    const cv::Point2f d = q - start[m];
+    if (!status[m] || !std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(error[m]) ||
+        d.dot(d) > max_shift2 || q.x < 0 || q.y < 0 || q.x > max_x || q.y > max_y)
+      continue;
+    out.at<float>(to[m], 0) = q.x;
+    out.at<float>(to[m], 1) = q.y;
+  }
+  return out;
+}
+
+cv::Mat RefineMatches(Extractor& extractor, const cv::Mat& image0, const cv::Mat& image1,
+                      const Features& f0, const Features& f1, const Matches& matches,
+                      const RefineOptions& options) {
+  options.Check();
+  if (options.radius <= 0 || !extractor.dense())
+    return RefineMatchesByFlow(image0, image1, f0, f1, matches, options);
+  Features moved = f1;
+  moved.keypoints = RefineMatchedKeypoints(extractor, image1, f0, f1, matches, options);
+  return RefineMatchesByFlow(image0, image1, f0, moved, matches, options);
 }
 
 cv::Mat RefineMatchedKeypoints(Extractor& extractor, const cv::Mat& image1, const Features& f0,

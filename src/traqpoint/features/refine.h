@@ -14,6 +14,12 @@ struct ExtractorOptions;
 struct RefineOptions {
   float radius = 0.0f;  // px around the matched keypoint of image 1; 0 = off
   float step = 1.0f;    // px between candidate points (a square grid of them)
+  // Photometric refinement (any method, after the one above): each matched keypoint of image
+  // 1 moves to where pyramidal Lucas-Kanade tracks its match of image 0, starting from where
+  // it is. flow_window is the side of the square LK window in px (odd, 0 = off).
+  int flow_window = 0;
+  int flow_levels = 2;           // pyramid levels above the full image
+  float flow_max_shift = 4.0f;   // px: a keypoint that LK moves further keeps its place
   // Not match refinements but the keypoints' own, at detection: the commands that take the
   // options above copy them into ExtractorOptions::subpixel ("softargmax" | "parabola") and
   // ExtractorOptions::nms_radius.
@@ -46,6 +52,16 @@ cv::Mat RefineMatchedKeypoints(const Features& f0, const Features& f1, const Mat
 cv::Mat RefineKeypointsAtCorners(const cv::Mat& image, const cv::Mat& keypoints, int window);
 inline constexpr int kMaxCornerWindow = 8;  // the largest window half-size accepted (px)
 
+// Photometric match refinement (options.flow_*): returns image 1's keypoints [N1,2] with each
+// matched one moved to where cv::calcOpticalFlowPyrLK tracks its match's point of image 0,
+// LK starting at the matched keypoint. A keypoint keeps its place where LK loses the point,
+// its error is not finite, or the move exceeds flow_max_shift px. Needs the two images (8-bit,
+// grey or BGR, sizes those of f0 and f1); works for every method's keypoints.
+cv::Mat RefineMatchesByFlow(const cv::Mat& image0, const cv::Mat& image1, const Features& f0,
+                            const Features& f1, const Matches& matches,
+                            const RefineOptions& options);
+inline constexpr int kMaxFlowWindow = 63;  // the largest LK window side accepted (px)
+
 class Extractor;
 // The same with `extractor`'s dense map of image1 (Extractor::DescribeAt): what every command
 // and the Python module call. With the refinement on, an extractor without a dense map (the
@@ -53,5 +69,12 @@ class Extractor;
 cv::Mat RefineMatchedKeypoints(Extractor& extractor, const cv::Mat& image1, const Features& f0,
                                const Features& f1, const Matches& matches,
                                const RefineOptions& options);
+
+// Both refinements in their order, as every command runs them: the descriptor one where
+// options.radius > 0 (and `extractor` has a dense map; a baseline's keypoints skip it), then
+// the photometric one where options.flow_window > 0. Returns image 1's keypoints.
+cv::Mat RefineMatches(Extractor& extractor, const cv::Mat& image0, const cv::Mat& image1,
+                      const Features& f0, const Features& f1, const Matches& matches,
+                      const RefineOptions& options);
 
 }  // namespace traqpoint

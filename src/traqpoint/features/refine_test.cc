@@ -8,6 +8,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <opencv2/imgproc.hpp>
 
@@ -188,6 +189,140 @@ TEST(RefineKeypointsAtCorners, OffAtWindowZeroAndErrorsNameTheProblem) {
   EXPECT_THROW(RefineKeypointsAtCorners(img, cv::Mat(2, 3, CV_32F, 0.0f), 3),
                std::runtime_error);
   EXPECT_THROW(RefineKeypointsAtCorners(cv::Mat(), kpts, 3), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace traqpoint
+
+namespace traqpoint {
+namespace {
+
+// A smooth random texture (blurred noise), and the same texture shifted by (dx, dy) px.
+cv::Mat Texture(int w, int h, int seed) {
+  cv::Mat noise(h, w, CV_32F);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
+  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
+  cv::Mat u8;
+  noise.convertTo(u8, CV_8U);
+  return u8;
+}
+
+cv::Mat Shifted(const cv::Mat& img, float dx, float dy) {
+  const cv::Matx23f t(1, 0, dx, 0, 1, dy);
+  cv::Mat out;
+  cv::warpAffine(img, out, t, img.size(), cv::INTER_CUBIC, cv::BORDER_REFLECT);
+  return out;
+}
+
+Features Points(const std::vector<cv::Point2f>& pts, cv::Size size) {
+  Features f;
+  f.keypoints = cv::Mat(int(pts.size()), 2, CV_32F);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    f.keypoints.at<float>(int(i), 0) = pts[i].x;
+    f.keypoints.at<float>(int(i), 1) = pts[i].y;
+  }
+  f.scores = cv::Mat::ones(int(pts.size()), 1, CV_32F);
+  f.descriptors = cv::Mat::zeros(int(pts.size()), 3, CV_32F);
+  f.image_size = size;
+  return f;
+}
+
+RefineOptions Flow(int window, float max_shift = 4.0f) {
+  RefineOptions o;
+  o.flow_window = window;
+  o.flow_max_shift = max_shift;
+  return o;
+}
+
+TEST(RefineMatchesByFlow, MovesMatchedKeypointsToTheTrackedPointBelowAPixel) {
+  const cv::Mat img0 = Texture(160, 120, 3);
+  const float dx = 3.3f, dy = -1.7f;
+  const cv::Mat img1 = Shifted(img0, dx, dy);
+  const std::vector<cv::Point2f> p0 = {{40, 40}, {80.5f, 60.25f}, {120, 80}, {60, 90}};
+  // Image 1's keypoints: the true points 1.5-2.5 px off, then one unmatched keypoint.
+  const std::vector<cv::Point2f> p1 = {{40 + dx + 2, 40 + dy - 1},
+                                       {80.5f + dx - 1.5f, 60.25f + dy + 1},
+                                       {120 + dx, 80 + dy + 2.5f},
+                                       {60 + dx + 1, 90 + dy + 1},
+                                       {10, 10}};
+  const Features f0 = Points(p0, img0.size()), f1 = Points(p1, img1.size());
+  Matches m;
+  m.matches0 = {0, 1, 2, 3};
+  m.scores0 = {1, 1, 1, 1};
+  const cv::Mat out = RefineMatchesByFlow(img0, img1, f0, f1, m, Flow(21));
+  ASSERT_EQ(out.rows, 5);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(out.at<float>(i, 0), p0[size_t(i)].x + dx, 0.1) << i;
+    EXPECT_NEAR(out.at<float>(i, 1), p0[size_t(i)].y + dy, 0.1) << i;
+  }
+  EXPECT_FLOAT_EQ(out.at<float>(4, 0), 10);  // unmatched: unchanged
+  EXPECT_FLOAT_EQ(out.at<float>(4, 1), 10);
+  // A BGR pair gives the same points as its grey one.
+  cv::Mat bgr0, bgr1;
+  cv::cvtColor(img0, bgr0, cv::COLOR_GRAY2BGR);
+  cv::cvtColor(img1, bgr1, cv::COLOR_GRAY2BGR);
+  const cv::Mat out_bgr = RefineMatchesByFlow(bgr0, bgr1, f0, f1, m, Flow(21));
+  EXPECT_LT(cv::norm(out_bgr, out, cv::NORM_INF), 1e-3);
+}
+
+TEST(RefineMatchesByFlow, KeepsKeypointsThatWouldMoveTooFarOrWhenOff) {
+  const cv::Mat img0 = Texture(160, 120, 5);
+  const cv::Mat img1 = Shifted(img0, 2.0f, 0.0f);
+  const Features f0 = Points({{60, 60}, {100, 50}}, img0.size());
+  // Keypoint 0 is 2.5 px off its truth (moves), keypoint 1 is 6 px off (beyond a 3 px limit).
+  const Features f1 = Points({{62 + 2.5f, 60}, {102 + 6.0f, 50}}, img1.size());
+  Matches m;
+  m.matches0 = {0, 1};
+  m.scores0 = {1, 1};
+  const cv::Mat out = RefineMatchesByFlow(img0, img1, f0, f1, m, Flow(21, 3.0f));
+  EXPECT_NEAR(out.at<float>(0, 0), 62, 0.1);
+  EXPECT_FLOAT_EQ(out.at<float>(1, 0), 108);
+  const cv::Mat off = RefineMatchesByFlow(img0, img1, f0, f1, m, Flow(0));
+  EXPECT_EQ(cv::norm(off, f1.keypoints, cv::NORM_INF), 0);
+  // Unmatched keypoints never move, and a pair with no matches returns the keypoints.
+  m.matches0 = {-1, -1};
+  EXPECT_EQ(cv::norm(RefineMatchesByFlow(img0, img1, f0, f1, m, Flow(21)), f1.keypoints,
+                     cv::NORM_INF),
+            0);
+}
+
+TEST(RefineMatchesByFlow, ErrorsNameTheProblem) {
+  const cv::Mat img = Texture(80, 60, 7);
+  const Features f = Points({{30, 30}}, img.size());
+  const Matches m = FirstToFirst();
+  const auto message = [&](const cv::Mat& a, const cv::Mat& b, const Features& fa,
+                           const Matches& mm, const RefineOptions& o) {
+    try {
+      RefineMatchesByFlow(a, b, fa, f, mm, o);
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message(img, img, f, m, Flow(20)).find("--flow-window"), std::string::npos);
+  EXPECT_NE(message(img, img, f, m, Flow(101)).find("--flow-window"), std::string::npos);
+  EXPECT_NE(message(img, img, f, m, Flow(21, 0.0f)).find("--flow-max-shift"),
+            std::string::npos);
+  RefineOptions levels = Flow(21);
+  levels.flow_levels = -1;
+  EXPECT_NE(message(img, img, f, m, levels).find("--flow-levels"), std::string::npos);
+  EXPECT_NE(message(cv::Mat(), img, f, m, Flow(21)).find("image 0 is empty"), std::string::npos);
+  cv::Mat big;
+  cv::resize(img, big, cv::Size(160, 120));
+  EXPECT_NE(message(img, big, f, m, Flow(21)).find("image 1 is 160x120"), std::string::npos);
+  cv::Mat wide;
+  img.convertTo(wide, CV_16U);
+  EXPECT_NE(message(wide, img, f, m, Flow(21)).find("8-bit"), std::string::npos);
+  Matches bad;
+  bad.matches0 = {3};
+  bad.scores0 = {1};
+  EXPECT_NE(message(img, img, f, bad, Flow(21)).find("image 1 has 1 keypoints"),
+            std::string::npos);
+  Features two = Points({{30, 30}, {40, 40}}, img.size());
+  EXPECT_NE(message(img, img, two, m, Flow(21)).find("1 matches for 2 keypoints"),
+            std::string::npos);
 }
 
 }  // namespace

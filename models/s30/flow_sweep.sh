@@ -1,0 +1,30 @@
+#!/bin/bash
+# Session 30: photometric match refinement (`--flow-window W`, pyramidal Lucas-Kanade from each
+# match's point of image 0, starting at the matched keypoint of image 1) chosen on VALIDATION
+# only: scripts/validate-stage1.sh (generated val640 pairs, slambook2, the chessboard rig, aloe,
+# the demo pairs) once per window, SIFT and ORB refined by the same flag in the same commands.
+#   WORK=/work/s30/flow SHARED=/work/shared/data models/s30/flow_sweep.sh
+# Environment: WINDOWS ("0 15 25"), LEVELS (2), MAX_SHIFT (4), THREADS (2), MODEL (the shipped
+# file). Then: models/s30/flow_table.py WORK
+set -euo pipefail
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+work="$(mkdir -p "${WORK:?WORK}" && cd "$WORK" && pwd)"
+shared="${SHARED:?SHARED}"
+bin="${BIN:-$root/build/bin/traqpoint}"
+model="${MODEL:-$root/models/traqpoint-s.tqp}"
+first=""
+for w in ${WINDOWS:-0 15 25}; do
+  d="$work/w$w"
+  mkdir -p "$d"
+  # The scenes and the rig pairs are made once and shared.
+  if [ -n "$first" ]; then
+    [ -e "$d/scenes" ] || ln -s "$first/scenes" "$d/scenes"
+    [ -e "$d/rig" ] || ln -s "$first/rig" "$d/rig"
+  fi
+  flags=""
+  [ "$w" = 0 ] || flags="--flow-window $w --flow-levels ${LEVELS:-2} --flow-max-shift ${MAX_SHIFT:-4}"
+  EVAL_FLAGS="$flags" THREADS="${THREADS:-2}" TRAQPOINT_BIN="$bin" \
+    bash "$root/scripts/validate-stage1.sh" "$d" "$shared" "shipped=$model" > "$d/log.txt" 2>&1
+  first="${first:-$d}"
+done
+/usr/bin/python3 "$root/models/s30/flow_table.py" "$work" | tee "$work/flow_sweep.md"
