@@ -132,6 +132,19 @@ Features DictToFeatures(const py::dict& d, const char* which) {
   return f;
 }
 
+// match()'s dict or its matches0 array as Matches (scores 1).
+Matches DictOrArrayToMatches(const py::object& matches) {
+  py::array m0 = py::isinstance<py::dict>(matches)
+                     ? matches.cast<py::dict>()["matches0"].cast<py::array>()
+                     : matches.cast<py::array>();
+  auto c = py::array_t<int32_t, py::array::c_style | py::array::forcecast>::ensure(m0);
+  if (c.ndim() != 1) throw py::value_error("matches0 must be a 1-d array");
+  Matches m;
+  m.matches0.assign(c.data(), c.data() + c.shape(0));
+  m.scores0.assign(m.matches0.size(), 1.0f);
+  return m;
+}
+
 class PyExtractor {
  public:
   PyExtractor(const std::string& model, int max_keypoints, float score_threshold, int resize,
@@ -174,19 +187,32 @@ class PyExtractor {
     o.Check();
     const Features f0 = DictToFeatures(features0, "features0");
     const Features f1 = DictToFeatures(features1, "features1");
-    py::array m0 = py::isinstance<py::dict>(matches)
-                       ? matches.cast<py::dict>()["matches0"].cast<py::array>()
-                       : matches.cast<py::array>();
-    auto c = py::array_t<int32_t, py::array::c_style | py::array::forcecast>::ensure(m0);
-    if (c.ndim() != 1) throw py::value_error("matches0 must be a 1-d array");
-    Matches m;
-    m.matches0.assign(c.data(), c.data() + c.shape(0));
-    m.scores0.assign(m.matches0.size(), 1.0f);
+    const Matches m = DictOrArrayToMatches(matches);
     const cv::Mat image = ArrayToImage(image1, color);
     cv::Mat out;
     {
       py::gil_scoped_release release;
       out = RefineMatchedKeypoints(*extractor_, image, f0, f1, m, o);
+    }
+    return MatToArray<float>(out, out.rows, 2, false);
+  }
+  py::array RefineFlow(const py::dict& features0, const py::dict& features1,
+                       const py::object& matches, const py::array& image0,
+                       const py::array& image1, int window, int levels, float max_shift,
+                       const std::string& color) {
+    RefineOptions o;
+    o.flow_window = window;
+    o.flow_levels = levels;
+    o.flow_max_shift = max_shift;
+    o.Check();
+    const Features f0 = DictToFeatures(features0, "features0");
+    const Features f1 = DictToFeatures(features1, "features1");
+    const Matches m = DictOrArrayToMatches(matches);
+    const cv::Mat im0 = ArrayToImage(image0, color), im1 = ArrayToImage(image1, color);
+    cv::Mat out;
+    {
+      py::gil_scoped_release release;
+      out = RefineMatchesByFlow(im0, im1, f0, f1, m, o);
     }
     return MatToArray<float>(out, out.rows, 2, false);
   }
@@ -291,6 +317,13 @@ PYBIND11_MODULE(traqpoint, m) {
            "to the point of image1 within `radius` px whose descriptor is most similar to its "
            "match's in features0 (grid of `step` px, then a parabola per axis). matches: "
            "match()'s dict or its matches0 array.")
+      .def("refine_flow", &PyExtractor::RefineFlow, py::arg("features0"), py::arg("features1"),
+           py::arg("matches"), py::arg("image0"), py::arg("image1"), py::arg("window") = 15,
+           py::arg("levels") = 2, py::arg("max_shift") = 4.0f, py::arg("color") = "rgb",
+           "Photometric match refinement (any method): returns features1's keypoints [N1,2] "
+           "with each matched one moved to where pyramidal Lucas-Kanade (a `window` px "
+           "window, `levels` pyramid levels) tracks its match's point of image0, starting at "
+           "the matched keypoint; a keypoint that would move more than `max_shift` px stays.")
       .def_property_readonly("name", &PyExtractor::name)
       .def_property_readonly("default_matcher", &PyExtractor::default_matcher)
       .def("__repr__", [](const PyExtractor& e) {

@@ -359,6 +359,36 @@ TEST(Demo, RefineRadiusMovesOnlyTraqPointPointsAndIsRecorded) {
   EXPECT_NE(bad.output.find("--refine-radius"), std::string::npos) << bad.output;
 }
 
+TEST(Demo, FlowWindowRefinesEveryMethodsMatchesAndIsRecorded) {
+  // The same pair without and with Lucas-Kanade refinement: the matches are the same for both
+  // methods, the errors of both change (it works on any keypoints), the flag is recorded.
+  const auto dir = FreshTempDir("demo_flow");
+  const std::string args = " --image-dir " + (dir / "no_photos").string() +
+                           " --pairs 1 --max-keypoints 512 --threads 1 --quiet";
+  traqpoint::Json s[2];
+  const char* window[2] = {"0", "15"};
+  for (int k = 0; k < 2; ++k) {
+    const auto out = dir / ("w" + std::to_string(k));
+    const auto r = RunCli("demo --out " + out.string() + args + " --flow-window " + window[k]);
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_EQ(r.output.find("Lucas-Kanade") != std::string::npos, k == 1) << r.output;
+    s[k] = traqpoint::ReadJsonFile(out / "summary.json");
+    EXPECT_EQ(s[k]["flow_window"].get<int>(), std::atoi(window[k]));
+    ASSERT_EQ(s[k]["results"].size(), 2u) << s[k].dump();
+  }
+  for (int m = 0; m < 2; ++m) {
+    const auto& a = s[0]["results"][m];
+    const auto& b = s[1]["results"][m];
+    EXPECT_EQ(a["matches"], b["matches"]) << m;
+    EXPECT_GT(a["matches"].get<int>(), 0) << m;
+    EXPECT_NE(a["mean_error_px"].get<double>(), b["mean_error_px"].get<double>()) << m;
+  }
+  const auto bad = RunCli("demo --out " + (dir / "bad").string() + args + " --flow-window 14");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("--flow-window must be 0 (off) or odd"), std::string::npos)
+      << bad.output;
+}
+
 TEST(Demo, ScoreThresholdDropsOnlyTraqPointKeypointsAndIsRecorded) {
   // One procedural pair, the shipped model, without and with a score threshold: TraqPoint keeps
   // fewer keypoints (its scores are calibrated, so a high threshold keeps few), SIFT the same.

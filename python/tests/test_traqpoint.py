@@ -173,6 +173,31 @@ class MatchTest(unittest.TestCase):
         with self.assertRaisesRegex(traqpoint.Error, "--refine-radius must be >= 0"):
             ex.refine(f0, f1, m, shifted, radius=-1)
 
+    def test_refine_flow_moves_sift_matches_onto_the_shift(self):
+        # SIFT's keypoints on the shifted view, each moved 2 px off: Lucas-Kanade from image 0
+        # brings the matched ones back onto the true shift (-7, -5), the others stay.
+        img, shifted = self.img, self.shifted
+        sift = traqpoint.Extractor(model="sift")
+        s0, s1 = sift.extract(img), sift.extract(shifted)
+        m = traqpoint.match(s0, s1, method="ratio")
+        ok = m["matches0"] >= 0
+        self.assertGreater(ok.sum(), 20)
+        true = s0["keypoints"][ok] + np.float32([-7, -5])
+        correct = np.abs(s1["keypoints"][m["matches0"][ok]] - true).max(axis=1) < 0.5
+        self.assertGreater(correct.sum(), 10)
+        off = dict(s1)
+        off["keypoints"] = s1["keypoints"] + np.float32([2, -1.5])
+        k1 = sift.refine_flow(s0, off, m, img, shifted, window=15)
+        self.assertEqual(k1.shape, s1["keypoints"].shape)
+        idx = m["matches0"][ok][correct]
+        err = np.abs(k1[idx] - true[correct]).max(axis=1)
+        self.assertLess(np.median(err), 0.2)
+        matched = np.zeros(len(k1), bool)
+        matched[m["matches0"][ok]] = True
+        np.testing.assert_array_equal(k1[~matched], off["keypoints"][~matched])
+        with self.assertRaisesRegex(traqpoint.Error, "--flow-window must be 0"):
+            sift.refine_flow(s0, off, m, img, shifted, window=16)
+
     def test_subpixel_parabola_refines_the_same_peaks(self):
         img = np.ascontiguousarray(self.img[:224])  # 320x224: multiples of 32, no resize
         soft = traqpoint.Extractor(model="auto", max_keypoints=300)

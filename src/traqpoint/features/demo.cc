@@ -230,6 +230,10 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
            ? ", matches refined within " + std::to_string(options.refine.radius).substr(0, 4) +
                  " px"
            : std::string()) +
+      (options.refine.flow_window > 0
+           ? ", every method's matches refined by Lucas-Kanade (" +
+                 std::to_string(options.refine.flow_window) + " px window)"
+           : std::string()) +
       (options.score_threshold > 0
            ? ", keypoints scoring > " + std::to_string(options.score_threshold).substr(0, 4)
            : std::string()) +
@@ -263,7 +267,10 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
                      {"score_threshold", options.score_threshold},
                      {"refine_step", options.refine.step},
                      {"subpixel", options.refine.subpixel},
-                     {"nms_radius", options.refine.nms_radius}});
+                     {"nms_radius", options.refine.nms_radius},
+                     {"flow_window", options.refine.flow_window},
+                     {"flow_levels", options.refine.flow_levels},
+                     {"flow_max_shift", options.refine.flow_max_shift}});
   std::fputs(text.c_str(), stdout);
   return results;
 }
