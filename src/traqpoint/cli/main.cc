@@ -52,6 +52,11 @@ void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
                  "--flow-window: a keypoint that Lucas-Kanade moves further than this (px) "
                  "keeps its place")
       ->capture_default_str();
+  app.add_option("--flow-fb-max", refine->flow_fb_max,
+                 "--flow-window: track each moved point back into the first image; a keypoint "
+                 "whose round trip ends further than this (px) from its match keeps its place "
+                 "(0 = no check)")
+      ->capture_default_str();
   AddSubpixelOption(app, &refine->subpixel);
   AddNmsRadiusOption(app, &refine->nms_radius);
 }

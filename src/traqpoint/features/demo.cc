@@ -270,7 +270,8 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
                      {"nms_radius", options.refine.nms_radius},
                      {"flow_window", options.refine.flow_window},
                      {"flow_levels", options.refine.flow_levels},
-                     {"flow_max_shift", options.refine.flow_max_shift}});
+                     {"flow_max_shift", options.refine.flow_max_shift},
+                     {"flow_fb_max", options.refine.flow_fb_max}});
   std::fputs(text.c_str(), stdout);
   return results;
 }

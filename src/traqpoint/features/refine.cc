@@ -30,6 +30,8 @@ bool RefineOptions::Check() const {
     THROW_USER_ERROR("--flow-levels must be in [0, 6], got ", flow_levels);
   if (!(flow_max_shift > 0) || !std::isfinite(flow_max_shift))
     THROW_USER_ERROR("--flow-max-shift must be > 0 px, got ", flow_max_shift);
+  if (!(flow_fb_max >= 0) || !std::isfinite(flow_fb_max))
+    THROW_USER_ERROR("--flow-fb-max must be >= 0 px (0 = off), got ", flow_fb_max);
   if (radius > 0 && radius / step > 32)
     THROW_USER_ERROR("--refine-radius / --refine-step must be <= 32 (", radius / step,
                      " asks for too many candidates per match)");
@@ -206,14 +208,30 @@ cv::Mat RefineMatchesByFlow(const cv::Mat& image0, const cv::Mat& image1, const 
       g0, g1, p0, p1, status, error, cv::Size(side, side), options.flow_levels,
       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01),
       cv::OPTFLOW_USE_INITIAL_FLOW);
+  // The round trip: from the moved points back into image 0, starting at the match's point.
+  std::vector<cv::Point2f> back;
+  std::vector<uchar> back_status;
+  if (options.flow_fb_max > 0) {
+    back = p0;
+    std::vector<float> back_error;
+    cv::calcOpticalFlowPyrLK(
+        g1, g0, p1, back, back_status, back_error, cv::Size(side, side), options.flow_levels,
+        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01),
+        cv::OPTFLOW_USE_INITIAL_FLOW);
+  }
   const float max_x = float(g1.cols - 1), max_y = float(g1.rows - 1);
   const float max_shift2 = options.flow_max_shift * options.flow_max_shift;
+  const float fb_max2 = options.flow_fb_max * options.flow_fb_max;
   for (size_t m = 0; m < p0.size(); ++m) {
     const cv::Point2f& q = p1[m];
     const cv::Point2f d = q - start[m];
     if (!status[m] || !std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(error[m]) ||
         d.dot(d) > max_shift2 || q.x < 0 || q.y < 0 || q.x > max_x || q.y > max_y)
       continue;
+    if (options.flow_fb_max > 0) {
+      const cv::Point2f r = back[m] - p0[m];
+      if (!back_status[m] || !(r.dot(r) <= fb_max2)) continue;
+    }
     out.at<float>(to[m], 0) = q.x;
     out.at<float>(to[m], 1) = q.y;
   }

@@ -20,6 +20,9 @@ struct RefineOptions {
   int flow_window = 0;
   int flow_levels = 2;           // pyramid levels above the full image
   float flow_max_shift = 4.0f;   // px: a keypoint that LK moves further keeps its place
+  // px: LK tracks the moved point back into image 0; a keypoint whose round trip ends further
+  // than this from where it started keeps its place (the forward-backward check; 0 = off).
+  float flow_fb_max = 0.0f;
   // Not match refinements but the keypoints' own, at detection: the commands that take the
   // options above copy them into ExtractorOptions::subpixel ("softargmax" | "parabola") and
   // ExtractorOptions::nms_radius.
@@ -55,7 +58,8 @@ inline constexpr int kMaxCornerWindow = 8;  // the largest window half-size acce
 // Photometric match refinement (options.flow_*): returns image 1's keypoints [N1,2] with each
 // matched one moved to where cv::calcOpticalFlowPyrLK tracks its match's point of image 0,
 // LK starting at the matched keypoint. A keypoint keeps its place where LK loses the point,
-// its error is not finite, or the move exceeds flow_max_shift px. Needs the two images (8-bit,
+// its error is not finite, the move exceeds flow_max_shift px, or (flow_fb_max > 0) LK from
+// the moved point back into image 0 ends more than flow_fb_max px from the match's point. Needs the two images (8-bit,
 // grey or BGR, sizes those of f0 and f1); works for every method's keypoints.
 cv::Mat RefineMatchesByFlow(const cv::Mat& image0, const cv::Mat& image1, const Features& f0,
                             const Features& f1, const Matches& matches,

@@ -288,6 +288,45 @@ TEST(RefineMatchesByFlow, KeepsKeypointsThatWouldMoveTooFarOrWhenOff) {
             0);
 }
 
+TEST(RefineMatchesByFlow, TheForwardBackwardCheckKeepsPointsWhoseRoundTripFails) {
+  // A grid of 48 matches. Where image 1 is image 0 shifted, the round trip returns and every
+  // point still moves onto its truth; where image 1 is another texture, LK still moves many
+  // points (to some local optimum: 22 of 48 here) but their round trips fail, so with the
+  // check they stay.
+  const cv::Mat img0 = Texture(200, 160, 11);
+  const cv::Mat same = Shifted(img0, 1.5f, 1.0f), other = Texture(200, 160, 12);
+  std::vector<cv::Point2f> p0, p1;
+  for (int y = 30; y <= 130; y += 20)
+    for (int x = 30; x <= 170; x += 20) {
+      p0.emplace_back(float(x), float(y));
+      p1.emplace_back(x + 1.5f + 1.0f, y + 1.0f - 1.0f);  // 1 px off the truth in x and y
+    }
+  const Features f0 = Points(p0, img0.size()), f1 = Points(p1, img0.size());
+  Matches m;
+  for (size_t i = 0; i < p0.size(); ++i) m.matches0.push_back(int(i));
+  m.scores0.assign(p0.size(), 1.0f);
+  RefineOptions fb = Flow(11);
+  fb.flow_fb_max = 0.3f;
+  const auto moved = [&](const cv::Mat& out) {
+    int n = 0;
+    for (int i = 0; i < out.rows; ++i) n += cv::norm(out.row(i) - f1.keypoints.row(i)) > 1e-4;
+    return n;
+  };
+  const cv::Mat good = RefineMatchesByFlow(img0, same, f0, f1, m, fb);
+  EXPECT_EQ(moved(good), int(p0.size()));
+  for (int i = 0; i < good.rows; ++i) {
+    EXPECT_NEAR(good.at<float>(i, 0), p0[size_t(i)].x + 1.5f, 0.1) << i;
+    EXPECT_NEAR(good.at<float>(i, 1), p0[size_t(i)].y + 1.0f, 0.1) << i;
+  }
+  // (The move limit is lifted here: LK on unrelated content wanders beyond 4 px.)
+  RefineOptions far = Flow(11, 30.0f), far_fb = far;
+  far_fb.flow_fb_max = fb.flow_fb_max;
+  const int without = moved(RefineMatchesByFlow(img0, other, f0, f1, m, far));
+  const int with = moved(RefineMatchesByFlow(img0, other, f0, f1, m, far_fb));
+  EXPECT_GT(without, int(p0.size()) / 3);
+  EXPECT_LT(with, without / 3) << with << " of " << without;
+}
+
 TEST(RefineMatchesByFlow, ErrorsNameTheProblem) {
   const cv::Mat img = Texture(80, 60, 7);
   const Features f = Points({{30, 30}}, img.size());
@@ -305,6 +344,9 @@ TEST(RefineMatchesByFlow, ErrorsNameTheProblem) {
   EXPECT_NE(message(img, img, f, m, Flow(101)).find("--flow-window"), std::string::npos);
   EXPECT_NE(message(img, img, f, m, Flow(21, 0.0f)).find("--flow-max-shift"),
             std::string::npos);
+  RefineOptions negative_fb = Flow(21);
+  negative_fb.flow_fb_max = -1;
+  EXPECT_NE(message(img, img, f, m, negative_fb).find("--flow-fb-max"), std::string::npos);
   RefineOptions levels = Flow(21);
   levels.flow_levels = -1;
   EXPECT_NE(message(img, img, f, m, levels).find("--flow-levels"), std::string::npos);
