@@ -182,6 +182,7 @@ std::function<int()> SetupSfm(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--resize", o->resize, "Extract at this long side (0 = full size)");
   AddNmsRadiusOption(app, &o->nms_radius);
+  AddFlowOptions(app, &o->flow);
   app.add_option("--min-matches", o->min_matches, "Pairs with fewer matches are dropped")
       ->capture_default_str();
   app.add_option("--fx", o->camera.fx, "Known shared intrinsics (PINHOLE); default: unknown");

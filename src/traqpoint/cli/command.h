@@ -35,9 +35,12 @@ void AddDeviceOption(CLI::App& app);
 // matcher: sets DefaultMinProbability() (features/matcher.h) before the command runs.
 void AddMinProbabilityOption(CLI::App& app);
 
+// --flow-window, --flow-levels, --flow-max-shift, --flow-fb-max (features/refine.h) into
+// *refine: part of AddRefineOptions, alone for `eval sfm` (one position per keypoint there).
+void AddFlowOptions(CLI::App& app, RefineOptions* refine);
 // --refine-radius R and --refine-step S (features/refine.h) into *refine, for a command that
 // matches pairs of images: TraqPoint's matched keypoints of the second image move to the most
-// similar descriptor within R px.
+// similar descriptor within R px. Also the flow options above.
 void AddRefineOptions(CLI::App& app, RefineOptions* refine);  // + --subpixel, --nms-radius
 // --subpixel: ExtractorOptions::subpixel.
 void AddSubpixelOption(CLI::App& app, std::string* subpixel);

@@ -33,13 +33,7 @@ void AddMinProbabilityOption(CLI::App& app) {
       ->capture_default_str();
 }
 
-void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
-  app.add_option("--refine-radius", refine->radius,
-                 "Match refinement (TraqPoint): move each matched keypoint of the second image "
-                 "to the most similar descriptor within this many px (0 = off)")
-      ->capture_default_str();
-  app.add_option("--refine-step", refine->step, "Grid step of --refine-radius, px")
-      ->capture_default_str();
+void AddFlowOptions(CLI::App& app, RefineOptions* refine) {
   app.add_option("--flow-window", refine->flow_window,
                  "Photometric match refinement (any method, after --refine-radius): move each "
                  "matched keypoint of the second image to where pyramidal Lucas-Kanade tracks "
@@ -57,6 +51,16 @@ void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
                  "whose round trip ends further than this (px) from its match keeps its place "
                  "(0 = no check)")
       ->capture_default_str();
+}
+
+void AddRefineOptions(CLI::App& app, RefineOptions* refine) {
+  app.add_option("--refine-radius", refine->radius,
+                 "Match refinement (TraqPoint): move each matched keypoint of the second image "
+                 "to the most similar descriptor within this many px (0 = off)")
+      ->capture_default_str();
+  app.add_option("--refine-step", refine->step, "Grid step of --refine-radius, px")
+      ->capture_default_str();
+  AddFlowOptions(app, refine);
   AddSubpixelOption(app, &refine->subpixel);
   AddNmsRadiusOption(app, &refine->nms_radius);
 }

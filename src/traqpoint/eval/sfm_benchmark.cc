@@ -37,6 +37,7 @@ bool SfmBenchmarkOptions::Check() const {
   if (max_images < 0 || max_images == 1) THROW_USER_ERROR("--max-images must be 0 or >= 2");
   if (min_matches < 0) THROW_USER_ERROR("--min-matches must be >= 0");
   if (out.empty()) THROW_USER_ERROR("--out is required");
+  flow.Check();
   colmap.Check();
   return true;
 }
@@ -57,6 +58,12 @@ Json SfmBenchmarkOptions::ToJson() const {
          {"colmap_min_inlier_ratio", colmap.min_inlier_ratio},
          {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
   if (nms_radius != SfmBenchmarkOptions().nms_radius) j["nms_radius"] = nms_radius;
+  if (flow.flow_window > 0) {
+    j["flow_window"] = flow.flow_window;
+    j["flow_levels"] = flow.flow_levels;
+    j["flow_max_shift"] = flow.flow_max_shift;
+    if (flow.flow_fb_max > 0) j["flow_fb_max"] = flow.flow_fb_max;
+  }
   return j;
 }
 
@@ -128,6 +135,74 @@ SfmInputs ExtractAndMatchForSfm(const fs::path& image_dir, const std::vector<std
   return out;
 }
 
+int PlaceKeypointsByFlow(const fs::path& image_dir, SfmInputs* in, const RefineOptions& options) {
+  options.Check();
+  if (options.flow_window <= 0) return 0;
+  const int n = int(in->images.size());
+  // source[j][k] = (i, keypoint of i) for keypoint k of image j: its match in the latest
+  // earlier image.
+  std::vector<std::vector<std::pair<int, int>>> source(static_cast<size_t>(n));
+  for (int j = 0; j < n; ++j)
+    source[size_t(j)].assign(size_t(in->images[size_t(j)].keypoints.rows), {-1, -1});
+  for (const auto& p : in->pairs)
+    for (const auto& [k0, k1] : p.matches) {
+      const bool forward = p.image0 < p.image1;
+      const int i = forward ? p.image0 : p.image1, j = forward ? p.image1 : p.image0;
+      const int ki = forward ? k0 : k1, kj = forward ? k1 : k0;
+      auto& s = source[size_t(j)][size_t(kj)];
+      if (s.first < i) s = {i, ki};
+    }
+  const auto read = [&](int i) {
+    const fs::path path = image_dir / in->images[size_t(i)].name;
+    cv::Mat img = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
+    if (img.empty()) THROW_USER_ERROR("cannot read image ", path.string());
+    return img;
+  };
+  int moved = 0;
+  ProgressBar bar("sfm flow placement", int64_t(n), "images");
+  std::map<int, cv::Mat> cache;  // the grey images still needed as sources
+  for (int j = 0; j < n; ++j) {
+    SfmImage& im = in->images[size_t(j)];
+    std::map<int, std::vector<std::pair<int, int>>> by_source;  // i -> (keypoint of i, of j)
+    for (int k = 0; k < im.keypoints.rows; ++k) {
+      const auto [i, ki] = source[size_t(j)][size_t(k)];
+      if (i >= 0) by_source[i].emplace_back(ki, k);
+    }
+    if (!by_source.empty()) {
+      const cv::Mat img_j = read(j);
+      Features fj;
+      fj.keypoints = im.keypoints;
+      fj.image_size = img_j.size();
+      for (const auto& [i, links] : by_source) {
+        if (!cache.count(i)) cache[i] = read(i);
+        Features fi;
+        fi.keypoints = in->images[size_t(i)].keypoints;
+        fi.image_size = cache[i].size();
+        Matches m;
+        m.matches0.assign(size_t(fi.keypoints.rows), -1);
+        for (const auto& [ki, kj] : links) m.matches0[size_t(ki)] = kj;
+        m.scores0.assign(m.matches0.size(), 1.0f);
+        const cv::Mat placed = RefineMatchesByFlow(cache[i], img_j, fi, fj, m, options);
+        for (const auto& [ki, kj] : links)
+          moved += placed.at<float>(kj, 0) != fj.keypoints.at<float>(kj, 0) ||
+                   placed.at<float>(kj, 1) != fj.keypoints.at<float>(kj, 1);
+        fj.keypoints = placed;
+      }
+      im.keypoints = fj.keypoints;
+    }
+    // Image j is a source from now on; drop the ones no later image uses.
+    for (auto it = cache.begin(); it != cache.end();) {
+      bool used = false;
+      for (int l = j + 1; l < n && !used; ++l)
+        for (const auto& s : source[size_t(l)]) used = used || s.first == it->first;
+      it = used ? std::next(it) : cache.erase(it);
+    }
+    bar.Tick();
+  }
+  bar.Finish();
+  return moved;
+}
+
 Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
   options.Check();
   const Json config = options.ToJson();
@@ -151,6 +226,7 @@ Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
       Method method = CreateMethod(spec, eo, options.matcher);
       SfmInputs in = ExtractAndMatchForSfm(options.images, names, pair_list, method,
                                            options.min_matches, /*keep_descriptors=*/false);
+      const int placed = PlaceKeypointsByFlow(options.images, &in, options.flow);
       const auto& images = in.images;
       const auto& pairs = in.pairs;
       LogInfo("sfm " + name + ": running colmap on " + std::to_string(pairs.size()) + " pairs");
@@ -166,6 +242,7 @@ Json RunSfmBenchmark(const SfmBenchmarkOptions& options) {
              {"num_keypoints", in.mean_keypoints},
              {"num_matches", in.mean_matches},
              {"num_pairs", int(pairs.size())}};
+      if (options.flow.flow_window > 0) res["flow_placed_keypoints"] = placed;
       SaveCachedResults(options.out, name, method_config, res);
     } else {
       LogInfo("sfm " + name + ": reusing cached results");

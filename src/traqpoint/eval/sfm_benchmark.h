@@ -7,6 +7,7 @@
 
 #include "traqpoint/eval/benchmark.h"
 #include "traqpoint/eval/colmap_sfm.h"
+#include "traqpoint/features/refine.h"
 
 namespace traqpoint {
 
@@ -24,6 +25,9 @@ struct SfmBenchmarkOptions {
   int nms_radius = 2;  // TraqPoint's NMS window radius (ExtractorOptions::nms_radius)
   int resize = 0;                // > 0: extract at this long side (keypoints mapped back)
   int min_matches = 15;          // pairs with fewer matches are not imported
+  // Ours: flow.flow_window > 0 places the matched keypoints by Lucas-Kanade, one position per
+  // keypoint (PlaceKeypointsByFlow); the other fields of `flow` are not used here.
+  RefineOptions flow;
   ColmapCameraOptions camera;
   ColmapRunOptions colmap;
   std::filesystem::path out;
@@ -54,6 +58,15 @@ SfmInputs ExtractAndMatchForSfm(const std::filesystem::path& image_dir,
                                 const std::vector<std::string>& names,
                                 const std::vector<std::pair<int, int>>& pair_list,
                                 Method& method, int min_matches, bool keep_descriptors);
+
+// Ours: COLMAP needs one position per keypoint, so the pairwise --flow-window refinement
+// cannot be used as it is. This places each keypoint once instead: images in order, and each
+// keypoint of image j that is matched to an earlier image moves to where Lucas-Kanade
+// (options.flow_*) tracks it from the latest such image i < j, whose keypoints are final by
+// then. A track is thus placed frame to frame along the sequence. Reads the images from
+// image_dir again; moves in->images[j].keypoints. Returns how many keypoints moved.
+int PlaceKeypointsByFlow(const std::filesystem::path& image_dir, SfmInputs* in,
+                         const RefineOptions& options);
 
 // Metrics per method: registered_images, num_images, num_points, mean_track_length,
 // mean_reproj_error (px), num_observations, num_keypoints (mean per image), num_matches (mean
