@@ -222,6 +222,17 @@ TEST(EvalSfm, OneColmapThreadGivesTheSameReconstructionEveryRun) {
   const auto bad = RunCli(cmd + (dir / "bad").string() + " --colmap-threads -1");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("--colmap-threads"), std::string::npos) << bad.output;
+  // --flow-window places the matched keypoints by Lucas-Kanade before COLMAP: some move, the
+  // reconstruction still registers the frames, the config records it.
+  const auto flow = RunCli(cmd + (dir / "flow").string() + " --flow-window 11");
+  ASSERT_EQ(flow.code, 0) << flow.output;
+  const Json f = ReadJsonFile(dir / "flow" / "summary.json")["sift"];
+  EXPECT_GT(f["flow_placed_keypoints"].get<double>(), 100.0) << f.dump();
+  EXPECT_GE(f["registered_images"].get<double>(), 12.0) << f.dump();
+  EXPECT_EQ(ReadJsonFile(dir / "flow" / "config.json")["flow_window"].get<int>(), 11);
+  const auto even = RunCli(cmd + (dir / "even").string() + " --flow-window 10");
+  EXPECT_NE(even.code, 0);
+  EXPECT_NE(even.output.find("--flow-window"), std::string::npos) << even.output;
 }
 
 TEST(BenchExtract, PhotoOptionAndKeypointCounts) {
