@@ -6,28 +6,11 @@
 #include <opencv2/imgproc.hpp>
 
 #include "traqpoint/eval/sfm_benchmark.h"
+#include "traqpoint/features/test_images.h"
 
 namespace traqpoint {
 namespace {
 namespace fs = std::filesystem;
-
-cv::Mat Texture(int w, int h) {
-  cv::Mat noise(h, w, CV_32F);
-  cv::RNG rng(21);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
-  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
-  cv::Mat u8;
-  noise.convertTo(u8, CV_8U);
-  return u8;
-}
-
-cv::Mat Shifted(const cv::Mat& img, cv::Point2f d) {
-  cv::Mat out;
-  cv::warpAffine(img, out, cv::Matx23f(1, 0, d.x, 0, 1, d.y), img.size(), cv::INTER_CUBIC,
-                 cv::BORDER_REFLECT);
-  return out;
-}
 
 TEST(PlaceKeypointsByFlow, PlacesEachMatchedKeypointOnceFromItsLatestEarlierMatch) {
   // Three frames of one texture moving by `shift[i]`; image 1 and 2's keypoints sit 1 px off
@@ -36,7 +19,7 @@ TEST(PlaceKeypointsByFlow, PlacesEachMatchedKeypointOnceFromItsLatestEarlierMatc
   const fs::path dir = fs::temp_directory_path() / "traqpoint_sfm_flow_test";
   fs::remove_all(dir);
   fs::create_directories(dir);
-  const cv::Mat base = Texture(200, 160);
+  const cv::Mat base = testing::SmoothNoise(200, 160, 21);
   const cv::Point2f shift[3] = {{0, 0}, {1.5f, 1.0f}, {3.2f, 1.8f}};
   SfmInputs in;
   std::vector<cv::Point2f> truth;
@@ -45,7 +28,8 @@ TEST(PlaceKeypointsByFlow, PlacesEachMatchedKeypointOnceFromItsLatestEarlierMatc
   const int n = int(truth.size());
   for (int i = 0; i < 3; ++i) {
     const std::string name = "f" + std::to_string(i) + ".png";
-    ASSERT_TRUE(cv::imwrite((dir / name).string(), Shifted(base, shift[i])));
+    const cv::Mat frame = testing::Translated(base, shift[i].x, shift[i].y);
+    ASSERT_TRUE(cv::imwrite((dir / name).string(), frame));
     cv::Mat kp(n + 1, 2, CV_32F);  // + one unmatched keypoint
     for (int k = 0; k < n; ++k) {
       const float off = i == 0 ? 0.0f : 1.0f;

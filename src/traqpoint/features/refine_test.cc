@@ -12,6 +12,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "traqpoint/features/test_images.h"
+
 namespace traqpoint {
 namespace {
 
@@ -197,24 +199,8 @@ TEST(RefineKeypointsAtCorners, OffAtWindowZeroAndErrorsNameTheProblem) {
 namespace traqpoint {
 namespace {
 
-// A smooth random texture (blurred noise), and the same texture shifted by (dx, dy) px.
-cv::Mat Texture(int w, int h, int seed) {
-  cv::Mat noise(h, w, CV_32F);
-  cv::RNG rng(seed);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
-  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
-  cv::Mat u8;
-  noise.convertTo(u8, CV_8U);
-  return u8;
-}
-
-cv::Mat Shifted(const cv::Mat& img, float dx, float dy) {
-  const cv::Matx23f t(1, 0, dx, 0, 1, dy);
-  cv::Mat out;
-  cv::warpAffine(img, out, t, img.size(), cv::INTER_CUBIC, cv::BORDER_REFLECT);
-  return out;
-}
+using testing::SmoothNoise;
+using testing::Translated;
 
 Features Points(const std::vector<cv::Point2f>& pts, cv::Size size) {
   Features f;
@@ -237,9 +223,9 @@ RefineOptions Flow(int window, float max_shift = 4.0f) {
 }
 
 TEST(RefineMatchesByFlow, MovesMatchedKeypointsToTheTrackedPointBelowAPixel) {
-  const cv::Mat img0 = Texture(160, 120, 3);
+  const cv::Mat img0 = SmoothNoise(160, 120, 3);
   const float dx = 3.3f, dy = -1.7f;
-  const cv::Mat img1 = Shifted(img0, dx, dy);
+  const cv::Mat img1 = Translated(img0, dx, dy);
   const std::vector<cv::Point2f> p0 = {{40, 40}, {80.5f, 60.25f}, {120, 80}, {60, 90}};
   // Image 1's keypoints: the true points 1.5-2.5 px off, then one unmatched keypoint.
   const std::vector<cv::Point2f> p1 = {{40 + dx + 2, 40 + dy - 1},
@@ -268,8 +254,8 @@ TEST(RefineMatchesByFlow, MovesMatchedKeypointsToTheTrackedPointBelowAPixel) {
 }
 
 TEST(RefineMatchesByFlow, KeepsKeypointsThatWouldMoveTooFarOrWhenOff) {
-  const cv::Mat img0 = Texture(160, 120, 5);
-  const cv::Mat img1 = Shifted(img0, 2.0f, 0.0f);
+  const cv::Mat img0 = SmoothNoise(160, 120, 5);
+  const cv::Mat img1 = Translated(img0, 2.0f, 0.0f);
   const Features f0 = Points({{60, 60}, {100, 50}}, img0.size());
   // Keypoint 0 is 2.5 px off its truth (moves), keypoint 1 is 6 px off (beyond a 3 px limit).
   const Features f1 = Points({{62 + 2.5f, 60}, {102 + 6.0f, 50}}, img1.size());
@@ -293,8 +279,8 @@ TEST(RefineMatchesByFlow, TheForwardBackwardCheckKeepsPointsWhoseRoundTripFails)
   // point still moves onto its truth; where image 1 is another texture, LK still moves many
   // points (to some local optimum: 22 of 48 here) but their round trips fail, so with the
   // check they stay.
-  const cv::Mat img0 = Texture(200, 160, 11);
-  const cv::Mat same = Shifted(img0, 1.5f, 1.0f), other = Texture(200, 160, 12);
+  const cv::Mat img0 = SmoothNoise(200, 160, 11);
+  const cv::Mat same = Translated(img0, 1.5f, 1.0f), other = SmoothNoise(200, 160, 12);
   std::vector<cv::Point2f> p0, p1;
   for (int y = 30; y <= 130; y += 20)
     for (int x = 30; x <= 170; x += 20) {
@@ -328,7 +314,7 @@ TEST(RefineMatchesByFlow, TheForwardBackwardCheckKeepsPointsWhoseRoundTripFails)
 }
 
 TEST(RefineMatchesByFlow, ErrorsNameTheProblem) {
-  const cv::Mat img = Texture(80, 60, 7);
+  const cv::Mat img = SmoothNoise(80, 60, 7);
   const Features f = Points({{30, 30}}, img.size());
   const Matches m = FirstToFirst();
   const auto message = [&](const cv::Mat& a, const cv::Mat& b, const Features& fa,

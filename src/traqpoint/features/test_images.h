@@ -29,4 +29,25 @@ inline cv::Mat ShapesImage(int w, int h, int seed, int count = 120) {
   return img;
 }
 
+// A w x h 8-bit grey texture: uniform noise blurred by a Gaussian of sigma 2 px, stretched to
+// 0-255 (smooth enough for Lucas-Kanade, with no two places alike).
+inline cv::Mat SmoothNoise(int w, int h, int seed) {
+  cv::Mat noise(h, w, CV_32F);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
+  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
+  cv::Mat u8;
+  noise.convertTo(u8, CV_8U);
+  return u8;
+}
+
+// `img` moved by (dx, dy) px (bicubic, borders reflected): content at p lands at p + (dx, dy).
+inline cv::Mat Translated(const cv::Mat& img, float dx, float dy) {
+  cv::Mat out;
+  cv::warpAffine(img, out, cv::Matx23f(1, 0, dx, 0, 1, dy), img.size(), cv::INTER_CUBIC,
+                 cv::BORDER_REFLECT);
+  return out;
+}
+
 }  // namespace traqpoint::testing
