@@ -51,6 +51,9 @@ void AddFlowOptions(CLI::App& app, RefineOptions* refine) {
                  "whose round trip ends further than this (px) from its match keeps its place "
                  "(0 = no check)")
       ->capture_default_str();
+  app.add_flag("--flow-normalize", refine->flow_normalize,
+               "--flow-window: run Lucas-Kanade on locally normalised images (robust to "
+               "exposure and gain changes between the two)");
 }
 
 void AddRefineOptions(CLI::App& app, RefineOptions* refine) {

@@ -189,6 +189,7 @@ void AddRefineConfig(const RefineOptions& refine, Json* config) {
     (*config)["flow_levels"] = refine.flow_levels;
     (*config)["flow_max_shift"] = refine.flow_max_shift;
     if (refine.flow_fb_max > 0) (*config)["flow_fb_max"] = refine.flow_fb_max;
+    if (refine.flow_normalize) (*config)["flow_normalize"] = true;
   }
   if (refine.radius <= 0) return;
   (*config)["refine_radius"] = refine.radius;

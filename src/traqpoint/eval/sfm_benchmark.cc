@@ -63,6 +63,7 @@ Json SfmBenchmarkOptions::ToJson() const {
     j["flow_levels"] = flow.flow_levels;
     j["flow_max_shift"] = flow.flow_max_shift;
     if (flow.flow_fb_max > 0) j["flow_fb_max"] = flow.flow_fb_max;
+    if (flow.flow_normalize) j["flow_normalize"] = true;
   }
   return j;
 }

@@ -96,6 +96,21 @@ cv::Mat GreyU8(const cv::Mat& image, const char* what) {
   return grey;
 }
 
+// The 8-bit image 128 + 40 (I - mu) / (sigma + 2), mu and sigma the mean and standard deviation
+// of I under a Gaussian of 5 px: local contrast, with global and slow gain or exposure gone.
+cv::Mat LocallyNormalised(const cv::Mat& grey) {
+  cv::Mat g, mu, d2, sd;
+  grey.convertTo(g, CV_32F);
+  cv::GaussianBlur(g, mu, cv::Size(0, 0), 5.0);
+  cv::Mat d = g - mu;
+  cv::GaussianBlur(d.mul(d), d2, cv::Size(0, 0), 5.0);
+  cv::sqrt(d2, sd);
+  cv::Mat z = d / (sd + 2.0f);
+  cv::Mat out;
+  z.convertTo(out, CV_8U, 40.0, 128.0);  // saturating
+  return out;
+}
+
 // Offset in (-0.5, 0.5) steps of the vertex of the parabola through (-1, a), (0, b), (1, c),
 // b the maximum; 0 where the three are flat or b is not a strict maximum.
 float ParabolaVertex(float a, float b, float c) {
@@ -180,7 +195,7 @@ cv::Mat RefineMatchesByFlow(const cv::Mat& image0, const cv::Mat& image1, const 
   if (int(matches.matches0.size()) != f0.size())
     THROW_USER_ERROR("flow refinement: ", matches.matches0.size(), " matches for ", f0.size(),
                      " keypoints of image 0");
-  const cv::Mat g0 = GreyU8(image0, "image 0"), g1 = GreyU8(image1, "image 1");
+  cv::Mat g0 = GreyU8(image0, "image 0"), g1 = GreyU8(image1, "image 1");
   for (const auto& [f, g, what] : {std::tuple{&f0, &g0, "image 0"}, {&f1, &g1, "image 1"}})
     if (f->image_size.width > 0 && f->image_size != g->size())
       THROW_USER_ERROR("flow refinement: ", what, " is ", g->cols, "x", g->rows,
@@ -199,6 +214,10 @@ cv::Mat RefineMatchesByFlow(const cv::Mat& image0, const cv::Mat& image1, const 
     to.push_back(j);
   }
   if (p0.empty()) return out;
+  if (options.flow_normalize) {
+    g0 = LocallyNormalised(g0);
+    g1 = LocallyNormalised(g1);
+  }
   const int side = options.flow_window;
   if (g0.cols < side || g0.rows < side || g1.cols < side || g1.rows < side) return out;
   const std::vector<cv::Point2f> start = p1;

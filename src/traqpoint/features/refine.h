@@ -23,6 +23,10 @@ struct RefineOptions {
   // px: LK tracks the moved point back into image 0; a keypoint whose round trip ends further
   // than this from where it started keeps its place (the forward-backward check; 0 = off).
   float flow_fb_max = 0.0f;
+  // Ours: LK on locally normalised images ((I - local mean) / local std, Gaussian sigma 5 px)
+  // instead of the raw ones, so that exposure and gain changes between the images do not
+  // break brightness constancy.
+  bool flow_normalize = false;
   // Not match refinements but the keypoints' own, at detection: the commands that take the
   // options above copy them into ExtractorOptions::subpixel ("softargmax" | "parabola") and
   // ExtractorOptions::nms_radius.

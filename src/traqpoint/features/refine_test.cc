@@ -313,6 +313,36 @@ TEST(RefineMatchesByFlow, TheForwardBackwardCheckKeepsPointsWhoseRoundTripFails)
   EXPECT_LT(with, without / 3) << with << " of " << without;
 }
 
+TEST(RefineMatchesByFlow, NormalisedImagesSurviveAnExposureChange) {
+  // Image 1 is image 0 shifted and at 45% of its brightness plus an offset: raw LK breaks
+  // brightness constancy and moves no point onto its truth; on locally normalised images it
+  // places all of them.
+  const cv::Mat img0 = SmoothNoise(200, 160, 13);
+  cv::Mat img1;
+  Translated(img0, 1.5f, 1.0f).convertTo(img1, CV_8U, 0.45, 20.0);
+  std::vector<cv::Point2f> p0, p1;
+  for (int y = 30; y <= 130; y += 25)
+    for (int x = 30; x <= 170; x += 35) {
+      p0.emplace_back(float(x), float(y));
+      p1.emplace_back(x + 1.5f + 1.0f, y + 1.0f - 1.0f);
+    }
+  const Features f0 = Points(p0, img0.size()), f1 = Points(p1, img0.size());
+  Matches m;
+  for (size_t i = 0; i < p0.size(); ++i) m.matches0.push_back(int(i));
+  m.scores0.assign(p0.size(), 1.0f);
+  const auto on_truth = [&](const cv::Mat& out) {
+    int n = 0;
+    for (int i = 0; i < out.rows; ++i)
+      n += std::abs(out.at<float>(i, 0) - (p0[size_t(i)].x + 1.5f)) < 0.15f &&
+           std::abs(out.at<float>(i, 1) - (p0[size_t(i)].y + 1.0f)) < 0.15f;
+    return n;
+  };
+  RefineOptions normalised = Flow(15);
+  normalised.flow_normalize = true;
+  EXPECT_EQ(on_truth(RefineMatchesByFlow(img0, img1, f0, f1, m, normalised)), int(p0.size()));
+  EXPECT_LT(on_truth(RefineMatchesByFlow(img0, img1, f0, f1, m, Flow(15))), int(p0.size()) / 2);
+}
+
 TEST(RefineMatchesByFlow, ErrorsNameTheProblem) {
   const cv::Mat img = SmoothNoise(80, 60, 7);
   const Features f = Points({{30, 30}}, img.size());
