@@ -199,12 +199,13 @@ class PyExtractor {
   py::array RefineFlow(const py::dict& features0, const py::dict& features1,
                        const py::object& matches, const py::array& image0,
                        const py::array& image1, int window, int levels, float max_shift,
-                       float fb_max, const std::string& color) {
+                       float fb_max, bool normalize, const std::string& color) {
     RefineOptions o;
     o.flow_window = window;
     o.flow_levels = levels;
     o.flow_max_shift = max_shift;
     o.flow_fb_max = fb_max;
+    o.flow_normalize = normalize;
     o.Check();
     const Features f0 = DictToFeatures(features0, "features0");
     const Features f1 = DictToFeatures(features1, "features1");
@@ -321,13 +322,13 @@ PYBIND11_MODULE(traqpoint, m) {
       .def("refine_flow", &PyExtractor::RefineFlow, py::arg("features0"), py::arg("features1"),
            py::arg("matches"), py::arg("image0"), py::arg("image1"), py::arg("window") = 15,
            py::arg("levels") = 2, py::arg("max_shift") = 4.0f, py::arg("fb_max") = 0.0f,
-           py::arg("color") = "rgb",
+           py::arg("normalize") = false, py::arg("color") = "rgb",
            "Photometric match refinement (any method): returns features1's keypoints [N1,2] "
            "with each matched one moved to where pyramidal Lucas-Kanade (a `window` px "
            "window, `levels` pyramid levels) tracks its match's point of image0, starting at "
            "the matched keypoint; a keypoint that would move more than `max_shift` px stays, and "
            "(fb_max > 0) one whose round trip back into image0 ends more than fb_max px from "
-           "its match.")
+           "its match; normalize=True runs it on locally normalised images (exposure changes).")
       .def_property_readonly("name", &PyExtractor::name)
       .def_property_readonly("default_matcher", &PyExtractor::default_matcher)
       .def("__repr__", [](const PyExtractor& e) {
