@@ -180,17 +180,20 @@ Matches MatchAndRefine(Method& method, const Features& f0, Features& f1, const c
   return m;
 }
 
+void AddFlowConfig(const RefineOptions& refine, Json* config) {
+  if (refine.flow_window <= 0) return;
+  (*config)["flow_window"] = refine.flow_window;
+  (*config)["flow_levels"] = refine.flow_levels;
+  (*config)["flow_max_shift"] = refine.flow_max_shift;
+  if (refine.flow_fb_max > 0) (*config)["flow_fb_max"] = refine.flow_fb_max;
+  if (refine.flow_normalize) (*config)["flow_normalize"] = true;
+}
+
 void AddRefineConfig(const RefineOptions& refine, Json* config) {
   refine.Check();
   if (refine.subpixel != "softargmax") (*config)["subpixel"] = refine.subpixel;
   if (refine.nms_radius != RefineOptions().nms_radius) (*config)["nms_radius"] = refine.nms_radius;
-  if (refine.flow_window > 0) {
-    (*config)["flow_window"] = refine.flow_window;
-    (*config)["flow_levels"] = refine.flow_levels;
-    (*config)["flow_max_shift"] = refine.flow_max_shift;
-    if (refine.flow_fb_max > 0) (*config)["flow_fb_max"] = refine.flow_fb_max;
-    if (refine.flow_normalize) (*config)["flow_normalize"] = true;
-  }
+  AddFlowConfig(refine, config);
   if (refine.radius <= 0) return;
   (*config)["refine_radius"] = refine.radius;
   (*config)["refine_step"] = refine.step;

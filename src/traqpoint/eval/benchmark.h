@@ -75,6 +75,9 @@ MatchedPoints GatherMatches(const Features& f0, const Features& f1, const Matche
 // method's) then move to where Lucas-Kanade tracks their matches from image0.
 Matches MatchAndRefine(Method& method, const Features& f0, Features& f1, const cv::Mat& image0,
                        const cv::Mat& image1, const RefineOptions& refine);
+// Adds the --flow-* keys to a benchmark config when --flow-window is on (AddRefineConfig does
+// this too; `eval sfm`, which takes only the flow options, calls it alone).
+void AddFlowConfig(const RefineOptions& refine, Json* config);
 // Adds the refinement keys to a benchmark config when it is on, and the keypoints' subpixel
 // mode when it is not the reference's (configs without them keep their old keys, so earlier
 // output folders stay valid).

@@ -58,13 +58,7 @@ Json SfmBenchmarkOptions::ToJson() const {
          {"colmap_min_inlier_ratio", colmap.min_inlier_ratio},
          {"colmap_init_min_num_inliers", colmap.init_min_num_inliers}};
   if (nms_radius != SfmBenchmarkOptions().nms_radius) j["nms_radius"] = nms_radius;
-  if (flow.flow_window > 0) {
-    j["flow_window"] = flow.flow_window;
-    j["flow_levels"] = flow.flow_levels;
-    j["flow_max_shift"] = flow.flow_max_shift;
-    if (flow.flow_fb_max > 0) j["flow_fb_max"] = flow.flow_fb_max;
-    if (flow.flow_normalize) j["flow_normalize"] = true;
-  }
+  AddFlowConfig(flow, &j);
   return j;
 }
 
@@ -161,6 +155,11 @@ int PlaceKeypointsByFlow(const fs::path& image_dir, SfmInputs* in, const RefineO
   };
   int moved = 0;
   ProgressBar bar("sfm flow placement", int64_t(n), "images");
+  // last_use[i]: the last image placed from image i (-1: none), so its grey copy is dropped then.
+  std::vector<int> last_use(size_t(n), -1);
+  for (int j = 0; j < n; ++j)
+    for (const auto& s : source[size_t(j)])
+      if (s.first >= 0) last_use[size_t(s.first)] = j;
   std::map<int, cv::Mat> cache;  // the grey images still needed as sources
   for (int j = 0; j < n; ++j) {
     SfmImage& im = in->images[size_t(j)];
@@ -190,14 +189,11 @@ int PlaceKeypointsByFlow(const fs::path& image_dir, SfmInputs* in, const RefineO
         fj.keypoints = placed;
       }
       im.keypoints = fj.keypoints;
+      if (last_use[size_t(j)] > j) cache[j] = img_j;  // read once, a source later
     }
-    // Image j is a source from now on; drop the ones no later image uses.
-    for (auto it = cache.begin(); it != cache.end();) {
-      bool used = false;
-      for (int l = j + 1; l < n && !used; ++l)
-        for (const auto& s : source[size_t(l)]) used = used || s.first == it->first;
-      it = used ? std::next(it) : cache.erase(it);
-    }
+    // Drop the sources no later image uses.
+    for (auto it = cache.begin(); it != cache.end();)
+      it = last_use[size_t(it->first)] > j ? std::next(it) : cache.erase(it);
     bar.Tick();
   }
   bar.Finish();
