@@ -271,7 +271,8 @@ std::vector<DemoResult> RunDemo(const DemoOptions& options) {
                      {"flow_window", options.refine.flow_window},
                      {"flow_levels", options.refine.flow_levels},
                      {"flow_max_shift", options.refine.flow_max_shift},
-                     {"flow_fb_max", options.refine.flow_fb_max}});
+                     {"flow_fb_max", options.refine.flow_fb_max},
+                     {"flow_normalize", options.refine.flow_normalize}});
   std::fputs(text.c_str(), stdout);
   return results;
 }
